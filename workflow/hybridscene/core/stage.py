@@ -1,0 +1,132 @@
+"""How a stage script runs: from the command line (argparse) or from Snakemake's ``script:``.
+
+A stage script defines a parameter dataclass, ``main(<named inputs/outputs>, params)`` and ends with::
+
+    if __name__ == "__main__":
+        stage.run_cli(main, Params, inputs=("images",), outputs=("cameras",))
+    elif "snakemake" in globals():
+        stage.run_snakemake(main, Params, snakemake)
+
+Inputs and outputs are passed to ``main`` by name (the Snakemake rule names them the same way);
+``params`` is built from the rule's ``params.stage`` dict (the stage's config section). A
+:class:`PipelineError` becomes one ``error:`` line on stderr (and the log) and exit status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+import time
+import typing
+from pathlib import Path
+from typing import Callable
+
+from .errors import PipelineError
+
+log = logging.getLogger("hybridscene")
+
+
+def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO) -> None:
+    """Log to stderr and, when given, to ``log_file`` (created with its folder)."""
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    if log_file:
+        Path(log_file).parent.mkdir(parents=True, exist_ok=True)
+        handlers.append(logging.FileHandler(log_file, mode="w"))
+    logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
+                        handlers=handlers, force=True)
+
+
+def params_from_dict(params_cls, values: dict | None):
+    """Build the dataclass ``params_cls`` from a dict, rejecting unknown keys with a clear error."""
+    values = dict(values or {})
+    known = {f.name for f in dataclasses.fields(params_cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise PipelineError(f"unknown parameter(s) {unknown} for {params_cls.__name__}; known: {sorted(known)}")
+    return params_cls(**values)
+
+
+def _guard(fn: Callable[[], None], name: str) -> None:
+    start = time.perf_counter()
+    try:
+        fn()
+    except PipelineError as e:
+        log.error("%s failed: %s", name, e)
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(1)
+    log.info("%s finished in %.1f s", name, time.perf_counter() - start)
+
+
+def run_snakemake(main: Callable, params_cls, smk) -> None:
+    """Call ``main`` with the named inputs/outputs of a Snakemake job and its ``params.stage``."""
+    setup_logging(smk.log[0] if len(smk.log) else None)
+    kwargs = {k: v for k, v in smk.input.items()}
+    kwargs.update({k: v for k, v in smk.output.items()})
+    for k, v in smk.params.items():
+        if k != "stage":
+            kwargs[k] = v
+    stage_values = smk.params.get("stage", {}) if hasattr(smk.params, "get") else getattr(smk.params, "stage", {})
+    params = params_from_dict(params_cls, stage_values)
+    if "threads" in typing.get_type_hints(main):
+        kwargs["threads"] = smk.threads
+    _guard(lambda: main(**kwargs, params=params), main.__module__)
+
+
+def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls) -> None:
+    hints = typing.get_type_hints(params_cls)
+    for f in dataclasses.fields(params_cls):
+        tp = hints[f.name]
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore
+        help_text = (f.metadata.get("help", "") + f" (default: {default})").strip()
+        origin = typing.get_origin(tp)
+        if tp is bool:
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default,
+                                help=help_text)
+        elif origin in (list, tuple):
+            (inner, *_) = typing.get_args(tp) or (str,)
+            parser.add_argument(flag, dest=f.name, nargs="+", type=inner, default=default, help=help_text)
+        elif origin is typing.Union or str(origin) == "types.UnionType":
+            inner = next(a for a in typing.get_args(tp) if a is not type(None))
+            parser.add_argument(flag, dest=f.name, type=inner, default=default, help=help_text)
+        else:
+            parser.add_argument(flag, dest=f.name, type=tp, default=default, help=help_text)
+
+
+def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[str, ...],
+            extra: tuple[str, ...] = (), description: str | None = None, argv: list[str] | None = None) -> None:
+    """Command-line entry: ``--<input> PATH`` and ``--<output> PATH`` per name, plus one flag per
+    parameter field (booleans as ``--flag/--no-flag``), ``--params FILE.yaml`` for a config section and
+    ``--log FILE``."""
+    parser = argparse.ArgumentParser(description=description or (main.__doc__ or "").strip().split("\n")[0])
+    for name in inputs + outputs + extra:
+        parser.add_argument("--" + name.replace("_", "-"), dest=name, required=True)
+    parser.add_argument("--params", dest="_params_file", help="YAML file with parameter values")
+    parser.add_argument("--log", dest="_log", help="also log to this file")
+    if "threads" in typing.get_type_hints(main):
+        parser.add_argument("--threads", type=int, default=1)
+    _add_dataclass_args(parser, params_cls)
+    args = vars(parser.parse_args(argv))
+    setup_logging(args.pop("_log"))
+    params_file = args.pop("_params_file")
+
+    def go():
+        values = {}
+        if params_file:
+            import yaml
+
+            values = yaml.safe_load(Path(params_file).read_text()) or {}
+        # Explicit command-line values override the file.
+        defaults = params_cls()
+        for f in dataclasses.fields(params_cls):
+            if args[f.name] != getattr(defaults, f.name) or f.name not in values:
+                values[f.name] = args[f.name]
+        params = params_from_dict(params_cls, values)
+        kwargs = {k: args[k] for k in inputs + outputs + extra}
+        if "threads" in args:
+            kwargs["threads"] = args["threads"]
+        main(**kwargs, params=params)
+
+    _guard(go, main.__module__)
