@@ -105,7 +105,7 @@ def camera_to_mitsuba(cam: Camera) -> dict:
     """Mitsuba ``perspective`` sensor parameters for ``cam`` (no film / sampler).
 
     Returns a dict with ``to_world`` ((4, 4) numpy camera-to-world), ``fov`` (degrees, along x),
-    ``principal_point_offset_x/y`` (fractions of the film width/height). Mitsuba cannot represent
+    ``principal_point_offset_x/y`` (fractions of the film width/height, Mitsuba's sign). Mitsuba cannot represent
     non-square pixels: |fx - fy| above 0.1% raises ``ValueError``.
     """
     fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
@@ -117,8 +117,9 @@ def camera_to_mitsuba(cam: Camera) -> dict:
     return {
         "to_world": to_world,
         "fov": math.degrees(2 * math.atan(0.5 * cam.width / fx)),
-        "principal_point_offset_x": (cx - cam.width / 2) / cam.width,
-        "principal_point_offset_y": (cy - cam.height / 2) / cam.height,
+        # Mitsuba measures the offset of the optical axis from the film centre, with the opposite sign.
+        "principal_point_offset_x": -(cx - cam.width / 2) / cam.width,
+        "principal_point_offset_y": -(cy - cam.height / 2) / cam.height,
     }
 
 
@@ -127,8 +128,8 @@ def camera_from_mitsuba(name: str, width: int, height: int, to_world: np.ndarray
     """Inverse of :func:`camera_to_mitsuba`: (4, 4) camera-to-world + fov along x -> :class:`Camera`."""
     to_world = np.asarray(to_world, dtype=np.float64)
     K = intrinsics_from_fov(width, height, fov_x_deg)
-    K[0, 2] += principal_point_offset_x * width
-    K[1, 2] += principal_point_offset_y * height
+    K[0, 2] -= principal_point_offset_x * width
+    K[1, 2] -= principal_point_offset_y * height
     R = (to_world[:3, :3] @ _FLIP).T
     # Remove any scale Mitsuba may carry in to_world.
     u, _, vt = np.linalg.svd(R)
