@@ -86,7 +86,7 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
     eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
     z = target - eye
     z /= np.linalg.norm(z)
-    x = np.cross(z, -up)  # camera x (right) = forward x down
+    x = np.cross(z, up)  # camera x (right) = forward x up; then y (down) = forward x right
     if np.linalg.norm(x) < 1e-9:
         raise ValueError("look_at: viewing direction parallel to up")
     x /= np.linalg.norm(x)

@@ -1,0 +1,205 @@
+"""Conventions of the core layer: cameras, Mitsuba conversion, colour, EXR/PLY/photo I/O, atomic writes."""
+
+from __future__ import annotations
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from hybridscene.core import cameras as C
+from hybridscene.core.colour import decode_8bit, encode_8bit, linear_to_srgb, luminance, srgb_to_linear
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import atomic_path, write_json
+from hybridscene.core.image_io import read_exr, read_photo, write_exr, write_photo
+from hybridscene.core.mesh_io import Mesh, read_ply, write_ply
+
+
+def _camera(rng, name="v", w=64, h=48):
+    K = C.intrinsics_from_fov(w, h, 60.0)
+    K[0, 2] += rng.uniform(-3, 3)
+    K[1, 2] += rng.uniform(-3, 3)
+    R, t = C.look_at(rng.uniform(-2, 2, 3) + [0, 0, 4], [0, 0.2, 0])
+    return C.Camera(name, w, h, K, R, t)
+
+
+def test_project_and_unproject_round_trip():
+    rng = np.random.default_rng(0)
+    cam = _camera(rng)
+    pix = rng.uniform(0, [cam.width, cam.height], (100, 2))
+    depth = rng.uniform(0.5, 5, 100)
+    rays = cam.pixel_rays(pix)
+    cos = rays @ cam.forward  # depth is z along the axis: point = centre + ray * z / cos
+    pts = cam.center + rays * (depth / cos)[:, None]
+    pix2, z = cam.project(pts)
+    np.testing.assert_allclose(pix2, pix, atol=1e-9)
+    np.testing.assert_allclose(z, depth, atol=1e-9)
+
+
+def test_pixel_centre_convention():
+    cam = C.Camera("v", 4, 2, C.intrinsics_from_fov(4, 2, 90), np.eye(3), np.zeros(3))
+    # The principal point (2, 1) is the corner between the four central pixels; its ray is the axis.
+    np.testing.assert_allclose(cam.pixel_rays(np.array([[2.0, 1.0]]))[0], [0, 0, 1])
+    # The centre of the top-left pixel is (0.5, 0.5): left of and above the axis (x right, y down).
+    d = cam.pixel_rays(np.array([[0.5, 0.5]]))[0]
+    assert d[0] < 0 and d[1] < 0
+
+
+def test_look_at_up_is_image_up():
+    R, t = C.look_at([0, 0, 5], [0, 0, 0], up=(0, 1, 0))
+    cam = C.Camera("v", 64, 48, C.intrinsics_from_fov(64, 48, 60), R, t)
+    (p_up, _), (p_c, _) = cam.project(np.array([[0, 1.0, 0]])), cam.project(np.zeros((1, 3)))
+    assert p_up[0, 1] < p_c[0, 1]  # world +Y appears higher in the image (smaller row)
+    np.testing.assert_allclose(p_c[0], [32, 24])
+
+
+def test_cameras_json_round_trip(tmp_path):
+    rng = np.random.default_rng(1)
+    cams = [_camera(rng, name) for name in ("b", "a", "c")]
+    C.save_cameras(tmp_path / "cameras.json", cams)
+    back = C.load_cameras(tmp_path / "cameras.json")
+    assert [c.name for c in back] == ["a", "b", "c"]
+    for c in back:
+        orig = next(o for o in cams if o.name == c.name)
+        np.testing.assert_allclose(c.K, orig.K)
+        np.testing.assert_allclose(c.R, orig.R)
+        np.testing.assert_allclose(c.t, orig.t)
+
+
+def test_cameras_json_errors(tmp_path):
+    with pytest.raises(PipelineError, match="not found"):
+        C.load_cameras(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text('{"views": [{"name": "a"}]}')
+    with pytest.raises(PipelineError, match="bad.json"):
+        C.load_cameras(tmp_path / "bad.json")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_mitsuba_conversion_both_ways(seed):
+    mi = pytest.importorskip("mitsuba")
+    mi.set_variant("scalar_rgb")
+    rng = np.random.default_rng(seed)
+    cam = _camera(rng)
+    p = C.camera_to_mitsuba(cam)
+    sensor = mi.load_dict({
+        "type": "perspective", "fov": p["fov"], "fov_axis": "x",
+        "principal_point_offset_x": p["principal_point_offset_x"],
+        "principal_point_offset_y": p["principal_point_offset_y"],
+        "to_world": mi.ScalarTransform4f(p["to_world"]),
+        "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height}})
+    pix = rng.uniform(0, [cam.width, cam.height], (20, 2))
+    for px, ours in zip(pix, cam.pixel_rays(pix)):
+        ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(px[0] / cam.width, px[1] / cam.height), mi.Point2f(0.5))
+        np.testing.assert_allclose(np.array(ray.d), ours, atol=1e-5)
+    back = C.camera_from_mitsuba(cam.name, cam.width, cam.height, p["to_world"], p["fov"],
+                                 p["principal_point_offset_x"], p["principal_point_offset_y"])
+    np.testing.assert_allclose(back.K, cam.K, atol=1e-9)
+    np.testing.assert_allclose(back.R, cam.R, atol=1e-9)
+    np.testing.assert_allclose(back.t, cam.t, atol=1e-9)
+
+
+def test_mitsuba_rejects_non_square_pixels():
+    cam = C.Camera("v", 10, 10, [[10, 0, 5], [0, 12, 5], [0, 0, 1]], np.eye(3), np.zeros(3))
+    with pytest.raises(ValueError, match="square pixels"):
+        C.camera_to_mitsuba(cam)
+
+
+def test_srgb_round_trip_and_known_values():
+    x = np.linspace(0, 1, 1001, dtype=np.float32)
+    np.testing.assert_allclose(linear_to_srgb(srgb_to_linear(x)), x, atol=2e-6)
+    np.testing.assert_allclose(srgb_to_linear(np.float32(0.5)), 0.21404, atol=1e-5)
+    u8 = np.arange(256, dtype=np.uint8).reshape(1, -1, 1).repeat(3, axis=2)
+    for transfer in ("srgb", "gamma2.2"):
+        assert np.array_equal(encode_8bit(decode_8bit(u8, transfer), transfer), u8)
+    with pytest.raises(ValueError):
+        decode_8bit(u8, "rec2020")
+    with pytest.raises(ValueError):
+        decode_8bit(u8.astype(np.uint16))
+    np.testing.assert_allclose(luminance(np.ones(3)), 1.0, atol=1e-6)
+
+
+def test_exr_round_trip_names_and_errors(tmp_path):
+    rng = np.random.default_rng(2)
+    chans = {n: rng.random((7, 9)).astype(np.float32) for n in ("diffuse.R", "diffuse.G", "diffuse.B", "roughness.Y")}
+    write_exr(tmp_path / "m.exr", chans)
+    got = read_exr(tmp_path / "m.exr", ("roughness.Y", "diffuse.R"))
+    assert got.shape == (7, 9, 2) and got.dtype == np.float32
+    np.testing.assert_array_equal(got[..., 0], chans["roughness.Y"])
+    np.testing.assert_array_equal(got[..., 1], chans["diffuse.R"])
+    with pytest.raises(PipelineError, match=r"m\.exr.*missing channel.*specular\.R"):
+        read_exr(tmp_path / "m.exr", ("specular.R",))
+    with pytest.raises(ValueError, match="NaN"):
+        write_exr(tmp_path / "nan.exr", {"Z": np.full((2, 2), np.nan)})
+    assert not (tmp_path / "nan.exr").exists()
+    assert list(tmp_path.iterdir()) == [tmp_path / "m.exr"]  # no temporary left behind
+
+
+def test_exr_with_nan_on_disk_is_rejected(tmp_path):
+    spec = oiio.ImageSpec(2, 2, 1, oiio.FLOAT)
+    spec.channelnames = ("Z",)
+    out = oiio.ImageOutput.create(str(tmp_path / "nan.exr"))
+    out.open(str(tmp_path / "nan.exr"), spec)
+    out.write_image(np.array([[[np.nan], [1]], [[1], [1]]], dtype=np.float32))
+    out.close()
+    with pytest.raises(PipelineError, match="NaN"):
+        read_exr(tmp_path / "nan.exr", ("Z",))
+
+
+def test_ply_round_trip(tmp_path):
+    rng = np.random.default_rng(3)
+    mesh = Mesh(rng.random((5, 3), dtype=np.float32), np.array([[0, 1, 2], [2, 3, 4]], np.int32),
+                normals=rng.random((5, 3), dtype=np.float32),
+                colors_srgb=rng.integers(0, 255, (5, 3), dtype=np.uint8), uv=rng.random((5, 2), dtype=np.float32))
+    write_ply(tmp_path / "m.ply", mesh)
+    header = (tmp_path / "m.ply").read_bytes()[:400].decode("latin-1")
+    assert "binary_little_endian" in header
+    for prop in ("float x", "float nx", "uchar red", "float s", "float t", "list uchar int vertex_indices"):
+        assert f"property {prop}" in header, prop
+    back = read_ply(tmp_path / "m.ply")
+    for name in ("vertices", "faces", "normals", "colors_srgb", "uv"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(mesh, name))
+    points = read_ply_points = Mesh(mesh.vertices)
+    write_ply(tmp_path / "p.ply", points)
+    assert read_ply(tmp_path / "p.ply").faces is None and read_ply_points.uv is None
+    with pytest.raises(ValueError, match="out of range"):
+        write_ply(tmp_path / "bad.ply", Mesh(mesh.vertices, np.array([[0, 1, 9]])))
+    assert not (tmp_path / "bad.ply").exists()
+
+
+def test_photo_reading_and_bad_photos(tmp_path):
+    rng = np.random.default_rng(4)
+    img = rng.integers(0, 255, (12, 20, 3), dtype=np.uint8)
+    write_photo(tmp_path / "a.png", img)
+    assert np.array_equal(read_photo(tmp_path / "a.png"), img)
+    # EXIF orientation 6 (rotate 90 clockwise to view) is honoured.
+    spec = oiio.ImageSpec(20, 12, 3, oiio.UINT8)
+    spec.attribute("Orientation", 6)
+    out = oiio.ImageOutput.create(str(tmp_path / "rot.jpg"))
+    out.open(str(tmp_path / "rot.jpg"), spec)
+    out.write_image(img)
+    out.close()
+    assert read_photo(tmp_path / "rot.jpg").shape == (20, 12, 3)
+    # Grayscale, 16-bit and corrupt files: clear errors naming the file.
+    for name, nch, fmt in (("gray.png", 1, oiio.UINT8), ("deep.png", 3, oiio.UINT16)):
+        out = oiio.ImageOutput.create(str(tmp_path / name))
+        out.open(str(tmp_path / name), oiio.ImageSpec(8, 8, nch, fmt))
+        out.write_image(np.zeros((8, 8, nch), dtype=np.uint8 if fmt == oiio.UINT8 else np.uint16))
+        out.close()
+    with pytest.raises(PipelineError, match=r"gray\.png.*grayscale"):
+        read_photo(tmp_path / "gray.png")
+    with pytest.raises(PipelineError, match=r"deep\.png.*8-bit"):
+        read_photo(tmp_path / "deep.png")
+    (tmp_path / "corrupt.jpg").write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
+    with pytest.raises(PipelineError, match="corrupt.jpg"):
+        read_photo(tmp_path / "corrupt.jpg")
+
+
+def test_atomic_path_leaves_nothing_on_error(tmp_path):
+    final = tmp_path / "out.json"
+    with pytest.raises(RuntimeError):
+        with atomic_path(final) as tmp:
+            tmp.write_text("partial")
+            raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="non-finite"):
+        write_json(final, {"x": float("nan")})
+    assert not final.exists()
