@@ -1,0 +1,22 @@
+# hybridscene: photos -> hybrid IBR views and an editable PBR asset. Stages live in rules/*.smk.
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+validate(config, "config/schema.yaml")
+
+
+include: "rules/common.smk"
+include: "rules/capture.smk"
+include: "rules/sfm.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        "results/toy/sfm/cameras.json",
+        "results/toy/report/sfm.json",

@@ -1,0 +1,159 @@
+# Capture: toy scenes are generated and rendered with Mitsuba; photo folders are imported.
+# Both end with results/{scene}/capture/images/{view}.png (8-bit sRGB) and views.json.
+
+
+rule write_scene_description:
+    input:
+        description=lambda w: scene_cfg(w.scene)["description"],
+    output:
+        resolved="results/{scene}/capture/description.yaml",
+    params:
+        stage=lambda w: {"overrides": scene_cfg(w.scene).get("overrides", {})},
+    log:
+        "results/{scene}/logs/write_scene_description.log",
+    wildcard_constraints:
+        scene=TOY_SCENES,
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/write_scene_description.py"
+
+
+rule build_toy_scene:
+    input:
+        description=rules.write_scene_description.output.resolved,
+    output:
+        mesh="results/{scene}/capture/gt/mesh.ply",
+        atlas="results/{scene}/capture/gt/atlas.exr",
+        cameras="results/{scene}/capture/gt/cameras.json",
+        views="results/{scene}/capture/views.json",
+    log:
+        "results/{scene}/logs/build_toy_scene.log",
+    benchmark:
+        "results/{scene}/benchmarks/build_toy_scene.tsv"
+    wildcard_constraints:
+        scene=TOY_SCENES,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/build_toy_scene.py"
+
+
+rule render_toy_view:
+    input:
+        mesh=rules.build_toy_scene.output.mesh,
+        atlas=rules.build_toy_scene.output.atlas,
+        cameras=rules.build_toy_scene.output.cameras,
+        description=rules.write_scene_description.output.resolved,
+    output:
+        image="results/{scene}/capture/images/{view}.png",
+        gt="results/{scene}/capture/gt/{view}.exr",
+        meta="results/{scene}/capture/meta/{view}.json",
+    params:
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/render_toy_view/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/render_toy_view/{view}.tsv"
+    wildcard_constraints:
+        scene=TOY_SCENES,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+        gpu=0,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/render_view.py"
+
+
+rule plan_photos:
+    input:
+        folder=lambda w: scene_cfg(w.scene)["path"],
+    output:
+        plan="results/{scene}/capture/photos.json",
+        views="results/{scene}/capture/views.json",
+    params:
+        stage=lambda w: {**stage_params("photos"), "heldout": scene_cfg(w.scene).get("heldout", [])},
+    log:
+        "results/{scene}/logs/plan_photos.log",
+    wildcard_constraints:
+        scene=PHOTO_SCENES,
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/plan_photos.py"
+
+
+rule import_photo:
+    input:
+        plan=rules.plan_photos.output.plan,
+    output:
+        image="results/{scene}/capture/images/{view}.png",
+    params:
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/import_photo/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/import_photo/{view}.tsv"
+    wildcard_constraints:
+        scene=PHOTO_SCENES,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/import_photo.py"
+
+
+rule decode_image:
+    input:
+        image="results/{scene}/capture/images/{view}.png",
+    output:
+        linear="results/{scene}/capture/linear/{view}.exr",
+    params:
+        stage=lambda w: stage_params("colour"),
+    log:
+        "results/{scene}/logs/decode_image/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/decode_image/{view}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/decode_image.py"
+
+
+rule capture_all:
+    input:
+        lambda w: expand("results/{scene}/capture/linear/{view}.exr", scene=w.scene, view=all_views(w.scene)),
+    output:
+        touch("results/{scene}/capture/done"),
+    log:
+        "results/{scene}/logs/capture_all.log",
+    threads: 1
+    resources:
+        mem_mb=100,
+        runtime=1,
+    conda:
+        "../envs/capture.yaml"
+    shell:
+        "echo captured > {log}"

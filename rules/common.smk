@@ -1,0 +1,35 @@
+# Helpers shared by the rules: scene kinds, view lists, stage parameters.
+from hybridscene.data import scenes as _scenes
+
+
+def _scene_names(kind):
+    names = [n for n, s in config["scenes"].items() if s["kind"] == kind]
+    # A regex that matches nothing when there is no scene of this kind.
+    return "|".join(names) if names else "(?!x)x"
+
+
+TOY_SCENES = _scene_names("toy")
+PHOTO_SCENES = _scene_names("photos")
+
+
+wildcard_constraints:
+    scene="[^/]+",
+    view="[^/]+",
+
+
+def scene_cfg(scene):
+    return config["scenes"][scene]
+
+
+def train_views(scene):
+    return _scenes.scene_views(scene_cfg(scene))[0]
+
+
+def all_views(scene):
+    train, heldout = _scenes.scene_views(scene_cfg(scene))
+    return train + heldout
+
+
+def stage_params(section):
+    """The config section of a stage, as the dict its parameter dataclass is built from."""
+    return dict(config.get(section, {}))

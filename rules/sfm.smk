@@ -1,0 +1,51 @@
+# Structure from motion on the training views, and its evaluation against ground truth (toy scenes).
+
+
+rule run_sfm:
+    input:
+        lambda w: expand("results/{scene}/capture/images/{view}.png", scene=w.scene, view=train_views(w.scene)),
+        views="results/{scene}/capture/views.json",
+    output:
+        cameras="results/{scene}/sfm/cameras.json",
+        points="results/{scene}/sfm/points.ply",
+        model=directory("results/{scene}/sfm/model"),
+    params:
+        stage=lambda w: stage_params("sfm"),
+        images=lambda w: f"results/{w.scene}/capture/images",
+    log:
+        "results/{scene}/logs/run_sfm.log",
+    benchmark:
+        "results/{scene}/benchmarks/run_sfm.tsv"
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=60,
+        gpu=0,
+    conda:
+        "../envs/sfm.yaml"
+    script:
+        "../workflow/scripts/run_sfm.py"
+
+
+rule evaluate_sfm:
+    input:
+        cameras=rules.run_sfm.output.cameras,
+        truth="results/{scene}/capture/gt/cameras.json",
+        views="results/{scene}/capture/views.json",
+    output:
+        report="results/{scene}/report/sfm.json",
+        aligned="results/{scene}/sfm/cameras_aligned.json",
+    log:
+        "results/{scene}/logs/evaluate_sfm.log",
+    benchmark:
+        "results/{scene}/benchmarks/evaluate_sfm.tsv"
+    wildcard_constraints:
+        scene=TOY_SCENES,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/sfm.yaml"
+    script:
+        "../workflow/scripts/evaluate_sfm.py"

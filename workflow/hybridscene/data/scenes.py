@@ -1,0 +1,69 @@
+"""Which scenes exist, what kind they are and which views they have (read by the Snakefile and stages)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import yaml
+
+from ..core.errors import PipelineError
+
+PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png")
+
+
+def deep_merge(base: dict, overrides: dict) -> dict:
+    """Return ``base`` with ``overrides`` merged in recursively (dicts merge, other values replace)."""
+    out = copy.deepcopy(base)
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def resolve_description(description_path: str | Path, overrides: dict | None) -> dict:
+    """Load a toy scene description (YAML) and merge the scene's config overrides into it."""
+    path = Path(description_path)
+    if not path.is_file():
+        raise PipelineError("scene description not found", path)
+    try:
+        base = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise PipelineError(f"invalid YAML ({e})", path) from None
+    return deep_merge(base, overrides or {})
+
+
+def photo_files(folder: str | Path) -> list[Path]:
+    """Photos (JPEG/PNG) directly inside ``folder``, sorted by name; clear errors for empty/missing folders
+    and for two files with the same stem (the stem is the view name)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise PipelineError("photo folder not found", folder)
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+    if not files:
+        raise PipelineError(f"no photos ({'/'.join(PHOTO_SUFFIXES)}) in folder", folder)
+    stems = [p.stem for p in files]
+    clashes = sorted({s for s in stems if stems.count(s) > 1})
+    if clashes:
+        raise PipelineError(f"several photos share the name(s) {clashes}; rename them", folder)
+    return files
+
+
+def scene_views(scene_cfg: dict, repo: str | Path = ".") -> tuple[list[str], list[str]]:
+    """(train views, held-out views) of a scene from its config entry; names are image stems."""
+    kind = scene_cfg["kind"]
+    if kind == "toy":
+        from .toy_scene import view_names
+
+        description = resolve_description(Path(repo) / scene_cfg["description"], scene_cfg.get("overrides"))
+        return view_names(description)
+    if kind == "photos":
+        names = [p.stem for p in photo_files(scene_cfg["path"])]
+        heldout = [n for n in scene_cfg.get("heldout", []) if n in names]
+        missing = sorted(set(scene_cfg.get("heldout", [])) - set(names))
+        if missing:
+            raise PipelineError(f"held-out photos {missing} are not in the folder", scene_cfg["path"])
+        return [n for n in names if n not in heldout], heldout
+    raise PipelineError(f"unknown scene kind {kind!r}")

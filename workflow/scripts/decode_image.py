@@ -1,0 +1,30 @@
+"""Decode one 8-bit sRGB image to linear float32 RGB (EXR): the colour entrance of the pipeline."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+from hybridscene.core import stage
+from hybridscene.core.colour import decode_8bit
+from hybridscene.core.image_io import read_photo, write_exr
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Params:
+    transfer: str = "srgb"  # transfer function of the 8-bit input: srgb or gamma2.2
+
+
+def main(image: str, linear: str, params: Params) -> None:
+    """``image`` (8-bit, (H, W, 3)) -> ``linear`` EXR with channels R, G, B (linear, float32)."""
+    rgb = decode_8bit(read_photo(image), params.transfer)
+    log.info("%s decoded with %s transfer", image, params.transfer)
+    write_exr(linear, {"R": rgb[..., 0], "G": rgb[..., 1], "B": rgb[..., 2]})
+
+
+if __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("image",), outputs=("linear",))
+elif "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821

@@ -1,0 +1,43 @@
+"""Plan the import of a folder of photos: view names, source files and the dominant resolution."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+from hybridscene.core import stage
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import write_json
+from hybridscene.data.photos import dominant_size, oriented_size
+from hybridscene.data.scenes import photo_files
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Params:
+    long_edge: int = 1024  # long edge (pixels) of the dominant resolution
+    heldout: list[str] = field(default_factory=list)  # photo stems kept out of SfM
+
+
+def main(folder: str, plan: str, views: str, params: Params) -> None:
+    """Write ``plan`` ({"width", "height", "sources": {view: path}}) and ``views`` ({"train", "heldout"})."""
+    files = photo_files(folder)
+    if len(files) < 3:
+        raise PipelineError(f"need at least 3 photos, found {len(files)}", folder)
+    sizes = [oriented_size(p) for p in files]
+    width, height = dominant_size(sizes, params.long_edge)
+    log.info("%d photos; dominant resolution %dx%d (long edge %d)", len(files), width, height, params.long_edge)
+    names = [p.stem for p in files]
+    missing = sorted(set(params.heldout) - set(names))
+    if missing:
+        raise PipelineError(f"held-out photos {missing} are not in the folder", folder)
+    write_json(plan, {"width": width, "height": height, "sources": {p.stem: str(p) for p in files}})
+    write_json(views, {"train": [n for n in names if n not in params.heldout],
+                       "heldout": [n for n in names if n in params.heldout]})
+
+
+if __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("folder",), outputs=("plan", "views"))
+elif "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821

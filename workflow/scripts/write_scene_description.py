@@ -1,0 +1,34 @@
+"""Merge a toy scene description with the scene's config overrides into one resolved YAML file."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from hybridscene.core import stage
+from hybridscene.core.files import atomic_path
+from hybridscene.data.scenes import resolve_description
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Params:
+    overrides: dict = field(default_factory=dict)  # values merged deeply over the description
+
+
+def main(description: str, resolved: str, params: Params) -> None:
+    """Write ``resolved`` = ``description`` (YAML) with ``params.overrides`` merged in."""
+    merged = resolve_description(description, params.overrides)
+    log.info("scene description %s with overrides %s", description, params.overrides or "none")
+    with atomic_path(resolved) as tmp:
+        Path(tmp).write_text(yaml.safe_dump(merged, sort_keys=False))
+
+
+if __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("description",), outputs=("resolved",))
+elif "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821
