@@ -1,13 +1,15 @@
 # hybridscene: photos -> hybrid IBR views and an editable PBR asset. Stages live in rules/*.smk.
+import os
+
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
 
 
-configfile: "config/config.yaml"
+configfile: os.path.join(workflow.basedir, "config/config.yaml")
 
 
-validate(config, "config/schema.yaml")
+validate(config, os.path.join(workflow.basedir, "config/schema.yaml"))
 
 
 include: "rules/common.smk"

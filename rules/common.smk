@@ -17,8 +17,15 @@ wildcard_constraints:
     view="[^/]+",
 
 
+REPO = workflow.basedir
+
+
 def scene_cfg(scene):
-    return config["scenes"][scene]
+    """The scene's config entry, with the description path made absolute (relative to the repository)."""
+    cfg = dict(config["scenes"][scene])
+    if "description" in cfg:
+        cfg["description"] = os.path.join(REPO, cfg["description"])
+    return cfg
 
 
 def train_views(scene):
