@@ -1,0 +1,71 @@
+"""Structure from motion (pycolmap, CPU) on the training views: cameras, sparse points, COLMAP model."""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import tempfile
+import uuid
+from pathlib import Path
+
+from hybridscene.core import stage
+from hybridscene.core.cameras import save_cameras
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import read_json
+from hybridscene.core.mesh_io import Mesh, write_ply
+from hybridscene.geometry.colmap_utils import SfmParams, run_sfm
+
+log = logging.getLogger(__name__)
+
+
+def read_views(path: str | Path) -> dict[str, list[str]]:
+    """``views.json`` -> {"train": [stems], "heldout": [stems]}, with a clear error when malformed."""
+    data = read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("train"), list):
+        raise PipelineError('expected {"train": [names], "heldout": [names]}', path)
+    views = {k: [str(v) for v in data.get(k, [])] for k in ("train", "heldout")}
+    overlap = sorted(set(views["train"]) & set(views["heldout"]))
+    if overlap:
+        raise PipelineError(f"views both in train and heldout: {overlap}", path)
+    return views
+
+
+def main(images: str, views: str, cameras: str, points: str, model: str, params: SfmParams) -> None:
+    """SfM on the "train" views of ``views`` (files ``<images>/<name>.png``).
+
+    Writes ``cameras`` (cameras.json of the undistorted images, SfM frame), ``points`` (sparse PLY with
+    sRGB colours) and ``model`` (folder: COLMAP cameras.bin, images.bin, points3D.bin of the undistorted
+    images, and those images in ``model/images/``, whose size may differ from the input by the crop of
+    the undistortion). Nothing is written to the final paths when SfM fails.
+    """
+    train = read_views(views)["train"]
+    log.info("SfM on %d train views of %s", len(train), views)
+    model = Path(model)
+    model.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{model.name}.work-", dir=model.parent))
+    staging = model.with_name(f".{model.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        result = run_sfm(Path(images), [f"{n}.png" for n in train], work / "colmap", params)
+        log.info("registered %d of %d views (unregistered: %s; duplicates: %s), %d points, "
+                 "mean reprojection error %.3f px, mean track length %.2f", len(result.cameras), len(train),
+                 result.unregistered or "none", result.duplicates or "none", len(result.points),
+                 result.mean_reprojection_error, result.track_lengths.mean() if len(result.points) else 0.0)
+        log.info("timing (s): %s", ", ".join(f"{k} {v:.1f}" for k, v in result.timing.items()))
+        staging.mkdir()
+        result.reconstruction.write_binary(str(staging))
+        shutil.copytree(work / "colmap" / "undistorted" / "images", staging / "images")
+        write_ply(points, Mesh(result.points.astype("float32"), colors_srgb=result.colors))
+        save_cameras(cameras, result.cameras)
+        if model.exists():
+            shutil.rmtree(model)
+        os.replace(staging, model)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    stage.run_cli(main, SfmParams, inputs=("images", "views"), outputs=("cameras", "points", "model"))
+elif "snakemake" in globals():
+    stage.run_snakemake(main, SfmParams, snakemake)  # noqa: F821
