@@ -92,9 +92,10 @@ def transform_points(sim: Sim3, points: np.ndarray) -> np.ndarray:
 
 
 def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """Angle of the relative rotation ``Ra Rb^T`` in degrees."""
-    cos = (np.trace(Ra @ Rb.T) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    """Angle of the relative rotation ``Ra Rb^T`` in degrees (from the chord ``|Ra - Rb|_F``, which stays
+    accurate for small angles, unlike the arccos of the trace)."""
+    chord = np.linalg.norm(np.asarray(Ra) - np.asarray(Rb)) / (2 * np.sqrt(2))
+    return float(np.degrees(2 * np.arcsin(np.clip(chord, 0.0, 1.0))))
 
 
 def _summary(values: list[float]) -> dict:

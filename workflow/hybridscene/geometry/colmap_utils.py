@@ -139,6 +139,10 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
     extraction.use_gpu = False
     extraction.sift.max_num_features = params.max_num_features
     camera_mode = pycolmap.CameraMode.SINGLE if params.single_camera else pycolmap.CameraMode.PER_IMAGE
+    # Import first, in name order: extraction alone numbers the images in the order its threads finish,
+    # which makes sequential matching meaningless and runs irreproducible.
+    pycolmap.Database.open(database).close()
+    pycolmap.import_images(database, image_dir, camera_mode, unique, reader)
     pycolmap.extract_features(database, image_dir, image_names=unique, camera_mode=camera_mode,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
     timing["extract"] = time.perf_counter() - t0
@@ -164,6 +168,7 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
                  "tree offline)", params.sequential_overlap, len(unique), params.exhaustive_max_images)
         pairing = pycolmap.SequentialPairingOptions()
         pairing.overlap = params.sequential_overlap
+        pairing.quadratic_overlap = False  # quadratic pairs image i with i + 2**k (k < overlap) instead
         pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
                                   verification_options=verification, device=pycolmap.Device.cpu)
     timing["match"] = time.perf_counter() - t0

@@ -1,0 +1,243 @@
+"""Structure from motion on small images rendered here in numpy: a textured box room seen from 8 cameras.
+
+Hard cases: an unrelated photo, a blank photo, exact duplicates, too few images, and the stage scripts
+end to end (including failing without partial outputs).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybridscene.core.cameras import Camera, intrinsics_from_fov, load_cameras, look_at, save_cameras
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.image_io import read_photo, write_photo
+from hybridscene.core.mesh_io import read_ply
+from hybridscene.geometry.align import align_cameras, camera_errors, transform_cameras
+from hybridscene.geometry.colmap_utils import SfmParams, find_duplicates, model_summary, run_sfm
+
+pycolmap = pytest.importorskip("pycolmap")
+
+ROOM_MIN = np.array([-2.0, 0.0, -2.0])
+ROOM_MAX = np.array([2.0, 3.0, 2.0])
+WIDTH, HEIGHT, N_VIEWS = 240, 180, 8
+
+
+def value_noise(u, v, lattice, freq):
+    """Smooth value noise (smoothstep-interpolated random lattice, wrapping) at (u, v) metres -> (N, 3)."""
+    n = lattice.shape[0]
+    x, y = u * freq, v * freq
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    fx, fy = (fx * fx * (3 - 2 * fx))[:, None], (fy * fy * (3 - 2 * fy))[:, None]
+
+    def g(a, b):
+        return lattice[a % n, b % n]
+
+    top = g(x0, y0) * (1 - fx) + g(x0 + 1, y0) * fx
+    bottom = g(x0, y0 + 1) * (1 - fx) + g(x0 + 1, y0 + 1) * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def render_room(cam: Camera, seed: int, supersample: int = 2) -> np.ndarray:
+    """(H, W, 3) uint8 view of the inside of ROOM with multi-scale coloured noise on each of its 6 walls.
+
+    Rays go through the pixel positions (j + o, i + o) with o in (0, 1): the centre of pixel [0, 0] is
+    (0.5, 0.5), as in CONVENTIONS.md.
+    """
+    rng = np.random.default_rng(seed)
+    freqs, weights = (1.5, 4.0, 10.0, 24.0), (0.35, 0.3, 0.22, 0.13)
+    lattices = [[rng.random((64, 64, 3)) for _ in freqs] for _ in range(6)]
+    jj, ii = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    image = np.zeros((cam.height * cam.width, 3))
+    for oy in (np.arange(supersample) + 0.5) / supersample:
+        for ox in (np.arange(supersample) + 0.5) / supersample:
+            d = cam.pixel_rays(np.stack([jj.ravel() + ox, ii.ravel() + oy], axis=1))
+            bound = np.where(d > 0, ROOM_MAX, ROOM_MIN)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_axis = np.where(np.abs(d) > 1e-12, (bound - cam.center) / d, np.inf)
+            axis = np.argmin(t_axis, axis=1)  # inside a box the first wall hit is the nearest one
+            rows = np.arange(len(d))
+            p = cam.center + t_axis[rows, axis][:, None] * d
+            face = 2 * axis + (d[rows, axis] > 0)
+            for f in range(6):
+                m = face == f
+                if m.any():
+                    u, v = (p[m, k] for k in range(3) if k != f // 2)
+                    image[m] += sum(w * value_noise(u, v, lat, fr) for w, lat, fr in zip(weights, lattices[f], freqs))
+    image = (image / supersample**2 - 0.5) * 2.2 + 0.5  # stretch the contrast
+    return np.clip(np.round(image * 255), 0, 255).astype(np.uint8).reshape(cam.height, cam.width, 3)
+
+
+def room_cameras() -> list[Camera]:
+    """N_VIEWS cameras on an arc looking at the far corner region of the room (several walls in view)."""
+    K = intrinsics_from_fov(WIDTH, HEIGHT, 70.0)
+    cams = []
+    for k in range(N_VIEWS):
+        a = np.radians(-35 + 70 * k / (N_VIEWS - 1))
+        eye = [0.6 * np.sin(a), 1.4 + 0.1 * np.cos(3 * a), -0.6 + 0.3 * np.cos(a)]
+        R, t = look_at(eye, [np.sin(a) + 0.4, 1.3, 2.0])
+        cams.append(Camera(f"v{k:03d}", WIDTH, HEIGHT, K, R, t))
+    return cams
+
+
+@pytest.fixture(scope="session")
+def room(tmp_path_factory):
+    """Folder with v000..v007.png (the room), odd.png (another room), blank.png; and the true cameras."""
+    folder = tmp_path_factory.mktemp("room")
+    cams = room_cameras()
+    for c in cams:
+        write_photo(folder / f"{c.name}.png", render_room(c, seed=1))
+    write_photo(folder / "odd.png", render_room(cams[3], seed=99))
+    write_photo(folder / "blank.png", np.full((HEIGHT, WIDTH, 3), 128, np.uint8))
+    return folder, cams
+
+
+@pytest.fixture(scope="session")
+def room_sfm(room, tmp_path_factory):
+    folder, cams = room
+    result = run_sfm(folder, [f"{c.name}.png" for c in cams], tmp_path_factory.mktemp("work"), SfmParams())
+    return result
+
+
+def aligned_errors(result, truth):
+    sim = align_cameras(result.cameras, truth)
+    return camera_errors(transform_cameras(sim, result.cameras), truth)
+
+
+def test_full_registration(room, room_sfm):
+    _, truth = room
+    r = room_sfm
+    assert [c.name for c in r.cameras] == [c.name for c in truth] and r.unregistered == []
+    assert r.matcher == "exhaustive"
+    errors = aligned_errors(r, truth)
+    assert errors["summary"]["rotation_deg"]["max"] < 0.5
+    assert errors["summary"]["position_fraction"]["max"] < 0.01
+    assert errors["summary"]["focal_rel"]["max"] < 0.01
+    assert 0 < r.mean_reprojection_error < 1.0
+    assert len(r.points) > 200 and r.points.shape[1] == 3
+    assert r.colors.dtype == np.uint8 and r.colors.shape == r.points.shape
+    assert r.track_lengths.min() >= 2 and len(r.track_lengths) == len(r.points)
+    for c in r.cameras:  # undistorted pinhole cameras with the principal point at the image centre
+        assert c.K[0, 2] == pytest.approx(c.width / 2) and c.K[1, 2] == pytest.approx(c.height / 2)
+        assert abs(c.width - WIDTH) <= 4 and abs(c.height - HEIGHT) <= 4
+    assert r.reconstruction.camera(1).model_name in ("PINHOLE", "SIMPLE_PINHOLE")
+
+
+def test_deterministic_and_sequential_matcher(room, room_sfm, tmp_path):
+    folder, truth = room
+    names = [f"{c.name}.png" for c in truth]
+    again = run_sfm(folder, names, tmp_path / "again", SfmParams())
+    for a, b in zip(again.cameras, room_sfm.cameras):
+        assert np.array_equal(a.R, b.R) and np.array_equal(a.t, b.t) and np.array_equal(a.K, b.K)
+    assert np.array_equal(again.points, room_sfm.points)
+    seq = run_sfm(folder, names, tmp_path / "seq", SfmParams(exhaustive_max_images=4, sequential_overlap=3))
+    assert seq.matcher == "sequential" and seq.unregistered == []
+    assert aligned_errors(seq, truth)["summary"]["rotation_deg"]["max"] < 0.5
+
+
+def test_colmap_pixel_centre_convention():
+    """COLMAP's SIFT puts a blob centred at (x0, y0) in our convention (pixel [0, 0] centre at (0.5, 0.5))
+    at (x0, y0): no half-pixel offset between COLMAP keypoints and our intrinsics."""
+    x0, y0 = 30.0, 22.0
+    jj, ii = np.meshgrid(np.arange(64) + 0.5, np.arange(64) + 0.5)
+    blob = 1 - np.exp(-((jj - x0) ** 2 + (ii - y0) ** 2) / (2 * 2.5**2))
+    options = pycolmap.FeatureExtractionOptions()
+    options.num_threads = 1
+    extractor = pycolmap.FeatureExtractor.create(options, pycolmap.Device.cpu)
+    keypoints, _ = extractor.extract_from_uint8_array(np.round(255 * blob).astype(np.uint8))
+    xy = np.asarray(pycolmap.keypoints_to_matrix(keypoints))[:, :2]
+    assert len(xy) >= 1 and np.allclose(xy, [x0, y0], atol=0.05)
+
+
+def test_unrelated_and_blank_photos_are_unregistered(room, tmp_path):
+    folder, cams = room
+    names = [f"{c.name}.png" for c in cams] + ["odd.png", "blank.png"]
+    r = run_sfm(folder, names, tmp_path / "work", SfmParams(max_unregistered_fraction=0.2))
+    assert r.unregistered == ["blank", "odd"]
+    assert [c.name for c in r.cameras] == [c.name for c in cams]
+    assert aligned_errors(r, cams)["summary"]["rotation_deg"]["max"] < 0.5
+    with pytest.raises(PipelineError, match=r"2 of 10 images not registered.*\['blank', 'odd'\]"):
+        run_sfm(folder, names, tmp_path / "work", SfmParams(max_unregistered_fraction=0.0))
+
+
+def test_blank_images_only(tmp_path):
+    # Different grey levels: identical blank images would be caught earlier, as duplicates.
+    for k in range(3):
+        write_photo(tmp_path / f"b{k}.png", np.full((HEIGHT, WIDTH, 3), 60 + 40 * k, np.uint8))
+    with pytest.raises(PipelineError, match="could not initialise a reconstruction"):
+        run_sfm(tmp_path, [f"b{k}.png" for k in range(3)], tmp_path / "work", SfmParams())
+
+
+def test_exact_duplicates_get_the_pose_of_their_original(room, room_sfm, tmp_path):
+    folder, cams = room
+    # Same pixels, other file: the duplicate is found by content (PNG bytes may differ).
+    write_photo(tmp_path / "v003_copy.png", read_photo(folder / "v003.png"))
+    for c in cams:
+        shutil.copyfile(folder / f"{c.name}.png", tmp_path / f"{c.name}.png")
+    names = [f"{c.name}.png" for c in cams] + ["v003_copy.png"]
+    assert find_duplicates(tmp_path, names) == {"v003_copy.png": "v003.png"}
+    r = run_sfm(tmp_path, names, tmp_path / "work", SfmParams())
+    assert r.duplicates == {"v003_copy": "v003"} and r.unregistered == []
+    by_name = {c.name: c for c in r.cameras}
+    assert np.array_equal(by_name["v003_copy"].R, by_name["v003"].R)
+    assert np.array_equal(by_name["v003_copy"].t, by_name["v003"].t)
+    assert (tmp_path / "work" / "undistorted" / "images" / "v003_copy.png").is_file()
+    # The rest of the reconstruction is unaffected (same images through COLMAP as without the copy).
+    assert aligned_errors(r, cams)["summary"]["rotation_deg"]["max"] < 0.5
+
+
+def test_too_few_images(room, tmp_path):
+    folder, cams = room
+    with pytest.raises(PipelineError, match="at least 3 images, got 1"):
+        run_sfm(folder, ["v000.png"], tmp_path / "work", SfmParams())
+    with pytest.raises(PipelineError, match="at least 3 distinct images"):
+        for k in range(3):
+            shutil.copyfile(folder / "v000.png", tmp_path / f"same{k}.png")
+        run_sfm(tmp_path, [f"same{k}.png" for k in range(3)], tmp_path / "work", SfmParams())
+    with pytest.raises(PipelineError, match="not found"):
+        run_sfm(folder, ["v000.png", "v001.png", "missing.png"], tmp_path / "work", SfmParams())
+
+
+def test_stages_end_to_end(room, tmp_path, load_stage):
+    folder, cams = room
+    views = tmp_path / "views.json"
+    views.write_text(json.dumps({"train": [c.name for c in cams[:7]], "heldout": [cams[7].name]}))
+    truth = tmp_path / "gt" / "cameras.json"
+    save_cameras(truth, cams)
+    out = tmp_path / "sfm"
+    run_stage, eval_stage = load_stage("run_sfm"), load_stage("evaluate_sfm")
+    run_stage.main(images=str(folder), views=str(views), cameras=str(out / "cameras.json"),
+                   points=str(out / "points.ply"), model=str(out / "model"), params=SfmParams())
+    est = load_cameras(out / "cameras.json")
+    assert [c.name for c in est] == [c.name for c in cams[:7]]
+    ply = read_ply(out / "points.ply")
+    assert len(ply.vertices) > 100 and ply.colors_srgb is not None
+    assert {"cameras.bin", "images.bin", "points3D.bin", "images"} <= {p.name for p in (out / "model").iterdir()}
+    assert model_summary(out / "model")["num_registered"] == 7
+    assert sorted(p.name for p in out.iterdir()) == ["cameras.json", "model", "points.ply"]  # no leftovers
+
+    report, aligned = tmp_path / "report" / "sfm.json", out / "cameras_aligned.json"
+    eval_stage.main(cameras=str(out / "cameras.json"), truth=str(truth), views=str(views), report=str(report),
+                    aligned=str(aligned), params=eval_stage.EvalSfmParams(), model=str(out / "model"))
+    rep = json.loads(report.read_text())
+    assert rep["registered"] == 7 and rep["total"] == 7 and rep["unregistered"] == []
+    assert rep["rotation_error_deg"]["max"] < 0.5 and rep["position_error_fraction"]["max"] < 0.01
+    assert rep["metric_scale_source"] == "ground-truth alignment" and rep["metres_per_sfm_unit"] > 0
+    assert 0 < rep["reprojection_error_px"] < 1
+    moved = {c.name: c for c in load_cameras(aligned)}
+    assert sorted(moved) == [c.name for c in cams]
+    assert np.allclose(moved["v007"].R, cams[7].R) and np.allclose(moved["v007"].t, cams[7].t)  # held out: truth
+    assert np.linalg.norm(moved["v000"].center - cams[0].center) < 0.02
+
+    # A failing run (too many unregistered views) leaves no partial outputs at the final paths.
+    views.write_text(json.dumps({"train": [c.name for c in cams] + ["odd", "blank"], "heldout": []}))
+    fail = tmp_path / "fail"
+    with pytest.raises(PipelineError, match="not registered"):
+        run_stage.main(images=str(folder), views=str(views), cameras=str(fail / "cameras.json"),
+                       points=str(fail / "points.ply"), model=str(fail / "model"), params=SfmParams())
+    assert not fail.exists() or list(fail.iterdir()) == []
