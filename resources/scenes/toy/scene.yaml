@@ -136,7 +136,7 @@ objects:
 light:
   center: [0.0, 2.795, 0.0]
   size: [1.2, 0.8]               # [sx, sz] metres
-  radiance: [9.0, 8.4, 7.5]      # linear RGB
+  radiance: [15.0, 14.5, 13.5]      # linear RGB
 # ambient: [0.0, 0.0, 0.0]       # optional constant environment radiance (no effect in a closed room)
 
 atlas:

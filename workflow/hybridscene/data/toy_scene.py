@@ -89,6 +89,19 @@ def toy_cameras(description: dict) -> list[Camera]:
     return cams
 
 
+def capture_variation(description: dict, seed: int, view_index: int) -> tuple[float, np.ndarray]:
+    """(exposure in EV, (3,) white-balance gains) of one simulated capture, seeded by (seed, view index) only,
+    so it does not depend on job order: ``base_exposure_ev + U(-exposure_ev, exposure_ev)`` and per channel
+    ``1 + U(-white_balance, white_balance)`` (``capture`` section). The photo is
+    ``encode_8bit(radiance * 2**ev * wb)``."""
+    cap = description.get("capture", {})
+    rng = np.random.default_rng([int(seed), int(view_index), 7])
+    spread = float(cap.get("exposure_ev", 0.5))
+    ev = float(cap.get("base_exposure_ev", 0.0)) + float(rng.uniform(-spread, spread))
+    wb_spread = float(cap.get("white_balance", 0.04))
+    return ev, 1.0 + rng.uniform(-wb_spread, wb_spread, size=3)
+
+
 # ----------------------------------------------------------------------------------------------- noise
 
 _M1 = np.uint64(0xFF51AFD7ED558CCD)

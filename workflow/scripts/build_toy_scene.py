@@ -1,0 +1,64 @@
+"""Build the toy scene from its description: ground-truth mesh, material atlas, true cameras, view split."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridscene.core import stage
+from hybridscene.core.cameras import save_cameras
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import write_json
+from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, write_exr
+from hybridscene.core.mesh_io import write_ply
+from hybridscene.data.scenes import resolve_description
+from hybridscene.data.toy_scene import build_toy_scene, toy_cameras, view_names
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Params:
+    seed: int = 0  # seeds every texture of the scene
+    n_views: int = 0  # number of views; 0 = camera_rig.n_views of the description
+    atlas_resolution: int = 0  # atlas texels per side; 0 = atlas.resolution of the description
+
+
+def main(description: str, mesh: str, atlas: str, cameras: str, views: str, params: Params) -> None:
+    """Write the mesh (PLY with s t), atlas (EXR diffuse.*, specular.*, roughness.Y), cameras.json and views."""
+    desc = resolve_description(description, None)
+    if params.n_views > 0:
+        desc.setdefault("camera_rig", {})["n_views"] = params.n_views
+        log.info("n_views %d from the stage parameters (description: overridden)", params.n_views)
+    if params.atlas_resolution > 0:
+        desc.setdefault("atlas", {})["resolution"] = params.atlas_resolution
+    start = time.perf_counter()
+    try:
+        scene = build_toy_scene(desc, params.seed)
+    except PipelineError as e:
+        raise PipelineError(e.problem, description) from None
+    log.info("built %d vertices, %d faces, %d charts (room texel density %.0f px/m) in %.1f s",
+             len(scene.mesh.vertices), len(scene.mesh.faces), len(scene.charts), scene.texel_density,
+             time.perf_counter() - start)
+    for part in scene.parts:
+        log.info("part %-15s %5d faces, material %s", part, int(np.sum(scene.face_part == scene.parts.index(part))),
+                 scene.materials[part])
+    write_ply(mesh, scene.mesh)
+    a = scene.atlas
+    write_exr(atlas, {**{n: a["diffuse"][..., i] for i, n in enumerate(DIFFUSE)},
+                      **{n: a["specular"][..., i] for i, n in enumerate(SPECULAR)},
+                      ROUGHNESS[0]: a["roughness"]})
+    cams = toy_cameras(desc)
+    save_cameras(cameras, cams)
+    train, heldout = view_names(desc)
+    log.info("%d views: %d train, %d held out (%s)", len(cams), len(train), len(heldout), ", ".join(heldout))
+    write_json(views, {"train": train, "heldout": heldout})
+
+
+if __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("description",), outputs=("mesh", "atlas", "cameras", "views"))
+elif "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821

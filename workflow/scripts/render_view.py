@@ -1,0 +1,168 @@
+"""Render one view of the toy scene with Mitsuba: the photo a camera would write, ground-truth maps, metadata.
+
+Outputs: ``image`` 8-bit sRGB PNG = encode_8bit(radiance * 2**exposure_ev * white_balance); ``gt`` EXR with
+R,G,B (linear radiance before exposure and white balance), Z, valid, N.X/N.Y/N.Z (world shading normal) and
+diffuse.*, specular.*, roughness.Y sampled from the atlas at the hit uv (pixel-centre rays; invalid pixels 0;
+pixels that see the light, not the material mesh, are invalid); ``meta`` JSON with the capture and render
+settings actually used.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridscene.core import stage
+from hybridscene.core.cameras import load_cameras
+from hybridscene.core.colour import encode_8bit
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import write_json
+from hybridscene.core.image_io import DEPTH, DIFFUSE, NORMAL, RGB, ROUGHNESS, SPECULAR, read_exr, write_exr, \
+    write_photo
+from hybridscene.core.mesh_io import read_ply
+from hybridscene.data.scenes import resolve_description
+from hybridscene.data.toy_scene import capture_variation
+
+log = logging.getLogger(__name__)
+
+# 2 x 2 stratified sub-pixel offsets: the denoiser's albedo / normal guides are box-filtered like the image.
+AUX_OFFSETS = ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))
+
+
+@dataclass
+class Params:
+    seed: int = 0  # seeds the renderer and the exposure / white balance, with the view index
+    spp: int = 0  # samples per pixel; 0 = render.spp of the description
+    denoise: str = "auto"  # "auto": when render.denoise and spp < render.denoise_below_spp; "on"; "off"
+    max_depth: int = 0  # Mitsuba max_depth; 0 = render.max_depth of the description ("auto" = from the content)
+    depth_tolerance: float = 0.05  # auto max_depth: largest fraction of light that truncation may lose
+    rr_depth: int = 0  # Russian roulette from this depth; 0 = never (rr_depth = max_depth: fixed cost, less noise)
+
+
+def _render_settings(desc: dict, params: Params) -> tuple[int, bool, str, object]:
+    r = desc.get("render", {})
+    spp = params.spp or int(r.get("spp", 64))
+    if spp < 1:
+        raise PipelineError(f"spp must be >= 1, got {spp}")
+    below = int(r.get("denoise_below_spp", 256))
+    if params.denoise == "auto":
+        do = bool(r.get("denoise", True)) and spp < below
+        why = (f"auto: render.denoise={r.get('denoise', True)}, spp {spp} "
+               f"{'<' if spp < below else '>='} denoise_below_spp {below}")
+    elif params.denoise in ("on", "off"):
+        do, why = params.denoise == "on", f"forced {params.denoise} by the stage parameters"
+    else:
+        raise PipelineError(f"denoise must be auto, on or off, got {params.denoise!r}")
+    max_depth = params.max_depth or r.get("max_depth", "auto")
+    return spp, do, why, max_depth
+
+
+def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: str, meta: str, view: str,
+         params: Params) -> None:
+    """Render ``view``: photo (PNG), ground truth (EXR) and metadata (JSON)."""
+    from hybridscene.render.gbuffer import render_gbuffer
+    from hybridscene.render.scene import auto_max_depth, denoise as oidn_denoise, mesh_shape_index, \
+        sample_atlas, scene_dict, sensor_dict
+    from hybridscene.render.variant import use_mitsuba
+
+    desc = resolve_description(description, None)
+    cams = load_cameras(cameras)
+    names = [c.name for c in cams]
+    if view not in names:
+        raise PipelineError(f"view {view!r} is not in the cameras file ({len(names)} views)", cameras)
+    index = names.index(view)
+    cam = cams[index]
+    spp, do_denoise, denoise_why, max_depth = _render_settings(desc, params)
+    a_min = float(desc.get("render", {}).get("a_min", 1e-3))
+
+    m = read_ply(mesh)
+    if m.faces is None or m.uv is None:
+        raise PipelineError("mesh needs faces and s t texture coordinates", mesh)
+    a = read_exr(atlas, DIFFUSE + SPECULAR + ROUGHNESS)
+    atl = {"diffuse": a[..., 0:3], "specular": a[..., 3:6], "roughness": a[..., 6]}
+
+    mi = use_mitsuba()
+    seed_view = int(np.random.SeedSequence([params.seed, index]).generate_state(1)[0] & 0x7FFFFFFF)
+    base = scene_dict(m, atl, a_min, light=desc.get("light"), ambient=desc.get("ambient"))
+    scene = mi.load_dict(base)  # geometry, materials, lights; sensor and integrator are passed to render
+    mesh_idx = mesh_shape_index(scene)
+
+    if max_depth == "auto":
+        max_depth, why = auto_max_depth(scene, cam, atl, tol=params.depth_tolerance, seed=seed_view)
+        log.info("max_depth %d (auto): %s", max_depth, why)
+    else:
+        try:
+            max_depth = int(max_depth)
+        except (TypeError, ValueError):
+            raise PipelineError(f"render.max_depth must be 'auto' or an integer, got {max_depth!r}",
+                                description) from None
+        why = "from the description / stage parameters"
+        log.info("max_depth %d: %s", max_depth, why)
+    rr_depth = params.rr_depth or max_depth
+    log.info("rr_depth %d (%s)", rr_depth, "stage parameter" if params.rr_depth else "= max_depth: no Russian roulette")
+    log.info("spp %d; denoise %s (%s)", spp, do_denoise, denoise_why)
+    rfilter = "box" if do_denoise else "gaussian"
+    log.info("reconstruction filter %s (%s)", rfilter,
+             "uncorrelated pixel noise for the denoiser" if do_denoise else "Mitsuba's default, no denoiser")
+
+    integrator = mi.load_dict({"type": "path", "max_depth": max_depth, "rr_depth": rr_depth})
+    sensor = mi.load_dict(sensor_dict(cam, spp, rfilter))
+    t0 = time.perf_counter()
+    rgb = np.array(mi.render(scene, sensor=sensor, integrator=integrator, seed=seed_view), dtype=np.float32)[..., :3]
+    t_render = time.perf_counter() - t0
+    if not np.all(np.isfinite(rgb)):
+        bad = int(np.sum(~np.isfinite(rgb)))
+        log.warning("%d non-finite radiance values set to 0", bad)
+        rgb = np.nan_to_num(rgb, nan=0.0, posinf=0.0, neginf=0.0)
+    log.info("rendered %s %dx%d at %d spp in %.2f s (%s)", view, cam.width, cam.height, spp, t_render, mi.variant())
+
+    g = render_gbuffer(scene, cam)
+    valid = g["valid"] & (g["shape"] == mesh_idx)
+    t_denoise = 0.0
+    if do_denoise:
+        t1 = time.perf_counter()
+        alb, nrm = np.zeros_like(rgb), np.zeros_like(rgb)
+        for off in AUX_OFFSETS:
+            gs = render_gbuffer(scene, cam, off)
+            on_mesh = gs["valid"] & (gs["shape"] == mesh_idx)
+            uv = gs["uv"][on_mesh]
+            alb[on_mesh] += np.clip(sample_atlas(atl["diffuse"], uv) + sample_atlas(atl["specular"], uv), 0, 1)
+            alb[gs["valid"] & ~on_mesh] += 1.0  # the emitter: OIDN keeps its colour
+            nrm += gs["normal"]
+        rgb = oidn_denoise(rgb, alb / len(AUX_OFFSETS), nrm / len(AUX_OFFSETS))
+        t_denoise = time.perf_counter() - t1
+        log.info("denoised (OIDN, albedo + normal guides from %d sub-pixel G-buffers) in %.2f s",
+                 len(AUX_OFFSETS), t_denoise)
+
+    ev, wb = capture_variation(desc, params.seed, index)
+    log.info("capture: exposure %+.3f EV, white balance %s", ev, np.round(wb, 4).tolist())
+    write_photo(image, encode_8bit(rgb * (2.0 ** ev) * wb))
+
+    uv = g["uv"][valid]
+    ch = {n: rgb[..., i] for i, n in enumerate(RGB)}
+    ch[DEPTH[0]] = np.where(valid, g["depth"], 0.0)
+    ch[DEPTH[1]] = valid.astype(np.float32)
+    for i, n in enumerate(NORMAL):
+        ch[n] = np.where(valid, g["normal"][..., i], 0.0)
+    for key, names_ in (("diffuse", DIFFUSE), ("specular", SPECULAR), ("roughness", ROUGHNESS)):
+        vals = sample_atlas(atl[key], uv).reshape(len(uv), -1)
+        for i, n in enumerate(names_):
+            plane = np.zeros(valid.shape, np.float32)
+            plane[valid] = vals[:, i]
+            ch[n] = plane
+    write_exr(gt, ch)
+    write_json(meta, {"view": view, "view_index": index, "exposure_ev": ev, "white_balance": wb,
+                      "spp": spp, "max_depth": max_depth, "max_depth_reason": why, "rr_depth": rr_depth,
+                      "denoised": do_denoise, "rfilter": rfilter, "render_seconds": t_render,
+                      "denoise_seconds": t_denoise, "render_seed": seed_view, "variant": mi.variant(),
+                      "width": cam.width, "height": cam.height})
+
+
+if __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("mesh", "atlas", "cameras", "description"), outputs=("image", "gt", "meta"),
+                  extra=("view",))
+elif "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821
