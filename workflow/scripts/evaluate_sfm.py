@@ -1,7 +1,5 @@
 """Evaluate SfM cameras against the true cameras of a toy scene; cameras of all views in the true frame."""
 
-from __future__ import annotations
-
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,7 +72,8 @@ def main(cameras: str, truth: str, views: str, report: str, aligned: str, params
     save_cameras(aligned, moved + [gt[n] for n in split["heldout"]])
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, EvalSfmParams, inputs=("cameras", "truth", "views", "model"), outputs=("report", "aligned"))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, EvalSfmParams, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, EvalSfmParams, inputs=("cameras", "truth", "views", "model"), outputs=("report", "aligned"))

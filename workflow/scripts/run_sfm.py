@@ -1,7 +1,5 @@
 """Structure from motion (pycolmap, CPU) on the training views: cameras, sparse points, COLMAP model."""
 
-from __future__ import annotations
-
 import logging
 import os
 import shutil
@@ -65,7 +63,8 @@ def main(images: str, views: str, cameras: str, points: str, model: str, params:
         shutil.rmtree(staging, ignore_errors=True)
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, SfmParams, inputs=("images", "views"), outputs=("cameras", "points", "model"))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, SfmParams, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, SfmParams, inputs=("images", "views"), outputs=("cameras", "points", "model"))

@@ -42,6 +42,7 @@ class SfmParams:
     single_camera: bool = True  # all photographs come from one camera (shared intrinsics)
     max_image_size: int = 1600  # SIFT runs on images downscaled to this longest side (pixels)
     max_num_features: int = 8192  # most SIFT features kept per image
+    sift_peak_threshold: float = 0.02 / 3  # SIFT contrast threshold (COLMAP's default); lower finds more features
     exhaustive_max_images: int = 50  # match all pairs up to this many images, else sequentially
     sequential_overlap: int = 10  # sequential matching: each image is matched with this many next ones
     num_threads: int = 2  # CPU threads for extraction, matching and mapping
@@ -97,7 +98,7 @@ def _pinhole_camera(name: str, cam, image) -> Camera:
 def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: SfmParams) -> SfmResult:
     """Reconstruct cameras and sparse points of ``image_names`` (files in ``image_dir``).
 
-    ``work_dir`` receives ``database.db``, ``sparse/<k>`` (COLMAP's models) and ``undistorted/``
+    ``work_dir`` (deleted first if it exists) receives ``database.db``, ``sparse/<k>`` (COLMAP's models) and ``undistorted/``
     (``images/`` and ``sparse/`` of the largest model). Raises :class:`PipelineError` when fewer than
     3 images are given, when fewer than ``params.min_registered`` register or when the unregistered
     fraction exceeds ``params.max_unregistered_fraction`` (the message names them).
@@ -138,6 +139,7 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
     extraction.num_threads = params.num_threads
     extraction.use_gpu = False
     extraction.sift.max_num_features = params.max_num_features
+    extraction.sift.peak_threshold = params.sift_peak_threshold
     camera_mode = pycolmap.CameraMode.SINGLE if params.single_camera else pycolmap.CameraMode.PER_IMAGE
     # Import first, in name order: extraction alone numbers the images in the order its threads finish,
     # which makes sequential matching meaningless and runs irreproducible.
