@@ -549,8 +549,13 @@ def build_toy_scene(description: dict, seed: int) -> ToyScene:
         faces.append(chart.faces + offset)
         fpart.append(np.full(len(chart.faces), parts.index(chart.part)))
         offset += len(chart.vertices)
-    mesh = Mesh(np.concatenate(verts).astype(np.float32), np.concatenate(faces).astype(np.int32),
-                np.concatenate(norms).astype(np.float32), None, np.concatenate(uvs).astype(np.float32))
+    faces_all = np.concatenate(faces)
+    # Drop vertices no triangle uses (e.g. sphere pole copies whose triangles were degenerate).
+    used = np.zeros(offset, bool)
+    used[faces_all.ravel()] = True
+    remap = np.cumsum(used) - 1
+    mesh = Mesh(np.concatenate(verts)[used].astype(np.float32), remap[faces_all].astype(np.int32),
+                np.concatenate(norms)[used].astype(np.float32), None, np.concatenate(uvs)[used].astype(np.float32))
 
     light = description.get("light")
     if not isinstance(light, dict) or not {"center", "size", "radiance"} <= set(light):
