@@ -98,10 +98,11 @@ def _pinhole_camera(name: str, cam, image) -> Camera:
 def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: SfmParams) -> SfmResult:
     """Reconstruct cameras and sparse points of ``image_names`` (files in ``image_dir``).
 
-    ``work_dir`` (deleted first if it exists) receives ``database.db``, ``sparse/<k>`` (COLMAP's models) and ``undistorted/``
-    (``images/`` and ``sparse/`` of the largest model). Raises :class:`PipelineError` when fewer than
-    3 images are given, when fewer than ``params.min_registered`` register or when the unregistered
-    fraction exceeds ``params.max_unregistered_fraction`` (the message names them).
+    ``work_dir`` (deleted first if it exists) receives ``database.db``, ``sparse/<k>`` (COLMAP's models)
+    and ``undistorted/`` (``images/`` and ``sparse/`` of the largest model). Raises
+    :class:`PipelineError` when fewer than 3 (distinct) images are given, when fewer than
+    ``params.min_registered`` register or when the unregistered fraction exceeds
+    ``params.max_unregistered_fraction`` (the message names them). Thread count does not change results.
     """
     import pycolmap
 
