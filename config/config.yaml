@@ -29,6 +29,7 @@ sfm:
   single_camera: true
   max_image_size: 1600
   max_num_features: 8192
+  sift_peak_threshold: 0.006666666666666667
   exhaustive_max_images: 50
   sequential_overlap: 10
   num_threads: 2

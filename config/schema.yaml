@@ -84,6 +84,11 @@ properties:
         type: integer
         minimum: 64
         default: 8192
+      sift_peak_threshold:
+        description: SIFT detector peak threshold (COLMAP default 0.02/3); lower finds more features in dim areas.
+        type: number
+        exclusiveMinimum: 0
+        default: 0.006666666666666667
       exhaustive_max_images:
         description: Exhaustive matching up to this many images, sequential matching beyond.
         type: integer

@@ -30,6 +30,7 @@ rule run_sfm:
 rule evaluate_sfm:
     input:
         cameras=rules.run_sfm.output.cameras,
+        model=rules.run_sfm.output.model,
         truth="results/{scene}/capture/gt/cameras.json",
         views="results/{scene}/capture/views.json",
     output:

@@ -1,7 +1,5 @@
 """Decode one 8-bit sRGB image to linear float32 RGB (EXR): the colour entrance of the pipeline."""
 
-from __future__ import annotations
-
 import logging
 from dataclasses import dataclass
 
@@ -24,7 +22,8 @@ def main(image: str, linear: str, params: Params) -> None:
     write_exr(linear, {"R": rgb[..., 0], "G": rgb[..., 1], "B": rgb[..., 2]})
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, Params, inputs=("image",), outputs=("linear",))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("image",), outputs=("linear",))

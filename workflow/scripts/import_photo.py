@@ -1,7 +1,5 @@
 """Import one photo: decode (EXIF orientation honoured), crop/resize to the dominant resolution, write PNG."""
 
-from __future__ import annotations
-
 import logging
 from dataclasses import dataclass
 
@@ -30,7 +28,8 @@ def main(plan: str, image: str, view: str, params: Params) -> None:
     write_photo(image, out)
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, Params, inputs=("plan",), outputs=("image",), extra=("view",))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("plan",), outputs=("image",), extra=("view",))

@@ -1,7 +1,5 @@
 """Plan the import of a folder of photos: view names, source files and the dominant resolution."""
 
-from __future__ import annotations
-
 import logging
 from dataclasses import dataclass, field
 
@@ -37,7 +35,8 @@ def main(folder: str, plan: str, views: str, params: Params) -> None:
                        "heldout": [n for n in names if n in params.heldout]})
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, Params, inputs=("folder",), outputs=("plan", "views"))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("folder",), outputs=("plan", "views"))

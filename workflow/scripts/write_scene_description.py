@@ -1,7 +1,5 @@
 """Merge a toy scene description with the scene's config overrides into one resolved YAML file."""
 
-from __future__ import annotations
-
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +26,8 @@ def main(description: str, resolved: str, params: Params) -> None:
         Path(tmp).write_text(yaml.safe_dump(merged, sort_keys=False))
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, Params, inputs=("description",), outputs=("resolved",))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("description",), outputs=("resolved",))
