@@ -207,3 +207,22 @@ def test_render_view_seeded(tiny_capture):
     np.testing.assert_array_equal(read_exr(a["gt"], RGB), read_exr(b["gt"], RGB))
     ma, mc = (json.loads(r["meta"].read_text()) for r in (a, c))
     assert ma["exposure_ev"] != mc["exposure_ev"] and ma["render_seed"] != mc["render_seed"]
+
+
+def test_auto_max_depth(small_scene):
+    """Closed room, albedo ~0.5, a gold mirror-like sphere: 6 + 1; the same content without walls: open, 3."""
+    from hybridscene.core.mesh_io import Mesh
+    from hybridscene.render.scene import auto_max_depth, scene_dict
+    from hybridscene.render.variant import use_mitsuba
+
+    desc, scene = small_scene
+    mi = use_mitsuba()
+    origins = np.array([c.center for c in toy_cameras(desc)])
+    closed = mi.load_dict(scene_dict(scene.mesh, scene.atlas, 1e-3, light=scene.light))
+    depth, why = auto_max_depth(closed, origins, scene.atlas)
+    assert depth == 7 and "closed" in why and "mirror" in why
+    keep = scene.face_part == scene.parts.index("floor")
+    m = scene.mesh
+    floor = Mesh(m.vertices, m.faces[keep], m.normals, None, m.uv)
+    depth_open, why_open = auto_max_depth(mi.load_dict(scene_dict(floor, scene.atlas, 1e-3)), origins, scene.atlas)
+    assert depth_open == 3 and "open" in why_open

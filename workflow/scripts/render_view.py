@@ -91,7 +91,9 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     mesh_idx = mesh_shape_index(scene)
 
     if max_depth == "auto":
-        max_depth, why = auto_max_depth(scene, cam, atl, tol=params.depth_tolerance, seed=seed_view)
+        # From all camera centres and the stage seed only: every view of the capture gets the same depth.
+        max_depth, why = auto_max_depth(scene, np.array([c.center for c in cams]), atl,
+                                        tol=params.depth_tolerance, seed=params.seed)
         log.info("max_depth %d (auto): %s", max_depth, why)
     else:
         try:

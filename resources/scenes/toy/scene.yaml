@@ -125,7 +125,7 @@ objects:
     center: [0.15, 0.35, 0.55]
     radius: 0.20
     height: 0.70
-    material: {diffuse: {texture: stone}, specular: 0.5, roughness: 0.5}
+    material: {diffuse: {texture: stone}, specular: 0.3, roughness: 0.5}
   - name: gold_sphere            # metal-like coloured specular, resting on the box
     type: sphere
     center: [-0.55, 0.80, -0.20]

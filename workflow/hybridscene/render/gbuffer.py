@@ -28,8 +28,6 @@ def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
     (N, 3) world geometric normal, ``uv`` (N, 2) in the project's (s, t up) convention. Misses are 0.
     """
     mi = use_mitsuba()
-    import drjit as dr
-
     o = np.ascontiguousarray(np.asarray(origins, np.float32).reshape(-1, 3))
     d = np.ascontiguousarray(np.asarray(directions, np.float32).reshape(-1, 3))
     n = len(d)
@@ -42,8 +40,7 @@ def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
 
     shape_idx = np.full(n, -1, np.int32)
     for k, shape in enumerate(scene.shapes()):
-        hit = np.array(dr.eq(pi.shape, mi.ShapePtr(shape)), dtype=bool).reshape(n) if hasattr(dr, "eq") \
-            else np.array(pi.shape == mi.ShapePtr(shape), dtype=bool).reshape(n)
+        hit = np.array(pi.shape == mi.ShapePtr(shape), dtype=bool).reshape(n)  # a Bool mask (Dr.Jit >= 1.0)
         shape_idx[hit & valid] = k
 
     def vec(x, dims):

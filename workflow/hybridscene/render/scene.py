@@ -155,11 +155,12 @@ def mesh_shape_index(scene, name: str = "mesh") -> int:
     return ids.index(name)
 
 
-def auto_max_depth(scene, camera: Camera, atlas: dict[str, np.ndarray], tol: float = 0.05,
+def auto_max_depth(scene, origins: np.ndarray, atlas: dict[str, np.ndarray], tol: float = 0.05,
                    n_rays: int = 8192, seed: int = 0, mesh_name: str = "mesh") -> tuple[int, str]:
     """Path depth (Mitsuba ``max_depth``) that the scene content needs, and the reason in words.
 
-    ``n_rays`` seeded random directions from the camera centre estimate the visible mean albedo ``rho``
+    ``n_rays`` seeded random directions from the (M, 3) ``origins`` (e.g. all camera centres, so that every
+    view of a capture gets the same depth) estimate the visible mean albedo ``rho``
     (Rec. 709 luminance of diffuse + specular at the hit uv) and the fraction of rays that escape. Light
     reaching the camera after k reflections scales like ``rho_eff**(k-1)`` with ``rho_eff = rho * (1 -
     escape)``, so truncating at ``max_depth`` D (D - 1 reflections) loses the fraction ``rho_eff**(D-1)``:
@@ -171,7 +172,8 @@ def auto_max_depth(scene, camera: Camera, atlas: dict[str, np.ndarray], tol: flo
     rng = np.random.default_rng(seed)
     d = rng.normal(size=(n_rays, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    hits = cast_rays(scene, camera.center[None], d)
+    o = np.asarray(origins, np.float64).reshape(-1, 3)
+    hits = cast_rays(scene, o[np.arange(n_rays) % len(o)], d)
     mesh_hit = hits["valid"] & (hits["shape"] == mesh_shape_index(scene, mesh_name))
     escape = 1.0 - float(hits["valid"].mean())
     lum = np.array([0.2126, 0.7152, 0.0722], np.float32)
