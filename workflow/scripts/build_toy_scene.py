@@ -1,7 +1,5 @@
 """Build the toy scene from its description: ground-truth mesh, material atlas, true cameras, view split."""
 
-from __future__ import annotations
-
 import logging
 import time
 from dataclasses import dataclass
@@ -58,7 +56,8 @@ def main(description: str, mesh: str, atlas: str, cameras: str, views: str, para
     write_json(views, {"train": train, "heldout": heldout})
 
 
-if __name__ == "__main__":
-    stage.run_cli(main, Params, inputs=("description",), outputs=("mesh", "atlas", "cameras", "views"))
-elif "snakemake" in globals():
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("description",), outputs=("mesh", "atlas", "cameras", "views"))

@@ -7,8 +7,6 @@ pixels that see the light, not the material mesh, are invalid); ``meta`` JSON wi
 settings actually used.
 """
 
-from __future__ import annotations
-
 import logging
 import time
 from dataclasses import dataclass
@@ -163,8 +161,9 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
                       "width": cam.width, "height": cam.height})
 
 
-if __name__ == "__main__":
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
     stage.run_cli(main, Params, inputs=("mesh", "atlas", "cameras", "description"), outputs=("image", "gt", "meta"),
                   extra=("view",))
-elif "snakemake" in globals():
-    stage.run_snakemake(main, Params, snakemake)  # noqa: F821
