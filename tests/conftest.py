@@ -35,3 +35,15 @@ def load_stage_module(name: str):
 def load_stage():
     """``load_stage("run_sfm")`` -> the stage script as a module (call its ``main``)."""
     return load_stage_module
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _mitsuba_variant():
+    """Set the pipeline's Mitsuba variant once, so tests that switch variants can switch back to it."""
+    try:
+        from hybridscene.render.variant import use_mitsuba
+
+        use_mitsuba()
+    except ImportError:
+        pass
+    yield

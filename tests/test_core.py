@@ -76,7 +76,16 @@ def test_cameras_json_errors(tmp_path):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_mitsuba_conversion_both_ways(seed):
     mi = pytest.importorskip("mitsuba")
+    previous = mi.variant()
     mi.set_variant("scalar_rgb")
+    try:
+        _check_mitsuba_conversion(mi, seed)
+    finally:
+        if previous:
+            mi.set_variant(previous)
+
+
+def _check_mitsuba_conversion(mi, seed):
     rng = np.random.default_rng(seed)
     cam = _camera(rng)
     p = C.camera_to_mitsuba(cam)

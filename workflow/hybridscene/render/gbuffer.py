@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.errors import PipelineError
 from .variant import use_mitsuba
 
 
@@ -28,6 +29,9 @@ def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
     (N, 3) world geometric normal, ``uv`` (N, 2) in the project's (s, t up) convention. Misses are 0.
     """
     mi = use_mitsuba()
+    if not mi.variant().startswith(("llvm_", "cuda_")):
+        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
+                            f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
     o = np.ascontiguousarray(np.asarray(origins, np.float32).reshape(-1, 3))
     d = np.ascontiguousarray(np.asarray(directions, np.float32).reshape(-1, 3))
     n = len(d)

@@ -59,16 +59,18 @@ def mesh_to_mitsuba(mesh: Mesh, name: str = "mesh", bsdf: dict | None = None):
     m = mi.Mesh(name, len(mesh.vertices), len(mesh.faces), props=props, has_vertex_normals=has_n,
                 has_vertex_texcoords=has_uv)
     params = mi.traverse(m)
-    params["vertex_positions"] = mi.Float(np.asarray(mesh.vertices, np.float32).ravel())
-    params["faces"] = mi.UInt(np.asarray(mesh.faces, np.uint32).ravel())
+    # The buffer types differ per variant (e.g. drjit.scalar.ArrayXf in scalar_rgb): use the mesh's own.
+    Float, UInt = type(params["vertex_positions"]), type(params["faces"])
+    params["vertex_positions"] = Float(np.asarray(mesh.vertices, np.float32).ravel())
+    params["faces"] = UInt(np.asarray(mesh.faces, np.uint32).ravel())
     if has_n:
         n = np.asarray(mesh.normals, np.float64)
         n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-        params["vertex_normals"] = mi.Float(n.astype(np.float32).ravel())
+        params["vertex_normals"] = Float(n.astype(np.float32).ravel())
     if has_uv:
         uv = np.asarray(mesh.uv, np.float32).copy()
         uv[:, 1] = 1.0 - uv[:, 1]
-        params["vertex_texcoords"] = mi.Float(uv.ravel())
+        params["vertex_texcoords"] = Float(uv.ravel())
     params.update()
     return m
 
