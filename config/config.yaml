@@ -12,7 +12,7 @@ scenes:
     description: resources/scenes/toy/scene.yaml
     overrides:
       camera_rig: {n_views: 16, width: 320, height: 240}
-      render: {spp: 16}
+      render: {spp: 8}
   # Your own photos: a folder of JPEG/PNG files (uncomment and set the path).
   # my_room:
   #   kind: photos

@@ -7,7 +7,8 @@ from pathlib import Path
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras, save_cameras
 from hybridscene.core.errors import PipelineError
-from hybridscene.core.files import read_json, write_json
+from hybridscene.core.files import write_json
+from hybridscene.data.scenes import read_views
 from hybridscene.geometry.align import align_cameras, camera_errors, transform_cameras
 
 log = logging.getLogger(__name__)
@@ -26,10 +27,7 @@ def main(cameras: str, truth: str, views: str, report: str, aligned: str, params
     COLMAP ``model`` folder is given) and ``aligned``: the aligned estimated cameras of the registered
     views and the true cameras of the held-out views, all in the true (metric) frame.
     """
-    split = read_json(views)
-    if not isinstance(split, dict) or not isinstance(split.get("train"), list):
-        raise PipelineError('expected {"train": [names], "heldout": [names]}', views)
-    split = {k: [str(v) for v in split.get(k, [])] for k in ("train", "heldout")}
+    split = read_views(views)
     est = load_cameras(cameras)
     gt = {c.name: c for c in load_cameras(truth)}
     missing = sorted(n for n in split["train"] + split["heldout"] if n not in gt)

@@ -9,24 +9,11 @@ from pathlib import Path
 
 from hybridscene.core import stage
 from hybridscene.core.cameras import save_cameras
-from hybridscene.core.errors import PipelineError
-from hybridscene.core.files import read_json
+from hybridscene.data.scenes import read_views
 from hybridscene.core.mesh_io import Mesh, write_ply
 from hybridscene.geometry.colmap_utils import SfmParams, run_sfm
 
 log = logging.getLogger(__name__)
-
-
-def read_views(path: str | Path) -> dict[str, list[str]]:
-    """``views.json`` -> {"train": [stems], "heldout": [stems]}, with a clear error when malformed."""
-    data = read_json(path)
-    if not isinstance(data, dict) or not isinstance(data.get("train"), list):
-        raise PipelineError('expected {"train": [names], "heldout": [names]}', path)
-    views = {k: [str(v) for v in data.get(k, [])] for k in ("train", "heldout")}
-    overlap = sorted(set(views["train"]) & set(views["heldout"]))
-    if overlap:
-        raise PipelineError(f"views both in train and heldout: {overlap}", path)
-    return views
 
 
 def main(images: str, views: str, cameras: str, points: str, model: str, params: SfmParams) -> None:

@@ -165,7 +165,7 @@ capture:                         # what the simulated camera does to each render
   white_balance: 0.04            # per-channel gain 1 + uniform(-0.04, +0.04), seeded per view
 
 render:
-  spp: 64                        # samples per pixel
+  spp: 16                        # samples per pixel (denoised: see benchmarks/capture_sfm.py)
   denoise: true                  # OIDN (albedo + normal guided) when spp < denoise_below_spp
   denoise_below_spp: 256
   max_depth: auto                # "auto": from albedo and light (render_view.py logs why), or an integer

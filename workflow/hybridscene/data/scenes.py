@@ -8,6 +8,7 @@ from pathlib import Path
 import yaml
 
 from ..core.errors import PipelineError
+from ..core.files import read_json
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png")
 
@@ -67,3 +68,15 @@ def scene_views(scene_cfg: dict, repo: str | Path = ".") -> tuple[list[str], lis
             raise PipelineError(f"held-out photos {missing} are not in the folder", scene_cfg["path"])
         return [n for n in names if n not in heldout], heldout
     raise PipelineError(f"unknown scene kind {kind!r}")
+
+
+def read_views(path: str | Path) -> dict[str, list[str]]:
+    """``views.json`` -> {"train": [stems], "heldout": [stems]}, with a clear error when malformed."""
+    data = read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("train"), list):
+        raise PipelineError('expected {"train": [names], "heldout": [names]}', path)
+    views = {k: [str(v) for v in data.get(k, [])] for k in ("train", "heldout")}
+    overlap = sorted(set(views["train"]) & set(views["heldout"]))
+    if overlap:
+        raise PipelineError(f"views both in train and heldout: {overlap}", path)
+    return views

@@ -64,10 +64,19 @@ def _save_probed_env() -> None:
     os.environ[PROBED_ENV] = ";".join(f"{k}={int(ok)}" for k, (ok, _) in sorted(_probed.items()))
 
 
+def _nvidia_device_present() -> bool:
+    """Cheap check before a CUDA probe (which costs a second per process): is an NVIDIA driver there?"""
+    return os.path.exists("/dev/nvidiactl") or os.path.exists("/proc/driver/nvidia")
+
+
 def probe_variant(variant: str, timeout_s: float = PROBE_TIMEOUT_S) -> tuple[bool, str]:
     """Try ``variant`` in a child process (set it, render 8x8). Returns (works, reason); cached per process."""
     _load_probed_env()
     if variant in _probed:
+        return _probed[variant]
+    if variant.startswith("cuda_") and not _nvidia_device_present():
+        _probed[variant] = (False, "no NVIDIA device (/dev/nvidiactl, /proc/driver/nvidia absent)")
+        _save_probed_env()
         return _probed[variant]
     try:
         proc = subprocess.run([sys.executable, "-c", _PROBE_CODE, variant], capture_output=True, text=True,
