@@ -40,3 +40,16 @@ def all_views(scene):
 def stage_params(section):
     """The config section of a stage, as the dict its parameter dataclass is built from."""
     return dict(config.get(section, {}))
+
+
+def registered_views(scene):
+    """Training views that SfM registered (known once the run_sfm checkpoint has run)."""
+    import json
+
+    cameras = checkpoints.run_sfm.get(scene=scene).output.cameras
+    with open(cameras) as f:
+        return [v["name"] for v in json.load(f)["views"]]
+
+
+def is_toy(scene):
+    return scene_cfg(scene)["kind"] == "toy"

@@ -1,7 +1,7 @@
 # Structure from motion on the training views, and its evaluation against ground truth (toy scenes).
 
 
-rule run_sfm:
+checkpoint run_sfm:
     input:
         lambda w: expand("results/{scene}/capture/images/{view}.png", scene=w.scene, view=train_views(w.scene)),
         views="results/{scene}/capture/views.json",

@@ -12,15 +12,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
-from hybridscene.core.colour import encode_8bit
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.core.image_io import DEPTH, DIFFUSE, NORMAL, RGB, ROUGHNESS, SPECULAR, read_exr, write_exr, \
-    write_photo
+from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, read_exr
 from hybridscene.core.mesh_io import read_ply
+from hybridscene.data.capture import write_capture
 from hybridscene.data.scenes import resolve_description
 from hybridscene.data.toy_scene import capture_variation
 
@@ -62,8 +60,8 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
          params: Params) -> None:
     """Render ``view``: photo (PNG), ground truth (EXR) and metadata (JSON)."""
     from hybridscene.render.gbuffer import render_gbuffer
-    from hybridscene.render.scene import auto_max_depth, denoise as oidn_denoise, mesh_shape_index, \
-        sample_atlas, scene_dict, sensor_dict
+    from hybridscene.render.scene import auto_max_depth, mesh_shape_index, sample_atlas, scene_dict, sensor_dict
+    from hybridscene.render.scene import denoise as oidn_denoise
     from hybridscene.render.variant import use_mitsuba
 
     desc = resolve_description(description, None)
@@ -139,21 +137,14 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
 
     ev, wb = capture_variation(desc, params.seed, index)
     log.info("capture: exposure %+.3f EV, white balance %s", ev, np.round(wb, 4).tolist())
-    write_photo(image, encode_8bit(rgb * (2.0 ** ev) * wb))
-
     uv = g["uv"][valid]
-    ch = {n: rgb[..., i] for i, n in enumerate(RGB)}
-    ch[DEPTH[0]] = np.where(valid, g["depth"], 0.0)
-    ch[DEPTH[1]] = valid.astype(np.float32)
-    for i, n in enumerate(NORMAL):
-        ch[n] = np.where(valid, g["normal"][..., i], 0.0)
-    for key, names_ in (("diffuse", DIFFUSE), ("specular", SPECULAR), ("roughness", ROUGHNESS)):
+    maps = {}
+    for key in ("diffuse", "specular", "roughness"):
         vals = sample_atlas(atl[key], uv).reshape(len(uv), -1)
-        for i, n in enumerate(names_):
-            plane = np.zeros(valid.shape, np.float32)
-            plane[valid] = vals[:, i]
-            ch[n] = plane
-    write_exr(gt, ch)
+        plane = np.zeros(valid.shape + (vals.shape[1],), np.float32)
+        plane[valid] = vals
+        maps[key] = plane
+    write_capture(image, gt, rgb, ev, wb, valid, g["depth"], g["normal"], maps)
     write_json(meta, {"view": view, "view_index": index, "exposure_ev": ev, "white_balance": wb,
                       "spp": spp, "max_depth": max_depth, "max_depth_reason": why, "rr_depth": rr_depth,
                       "denoised": do_denoise, "rfilter": rfilter, "render_seconds": t_render,
