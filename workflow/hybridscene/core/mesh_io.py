@@ -91,3 +91,36 @@ def read_ply(path: str | Path) -> Mesh:
             raise PipelineError("only triangle faces are supported", path)
     return Mesh(v, faces, stack("nx", "ny", "nz", dtype=np.float32),
                 stack("red", "green", "blue", dtype=np.uint8), stack("s", "t", dtype=np.float32))
+
+
+def write_obj(path: str | Path, mesh: Mesh, texture_png_name: str) -> None:
+    """Wavefront OBJ of a textured mesh plus its MTL (``<stem>.mtl`` beside ``path``), both atomically.
+
+    ``mesh`` needs faces and uv (s, t up, as OBJ's ``vt``); normals are written as ``vn`` when present.
+    Faces are ``f v/vt/vn`` (or ``v/vt``) with 1-based indices, all with the same vertex index for v, vt
+    and vn (vertices are already split at seams). The MTL has one material whose ``map_Kd`` is
+    ``texture_png_name`` (a file name relative to the OBJ, e.g. an sRGB PNG written beside it).
+    """
+    path = Path(path)
+    if mesh.faces is None or mesh.uv is None:
+        raise ValueError(f"write_obj {path}: mesh needs faces and uv")
+    v = np.asarray(mesh.vertices, np.float64)
+    uv = np.asarray(mesh.uv, np.float64)
+    f = np.asarray(mesh.faces, np.int64) + 1
+    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(uv))):
+        raise ValueError(f"write_obj {path}: vertices or uv contain NaN or Inf")
+    mtl_name = path.with_suffix(".mtl").name
+    lines = [f"# hybridscene textured mesh: {len(v)} vertices, {len(f)} faces", f"mtllib {mtl_name}"]
+    lines += [f"v {a:.7g} {b:.7g} {c:.7g}" for a, b, c in v]
+    lines += [f"vt {a:.7g} {b:.7g}" for a, b in uv]
+    if mesh.normals is not None:
+        n = np.nan_to_num(np.asarray(mesh.normals, np.float64))
+        lines += [f"vn {a:.6g} {b:.6g} {c:.6g}" for a, b, c in n]
+        lines += ["usemtl material0"] + [f"f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}" for a, b, c in f]
+    else:
+        lines += ["usemtl material0"] + [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in f]
+    mtl = ["newmtl material0", "Ka 1 1 1", "Kd 1 1 1", "Ks 0 0 0", "d 1", "illum 1", f"map_Kd {texture_png_name}"]
+    with atomic_path(path.with_suffix(".mtl")) as tmp:
+        tmp.write_text("\n".join(mtl) + "\n")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")

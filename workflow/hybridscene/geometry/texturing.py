@@ -1,0 +1,429 @@
+"""Texture atlas of a global mesh: UV unwrap (xatlas), texel rasterization, multi-view baking, evaluation.
+
+Pipeline (all vectorized; the only Python loops run over views and over fixed-size chunks):
+
+1. :func:`unwrap` - xatlas charts and packs the mesh into one atlas of at most ``resolution`` texels per side;
+   vertices are split at seams and ``vmapping`` maps each new vertex to its source vertex.
+2. :func:`rasterize_atlas` - a flat Mitsuba mesh whose vertices are the texture coordinates ``(s, t, 0)``
+   is hit by one orthographic ray per texel centre (:func:`hybridscene.render.gbuffer.cast_rays`): triangle
+   id and barycentrics per texel, hence world position (m) and geometric normal per texel.
+3. :func:`bake` - each view's G-buffer of the same mesh (:func:`render_gbuffer`) decides visibility (the
+   projected texel depth matches the depth of the 4 pixels around its projection within a relative
+   tolerance, the hit surface faces the same way, the pixels are away from depth edges); the colour is the
+   bilinear sample of the view's linear RGB image, the weight ``cos^angle_power / z^distance_power``.
+   Per texel a bounded buffer keeps the ``max_samples`` highest-weight samples seen so far (memory
+   ``N_texels * max_samples * 16`` bytes, independent of the number of views); the texel colour is their
+   weighted median, per channel.
+4. :func:`fill_unseen` - texels that no view saw (inside charts or in the gutter between charts) take the
+   colour of the nearest observed texel (Euclidean distance transform) and get ``seen = 0``.
+
+Texel convention (:mod:`hybridscene.render.scene`): texel (row i, column j) of an (H, W) atlas has its centre
+at ``s = (j + 0.5) / W``, ``t = 1 - (i + 0.5) / H``; :func:`hybridscene.render.scene.sample_atlas` looks it up.
+All colours are linear RGB float32.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.cameras import Camera
+from ..core.errors import PipelineError
+from ..core.mesh_io import Mesh
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TextureParams:
+    """Parameters of unwrapping and baking (the ``texture`` config section)."""
+
+    resolution: int = 2048  # largest atlas side in texels; the atlas may come out smaller (or non-square)
+    texels_per_unit: float = 0.0  # texels per metre; 0 = the largest density that fits ``resolution``
+    padding: int = 2  # texels of gutter between charts (xatlas pack padding)
+    max_chart_cost: float = 2.0  # xatlas ChartOptions.max_cost: higher = fewer, more distorted charts
+    depth_tolerance: float = 0.02  # visibility: |z_texel - z_gbuffer| <= this * z_texel (relative)
+    edge_margin_px: int = 1  # pixels rejected around depth discontinuities and the mesh silhouette
+    min_cos: float = 0.1  # samples seen more grazing than this cosine (normal vs. view ray) are dropped
+    normal_agreement: float = 0.0  # visible only if dot(texel normal, G-buffer normal) > this (thin walls)
+    angle_power: float = 1.0  # sample weight cos^angle_power ...
+    distance_power: float = 2.0  # ... / depth^distance_power (cos / z^2 ~ texel footprint in pixels)
+    max_samples: int = 8  # per texel, the highest-weight samples kept for the weighted median
+    border_px: float = 1.0  # samples whose projection is within this many pixels of the image border are dropped
+    chunk_texels: int = 1 << 20  # texels per ray-casting / median chunk (bounds peak memory)
+
+
+@dataclass
+class TexelMap:
+    """Rasterized atlas: per texel of an (H, W) atlas.
+
+    ``triangle`` (H, W) int32 face index (-1 outside charts), ``barycentric`` (H, W, 2) float32 (weights of
+    vertices 1 and 2), ``position`` (H, W, 3) float32 world metres, ``normal`` (H, W, 3) float32 unit
+    geometric (face) normal, zero outside charts and on degenerate faces.
+    """
+
+    triangle: np.ndarray
+    barycentric: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+
+    @property
+    def covered(self) -> np.ndarray:
+        """(H, W) bool: texel centre inside a chart triangle with a usable normal."""
+        return (self.triangle >= 0) & (np.abs(self.normal).sum(axis=-1) > 0)
+
+
+@dataclass
+class BakeResult:
+    """``rgb`` (H, W, 3) linear float32 (filled everywhere), ``seen`` (H, W) bool (observed by >= 1 view),
+    ``covered`` (H, W) bool (inside a chart), ``contributions`` {view: number of texels it was sampled at}."""
+
+    rgb: np.ndarray
+    seen: np.ndarray
+    covered: np.ndarray
+    contributions: dict[str, int] = field(default_factory=dict)
+
+
+def check_mesh(mesh: Mesh, path=None) -> None:
+    """Raise :class:`PipelineError` (naming ``path``) for a mesh that cannot be textured."""
+    if mesh.faces is None or len(mesh.faces) == 0:
+        raise PipelineError("mesh has no faces", path)
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise PipelineError("mesh vertices contain NaN or Inf", path)
+    if mesh.faces.min() < 0 or mesh.faces.max() >= len(mesh.vertices):
+        raise PipelineError("mesh face index out of range", path)
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3), (F, 3) -> ((F, 3) float64 unit normals by the winding, zero for degenerate faces; (F,) areas m^2)."""
+    v = np.asarray(vertices, np.float64)
+    c = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+    norm = np.linalg.norm(c, axis=1)
+    ok = norm > 1e-20
+    n = np.zeros_like(c)
+    n[ok] = c[ok] / norm[ok, None]
+    return n, 0.5 * norm
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (V, 3) float32 (unit; +z for vertices of no/degenerate faces)."""
+    n, area = face_normals(vertices, faces)
+    acc = np.zeros((len(vertices), 3))
+    for k in range(3):
+        np.add.at(acc, faces[:, k], n * area[:, None])
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    out = np.where(norm > 1e-20, acc / np.maximum(norm, 1e-20), np.array([0.0, 0.0, 1.0]))
+    return out.astype(np.float32)
+
+
+def unwrap(mesh: Mesh, params: TextureParams) -> tuple[Mesh, np.ndarray, tuple[int, int]]:
+    """xatlas charts + packing into one atlas.
+
+    Returns (textured mesh: vertices split at seams, faces (F, 3) in the input order, normals (input normals
+    or area-weighted ones, carried over by the mapping), uv (V', 2) (s, t) in [0, 1]; ``vmapping`` (V',) int64
+    index of each new vertex in ``mesh.vertices``; atlas size (width, height) in texels).
+    """
+    import xatlas
+
+    check_mesh(mesh)
+    verts = np.ascontiguousarray(mesh.vertices, np.float32)
+    faces = np.ascontiguousarray(mesh.faces, np.uint32)
+    normals = mesh.normals if mesh.normals is not None else vertex_normals(verts, mesh.faces)
+    tpu = float(params.texels_per_unit)
+    t0 = time.perf_counter()
+    for attempt in range(4):
+        atlas = xatlas.Atlas()
+        atlas.add_mesh(verts, faces)
+        co = xatlas.ChartOptions()
+        co.max_cost = float(params.max_chart_cost)
+        po = xatlas.PackOptions()
+        po.padding = int(params.padding)
+        po.bilinear = True
+        po.texels_per_unit = tpu
+        # With texels_per_unit given, resolution 0 packs everything into one atlas of whatever size it needs.
+        po.resolution = int(params.resolution) if tpu == 0 else 0
+        atlas.generate(chart_options=co, pack_options=po)
+        w, h = int(atlas.width), int(atlas.height)
+        if atlas.atlas_count == 1 and max(w, h) <= params.resolution:
+            break
+        # xatlas only approximates the resolution: lower the density in proportion and pack again.
+        cur = float(atlas.texels_per_unit)
+        tpu = cur * 0.98 * params.resolution / max(w, h, 1)
+        log.info("atlas %dx%d (%d pages) exceeds %d texels at %.1f texels/m; repacking at %.1f texels/m",
+                 w, h, atlas.atlas_count, params.resolution, cur, tpu)
+    else:
+        raise PipelineError(f"could not pack the mesh into one {params.resolution}^2 atlas")
+    vmap, idx, uv = atlas[0]
+    log.info("xatlas: %d charts, atlas %dx%d, %.1f texels/m, utilization %.2f, %d -> %d vertices (%.1f s)",
+             atlas.chart_count, w, h, float(atlas.texels_per_unit), float(np.mean(atlas.utilization)),
+             len(verts), len(vmap), time.perf_counter() - t0)
+    vmap = np.asarray(vmap, np.int64)
+    out = Mesh(verts[vmap].copy(), np.asarray(idx, np.int32).reshape(-1, 3),
+               np.asarray(normals, np.float32)[vmap].copy(), None,
+               np.clip(np.asarray(uv, np.float32).reshape(-1, 2), 0.0, 1.0))
+    return out, vmap, (w, h)
+
+
+def texel_centres(width: int, height: int) -> np.ndarray:
+    """(H * W, 2) float64 (s, t) of the texel centres, row-major from the top row."""
+    ii, jj = np.mgrid[0:height, 0:width]
+    return np.stack([(jj.ravel() + 0.5) / width, 1.0 - (ii.ravel() + 0.5) / height], axis=1)
+
+
+def rasterize_atlas(mesh: Mesh, width: int, height: int, chunk: int = 1 << 20) -> TexelMap:
+    """Per-texel triangle, barycentrics, world position and face normal of a mesh with uv (s, t).
+
+    Ray casting through a flat Mitsuba mesh with vertices (s, t, 0), orthographic rays along -z at the
+    texel centres (:func:`texel_centres`), ``chunk`` rays at a time.
+    """
+    from ..render.gbuffer import cast_rays
+    from ..render.scene import mesh_to_mitsuba
+    from ..render.variant import use_mitsuba
+
+    if mesh.uv is None:
+        raise ValueError("rasterize_atlas needs a mesh with uv")
+    mi = use_mitsuba()
+    flat = np.concatenate([mesh.uv.astype(np.float32), np.zeros((len(mesh.uv), 1), np.float32)], axis=1)
+    scene = mi.load_dict({"type": "scene", "uvmesh": mesh_to_mitsuba(Mesh(flat, mesh.faces), "uvmesh")})
+    st = texel_centres(width, height)
+    n = len(st)
+    tri = np.full(n, -1, np.int32)
+    bary = np.zeros((n, 2), np.float32)
+    direction = np.array([[0.0, 0.0, -1.0]])
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        o = np.concatenate([st[a:b], np.ones((b - a, 1))], axis=1)
+        hits = cast_rays(scene, o, np.repeat(direction, b - a, axis=0))
+        tri[a:b] = hits["triangle"]
+        bary[a:b] = hits["barycentric"]
+    fn, _ = face_normals(mesh.vertices, mesh.faces)
+    hit = tri >= 0
+    f = mesh.faces[tri[hit]]
+    b1, b2 = bary[hit, 0:1].astype(np.float64), bary[hit, 1:2].astype(np.float64)
+    v = mesh.vertices.astype(np.float64)
+    pos = np.zeros((n, 3), np.float32)
+    nrm = np.zeros((n, 3), np.float32)
+    pos[hit] = (1 - b1 - b2) * v[f[:, 0]] + b1 * v[f[:, 1]] + b2 * v[f[:, 2]]
+    nrm[hit] = fn[tri[hit]]
+    return TexelMap(tri.reshape(height, width), bary.reshape(height, width, 2),
+                    pos.reshape(height, width, 3), nrm.reshape(height, width, 3))
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear sample of (H, W, C) ``img`` at pixel coordinates (x, y) (pixel centres at +0.5), clamped."""
+    h, w = img.shape[:2]
+    xf, yf = x - 0.5, y - 0.5
+    x0, y0 = np.floor(xf), np.floor(yf)
+    fx, fy = (xf - x0)[:, None], (yf - y0)[:, None]
+    x0, y0 = np.clip(x0.astype(np.int64), 0, w - 1), np.clip(y0.astype(np.int64), 0, h - 1)
+    x1, y1 = np.clip(x0 + 1, 0, w - 1), np.clip(y0 + 1, 0, h - 1)
+    return (img[y0, x0] * (1 - fx) * (1 - fy) + img[y0, x1] * fx * (1 - fy)
+            + img[y1, x0] * (1 - fx) * fy + img[y1, x1] * fx * fy)
+
+
+def _unreliable_pixels(gbuf: dict, params: TextureParams) -> np.ndarray:
+    """(H, W) bool: no surface, or within ``edge_margin_px`` of a depth discontinuity / the silhouette."""
+    from scipy import ndimage
+
+    d = gbuf["depth"].astype(np.float64)
+    valid = gbuf["valid"]
+    big = np.where(valid, d, np.inf)
+    small = np.where(valid, d, 0.0)
+    spread = ndimage.maximum_filter(small, size=3) - ndimage.minimum_filter(big, size=3)
+    # Across a 3x3 window the depth of a smooth surface changes over 2 pixels: allow twice the tolerance.
+    bad = ~valid | (spread > 2.0 * params.depth_tolerance * np.maximum(d, 1e-9))
+    if params.edge_margin_px > 0:
+        bad = ndimage.binary_dilation(bad, iterations=int(params.edge_margin_px))
+    return bad
+
+
+def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, gbuf: dict, image: np.ndarray,
+                 params: TextureParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples of one view at (N, 3) texel positions with (N, 3) unit normals.
+
+    ``gbuf``: :func:`render_gbuffer` of the mesh for ``camera`` (built without vertex normals, so its
+    ``normal`` is the face normal); ``image``: (H, W, 3) linear RGB of the same size. Returns (indices (M,)
+    into the N texels that the view sees reliably, colours (M, 3) float32, weights (M,) float32 > 0).
+    """
+    h, w = gbuf["depth"].shape
+    if image.shape[:2] != (h, w):
+        raise ValueError(f"view {camera.name}: image {image.shape[:2]} != camera {(h, w)}")
+    # einsum, not BLAS matmul: (N, 3) x (3, 3) products are much slower through a busy multi-threaded BLAS.
+    cam = np.einsum("ij,kj->ik", texels_pos, camera.R) + camera.t
+    z = cam[:, 2]
+    zs = np.where(np.abs(z) > 1e-12, z, 1e-12)
+    K = camera.K
+    x = (K[0, 0] * cam[:, 0] + K[0, 1] * cam[:, 1]) / zs + K[0, 2]
+    y = K[1, 1] * cam[:, 1] / zs + K[1, 2]
+    m = params.border_px
+    ok = (z > 1e-6) & (x >= m) & (x <= w - m) & (y >= m) & (y <= h - m)
+    to_cam = camera.center[None] - texels_pos
+    dist = np.linalg.norm(to_cam, axis=1)
+    cos = np.einsum("ij,ij->i", texels_n, to_cam) / np.maximum(dist, 1e-12)
+    ok &= cos > params.min_cos
+    idx = np.nonzero(ok)[0]
+    x, y, z, cos = x[idx], y[idx], z[idx], cos[idx]
+    bad = _unreliable_pixels(gbuf, params)
+    depth = gbuf["depth"]
+    # All 4 pixels of the bilinear footprint must see this surface point.
+    x0 = np.clip(np.floor(x - 0.5).astype(np.int64), 0, w - 1)
+    y0 = np.clip(np.floor(y - 0.5).astype(np.int64), 0, h - 1)
+    x1, y1 = np.clip(x0 + 1, 0, w - 1), np.clip(y0 + 1, 0, h - 1)
+    vis = np.ones(len(idx), bool)
+    tol = params.depth_tolerance * z
+    for yy, xx in ((y0, x0), (y0, x1), (y1, x0), (y1, x1)):
+        vis &= ~bad[yy, xx] & (np.abs(depth[yy, xx] - z) <= tol)
+    xn = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
+    yn = np.clip(np.floor(y).astype(np.int64), 0, h - 1)
+    vis &= np.einsum("ij,ij->i", gbuf["normal"][yn, xn], texels_n[idx]) > params.normal_agreement
+    idx, x, y, z, cos = idx[vis], x[vis], y[vis], z[vis], cos[vis]
+    colour = _bilinear(image, x, y).astype(np.float32)
+    weight = (cos ** params.angle_power / np.maximum(z, 1e-6) ** params.distance_power).astype(np.float32)
+    return idx, colour, np.maximum(weight, 1e-30)
+
+
+class SampleBuffer:
+    """Per texel, the ``k`` highest-weight (colour, weight) samples seen so far; memory N * k * 16 bytes."""
+
+    def __init__(self, n: int, k: int):
+        if k < 1:
+            raise ValueError("max_samples must be >= 1")
+        self.colour = np.zeros((n, k, 3), np.float32)
+        self.weight = np.zeros((n, k), np.float32)
+
+    def add(self, idx: np.ndarray, colour: np.ndarray, weight: np.ndarray) -> None:
+        """Offer one sample per texel ``idx`` (unique indices, as within one view)."""
+        slot = np.argmin(self.weight[idx], axis=1)
+        better = weight > self.weight[idx, slot]
+        i, s = idx[better], slot[better]
+        self.colour[i, s] = colour[better]
+        self.weight[i, s] = weight[better]
+
+    @property
+    def seen(self) -> np.ndarray:
+        return self.weight.max(axis=1) > 0
+
+    def weighted_median(self, chunk: int = 1 << 20) -> np.ndarray:
+        """(N, 3) float32 per-channel weighted median (the lower one); 0 where no sample."""
+        n = len(self.weight)
+        out = np.zeros((n, 3), np.float32)
+        for a in range(0, n, chunk):
+            wts = self.weight[a:a + chunk]
+            total = wts.sum(axis=1, keepdims=True)
+            for c in range(3):
+                col = self.colour[a:a + chunk, :, c]
+                order = np.argsort(col, axis=1, kind="stable")
+                cw = np.cumsum(np.take_along_axis(wts, order, axis=1), axis=1)
+                k = np.argmax(cw >= 0.5 * total, axis=1)
+                out[a:a + chunk, c] = np.take_along_axis(col, np.take_along_axis(order, k[:, None], 1), 1)[:, 0]
+        return out
+
+
+def fill_unseen(rgb: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(H, W, 3) colours valid where ``seen`` (H, W) bool -> copy with every other texel set to the colour of
+    the nearest seen texel (Euclidean); all zeros when nothing was seen."""
+    from scipy import ndimage
+
+    if not seen.any():
+        return np.zeros_like(rgb)
+    if seen.all():
+        return rgb.copy()
+    _, (ii, jj) = ndimage.distance_transform_edt(~seen, return_indices=True)
+    return rgb[ii, jj]
+
+
+def visibility_scene(mesh: Mesh):
+    """Mitsuba scene of the mesh geometry only (no vertex normals: G-buffer normals are face normals)."""
+    from ..render.scene import mesh_to_mitsuba
+    from ..render.variant import use_mitsuba
+
+    mi = use_mitsuba()
+    return mi.load_dict({"type": "scene", "mesh": mesh_to_mitsuba(Mesh(mesh.vertices, mesh.faces), "mesh")})
+
+
+def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callable[[str], np.ndarray],
+         params: TextureParams) -> BakeResult:
+    """Bake the linear RGB images of ``cameras`` into the atlas rasterized as ``texels``.
+
+    ``load_image(name)`` -> (H, W, 3) linear float32 of the camera's size. Views are streamed one at a time.
+    """
+    from ..render.gbuffer import render_gbuffer
+
+    h, w = texels.triangle.shape
+    covered = texels.covered
+    cov_idx = np.nonzero(covered.ravel())[0]
+    pos = texels.position.reshape(-1, 3)[cov_idx].astype(np.float64)
+    nrm = texels.normal.reshape(-1, 3)[cov_idx].astype(np.float64)
+    buf = SampleBuffer(len(cov_idx), params.max_samples)
+    scene = visibility_scene(mesh)
+    contributions: dict[str, int] = {}
+    t0 = time.perf_counter()
+    for k, cam in enumerate(cameras):
+        image = load_image(cam.name)
+        gbuf = render_gbuffer(scene, cam)
+        idx, colour, weight = view_samples(pos, nrm, cam, gbuf, image, params)
+        buf.add(idx, colour, weight)
+        contributions[cam.name] = len(idx)
+        log.info("view %s (%d/%d): %d texels sampled (%.1f s)", cam.name, k + 1, len(cameras), len(idx),
+                 time.perf_counter() - t0)
+    seen_cov = buf.seen
+    med = buf.weighted_median(params.chunk_texels)
+    rgb = np.zeros((h * w, 3), np.float32)
+    seen = np.zeros(h * w, bool)
+    rgb[cov_idx] = med
+    seen[cov_idx] = seen_cov
+    rgb, seen = rgb.reshape(h, w, 3), seen.reshape(h, w)
+    rgb = fill_unseen(rgb, seen)
+    n_cov = max(len(cov_idx), 1)
+    log.info("baked %d views: %d texels in charts, %.1f%% of them seen, %d texels filled from neighbours",
+             len(cameras), len(cov_idx), 100.0 * seen_cov.sum() / n_cov, int((~seen).sum()))
+    return BakeResult(np.nan_to_num(rgb, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seen, covered,
+                      contributions)
+
+
+def bake_texture(mesh: Mesh, cameras: list[Camera], load_image: Callable[[str], np.ndarray],
+                 params: TextureParams) -> tuple[Mesh, BakeResult]:
+    """Unwrap + rasterize + bake: (textured mesh with uv, :class:`BakeResult`)."""
+    textured, _, (w, h) = unwrap(mesh, params)
+    t0 = time.perf_counter()
+    texels = rasterize_atlas(textured, w, h, params.chunk_texels)
+    log.info("rasterized %dx%d atlas: %d texels in charts (%.1f s)", w, h, int(texels.covered.sum()),
+             time.perf_counter() - t0)
+    return textured, bake(textured, texels, cameras, load_image, params)
+
+
+# ----------------------------------------------------------------------------------------------- evaluation
+
+def render_textured(scene, camera: Camera, texture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Emission-free render of a textured mesh: G-buffer uv lookup (:func:`sample_atlas`) of ``texture``
+    (H_t, W_t, 3) linear RGB. ``scene`` holds the mesh with uv (:func:`mesh_to_mitsuba`). Returns
+    ((H, W, 3) float32 linear RGB, 0 off the mesh; (H, W) bool mesh coverage)."""
+    from ..render.gbuffer import render_gbuffer
+    from ..render.scene import sample_atlas
+
+    g = render_gbuffer(scene, camera)
+    mask = g["valid"]
+    out = np.zeros((camera.height, camera.width, 3), np.float32)
+    out[mask] = sample_atlas(texture, g["uv"][mask])
+    return out, mask
+
+
+def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    """PSNR (dB, peak 1) between (H, W, 3) images clipped to [0, 1] over (H, W) ``mask``; 100 if identical."""
+    if not mask.any():
+        return 0.0
+    d = np.clip(a[mask], 0, 1).astype(np.float64) - np.clip(b[mask], 0, 1).astype(np.float64)
+    mse = float(np.mean(d * d))
+    return 100.0 if mse < 1e-10 else float(-10.0 * np.log10(mse))
+
+
+def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(3,) least-squares per-channel gain g minimizing |g * rendered - target|^2 over ``mask``; 1 if undefined."""
+    x = rendered[mask].astype(np.float64)
+    y = target[mask].astype(np.float64)
+    den = (x * x).sum(axis=0)
+    return np.where(den > 1e-12, (x * y).sum(axis=0) / np.maximum(den, 1e-12), 1.0)

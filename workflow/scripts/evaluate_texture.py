@@ -1,0 +1,80 @@
+"""Held-out evaluation of a textured mesh: render by G-buffer uv lookup, PSNR against the captured images."""
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from hybridscene.core import stage
+from hybridscene.core.cameras import load_cameras
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import write_json
+from hybridscene.core.image_io import RGB, read_exr, write_preview
+from hybridscene.core.mesh_io import read_ply
+from hybridscene.data.scenes import read_views
+from hybridscene.geometry.texturing import psnr, render_textured, rgb_gain
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Params:
+    diff_gain: float = 4.0  # preview: the third panel shows |rendered (gain-compensated) - captured| * this
+
+
+def main(textured: str, texture: str, cameras: str, views: str, images: str, report: str, previews: str,
+         params: Params) -> None:
+    """Render ``textured`` (PLY with s t) with ``texture`` (EXR R, G, B linear) at each held-out view of
+    ``views`` (cameras from ``cameras``, true frame) and compare with ``<images>/<view>.exr`` (linear RGB).
+
+    ``report`` (JSON): per view and mean PSNR (dB, linear RGB clipped to [0, 1], over the pixels the mesh
+    covers) raw and after a per-view least-squares RGB gain (exposure / white balance of the capture), the
+    gain and the coverage fraction. ``previews`` (folder): ``<view>.png`` sRGB, rendered | captured | |diff|.
+    """
+    from hybridscene.render.scene import mesh_to_mitsuba
+    from hybridscene.render.variant import use_mitsuba
+
+    mesh = read_ply(textured)
+    if mesh.uv is None or mesh.faces is None or len(mesh.faces) == 0:
+        raise PipelineError("textured mesh needs faces and s t texture coordinates", textured)
+    tex = read_exr(texture, RGB)
+    cams = {c.name: c for c in load_cameras(cameras)}
+    heldout = read_views(views)["heldout"]
+    missing = [v for v in heldout if v not in cams]
+    if missing:
+        raise PipelineError(f"held-out views without a camera: {missing}", cameras)
+    mi = use_mitsuba()
+    scene = mi.load_dict({"type": "scene", "mesh": mesh_to_mitsuba(mesh, "mesh")})
+    Path(previews).mkdir(parents=True, exist_ok=True)
+    per_view = {}
+    for name in heldout:
+        cam = cams[name]
+        path = Path(images) / f"{name}.exr"
+        img = read_exr(path, RGB)
+        if img.shape[:2] != (cam.height, cam.width):
+            raise PipelineError(f"image is {img.shape[1]}x{img.shape[0]}, camera {cam.width}x{cam.height}", path)
+        rendered, mask = render_textured(scene, cam, tex)
+        gain = rgb_gain(rendered, img, mask)
+        comp = rendered * gain.astype(np.float32)
+        per_view[name] = {"psnr": psnr(rendered, img, mask), "psnr_gain": psnr(comp, img, mask),
+                          "gain": gain.tolist(), "coverage": float(mask.mean())}
+        log.info("%s: PSNR %.2f dB raw, %.2f dB with gain %s, coverage %.3f", name, per_view[name]["psnr"],
+                 per_view[name]["psnr_gain"], np.round(gain, 3).tolist(), per_view[name]["coverage"])
+        diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
+        write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
+    summary = {}
+    if per_view:
+        for key in ("psnr", "psnr_gain", "coverage"):
+            summary[key] = float(np.mean([v[key] for v in per_view.values()]))
+    else:
+        log.info("no held-out views in %s: empty report", views)
+    write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,
+                        "texture": str(texture), "mesh": str(textured)})
+
+
+# Snakemake runs scripts as __main__ too, so test for its object first.
+if "snakemake" in globals():
+    stage.run_snakemake(main, Params, snakemake)  # noqa: F821
+elif __name__ == "__main__":
+    stage.run_cli(main, Params, inputs=("textured", "texture", "cameras", "views", "images"),
+                  outputs=("report", "previews"))
