@@ -13,10 +13,15 @@ scenes:
     overrides:
       camera_rig: {n_views: 16, width: 320, height: 240}
       render: {spp: 8}
+  # A Mitsuba XML scene rendered with a camera rig (resources/scenes/cbox/scene.yaml names the XML).
+  cbox:
+    kind: mitsuba
+    description: resources/scenes/cbox/scene.yaml
   # Your own photos: a folder of JPEG/PNG files (uncomment and set the path).
   # my_room:
   #   kind: photos
   #   path: /data/my_room_photos
+  #   metres_per_unit: 1.0
 
 colour:
   transfer: srgb

@@ -16,16 +16,18 @@ properties:
       required: [kind]
       properties:
         kind:
-          description: "toy: generated and rendered from a description; photos: a folder of 8-bit photos."
+          description: >
+            toy: generated and rendered from a description; mitsuba: a Mitsuba XML scene (the description's
+            mitsuba_xml) rendered with the description's camera rig; photos: a folder of 8-bit photos.
           type: string
-          enum: [toy, photos]
+          enum: [toy, mitsuba, photos]
           default: toy
         description:
-          description: (toy) YAML scene description, relative to the repository root.
+          description: (toy, mitsuba) YAML scene description, relative to the repository root.
           type: string
           default: resources/scenes/toy/scene.yaml
         overrides:
-          description: (toy) values merged (deeply) over the scene description.
+          description: (toy, mitsuba) values merged (deeply) over the scene description.
           type: object
           default: {}
         path:
@@ -37,6 +39,13 @@ properties:
           type: array
           items: {type: string}
           default: []
+        metres_per_unit:
+          description: >
+            (photos) metres per SfM unit for the stages that need metric scale (synthetic scenes take it
+            from the alignment to their true cameras).
+          type: number
+          exclusiveMinimum: 0
+          default: 1.0
   colour:
     description: How 8-bit images are decoded to linear at the entrance of the pipeline.
     type: object

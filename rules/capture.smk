@@ -1,4 +1,5 @@
-# Capture: toy scenes are generated and rendered with Mitsuba; photo folders are imported.
+# Capture: toy scenes are generated and rendered with Mitsuba, Mitsuba XML scenes are rendered with the
+# camera rig of their description; photo folders are imported.
 # Both end with results/{scene}/capture/images/{view}.png (8-bit sRGB) and views.json.
 
 
@@ -12,7 +13,7 @@ rule write_scene_description:
     log:
         "results/{scene}/logs/write_scene_description.log",
     wildcard_constraints:
-        scene=TOY_SCENES,
+        scene=SYNTHETIC_SCENES,
     threads: 1
     resources:
         mem_mb=500,
@@ -74,6 +75,56 @@ rule render_toy_view:
         "../envs/capture.yaml"
     script:
         "../workflow/scripts/render_view.py"
+
+
+rule prepare_mitsuba_scene:
+    input:
+        description=rules.write_scene_description.output.resolved,
+    output:
+        cameras="results/{scene}/capture/gt/cameras.json",
+        views="results/{scene}/capture/views.json",
+        bsdfs="results/{scene}/capture/gt/bsdfs.json",
+    log:
+        "results/{scene}/logs/prepare_mitsuba_scene.log",
+    benchmark:
+        "results/{scene}/benchmarks/prepare_mitsuba_scene.tsv"
+    wildcard_constraints:
+        scene=MITSUBA_SCENES,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/prepare_mitsuba_scene.py"
+
+
+rule render_mitsuba_view:
+    input:
+        description=rules.write_scene_description.output.resolved,
+        cameras=rules.prepare_mitsuba_scene.output.cameras,
+    output:
+        image="results/{scene}/capture/images/{view}.png",
+        gt="results/{scene}/capture/gt/{view}.exr",
+        meta="results/{scene}/capture/meta/{view}.json",
+    params:
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/render_mitsuba_view/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/render_mitsuba_view/{view}.tsv"
+    wildcard_constraints:
+        scene=MITSUBA_SCENES,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+        gpu=0,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/render_mitsuba_view.py"
 
 
 rule plan_photos:

@@ -9,7 +9,9 @@ def _scene_names(kind):
 
 
 TOY_SCENES = _scene_names("toy")
+MITSUBA_SCENES = _scene_names("mitsuba")
 PHOTO_SCENES = _scene_names("photos")
+SYNTHETIC_SCENES = "|".join(n for n in (TOY_SCENES, MITSUBA_SCENES) if n != "(?!x)x") or "(?!x)x"
 
 
 wildcard_constraints:
@@ -51,5 +53,6 @@ def registered_views(scene):
         return [v["name"] for v in json.load(f)["views"]]
 
 
-def is_toy(scene):
-    return scene_cfg(scene)["kind"] == "toy"
+def is_synthetic(scene):
+    """Toy and Mitsuba scenes carry ground truth (true cameras, depth, materials)."""
+    return scene_cfg(scene)["kind"] in ("toy", "mitsuba")

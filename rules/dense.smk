@@ -17,7 +17,7 @@ rule metric_cameras:
     input:
         cameras=rules.run_sfm.output.cameras,
         points=rules.run_sfm.output.points,
-        alignment=lambda w: rules.evaluate_sfm.output.report if is_toy(w.scene) else [],
+        alignment=lambda w: rules.evaluate_sfm.output.report if is_synthetic(w.scene) else [],
     output:
         metric="results/{scene}/dense/cameras.json",
         metric_points="results/{scene}/dense/points.ply",

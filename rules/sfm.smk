@@ -41,7 +41,7 @@ rule evaluate_sfm:
     benchmark:
         "results/{scene}/benchmarks/evaluate_sfm.tsv"
     wildcard_constraints:
-        scene=TOY_SCENES,
+        scene=SYNTHETIC_SCENES,
     threads: 1
     resources:
         mem_mb=1000,

@@ -5,7 +5,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-
 from hybridscene.core import stage
 from hybridscene.core.files import atomic_path
 from hybridscene.data.scenes import resolve_description
@@ -21,6 +20,8 @@ class Params:
 def main(description: str, resolved: str, params: Params) -> None:
     """Write ``resolved`` = ``description`` (YAML) with ``params.overrides`` merged in."""
     merged = resolve_description(description, params.overrides)
+    if merged.get("mitsuba_xml"):  # a path relative to the description file, made absolute
+        merged["mitsuba_xml"] = str((Path(description).parent / merged["mitsuba_xml"]).resolve())
     log.info("scene description %s with overrides %s", description, params.overrides or "none")
     with atomic_path(resolved) as tmp:
         Path(tmp).write_text(yaml.safe_dump(merged, sort_keys=False))

@@ -55,7 +55,7 @@ def photo_files(folder: str | Path) -> list[Path]:
 def scene_views(scene_cfg: dict, repo: str | Path = ".") -> tuple[list[str], list[str]]:
     """(train views, held-out views) of a scene from its config entry; names are image stems."""
     kind = scene_cfg["kind"]
-    if kind == "toy":
+    if kind in ("toy", "mitsuba"):  # both use the camera rig of their description
         from .toy_scene import view_names
 
         description = resolve_description(Path(repo) / scene_cfg["description"], scene_cfg.get("overrides"))

@@ -12,6 +12,8 @@ loaded as ``raw`` bitmaps (no sRGB decoding), bilinear, clamped at the border.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from ..core.cameras import Camera, camera_to_mitsuba
@@ -210,3 +212,21 @@ def denoise(color: np.ndarray, albedo: np.ndarray | None = None, normal: np.ndar
         raise ValueError("denoise: OIDN needs an albedo image when a normal image is given")
     out = pyoidn.denoise(c, a, n, hdr=True, clean_aux=a is not None, quality="high")
     return np.maximum(np.nan_to_num(np.asarray(out, np.float32), nan=0.0, posinf=0.0), 0.0)
+
+
+def load_scene_file(xml_path: str | Path):
+    """Load a Mitsuba XML scene with the project's BSDF registered -> the Mitsuba scene.
+
+    Raises :class:`PipelineError` naming the file when it is missing or Mitsuba cannot parse it.
+    """
+    from ..core.errors import PipelineError
+    from .bsdf import register_bsdf
+
+    if not xml_path or not Path(xml_path).is_file():
+        raise PipelineError("Mitsuba scene file not found", xml_path or "<none>")
+    mi = use_mitsuba()
+    register_bsdf()
+    try:
+        return mi.load_file(str(xml_path))
+    except Exception as e:  # Mitsuba raises RuntimeError with a multi-line parser message
+        raise PipelineError(f"Mitsuba cannot load the scene: {str(e).strip().splitlines()[-1]}", xml_path) from None
