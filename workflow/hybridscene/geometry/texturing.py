@@ -8,9 +8,10 @@ Pipeline (all vectorized; the only Python loops run over views and over fixed-si
    is hit by one orthographic ray per texel centre (:func:`hybridscene.render.gbuffer.cast_rays`): triangle
    id and barycentrics per texel, hence world position (m) and geometric normal per texel.
 3. :func:`bake` - each view's G-buffer of the same mesh (:func:`render_gbuffer`) decides visibility (the
-   projected texel depth matches the depth of the 4 pixels around its projection within a relative
-   tolerance, the hit surface faces the same way, the pixels are away from depth edges); the colour is the
-   bilinear sample of the view's linear RGB image, the weight ``cos^angle_power / z^distance_power``.
+   projected texel depth matches the depth of the 4 pixels around its projection within a tolerance relative
+   to depth that grows with the surface slope, the hit surface faces the same way, the pixels are away from
+   depth edges); the colour is the bilinear sample of the view's linear RGB image, the weight
+   ``cos^angle_power / z^distance_power``.
    Per texel a bounded buffer keeps the ``max_samples`` highest-weight samples seen so far (memory
    ``N_texels * max_samples * 16`` bytes, independent of the number of views); the texel colour is their
    weighted median, per channel.
@@ -46,7 +47,7 @@ class TextureParams:
     texels_per_unit: float = 0.0  # texels per metre; 0 = the largest density that fits ``resolution``
     padding: int = 2  # texels of gutter between charts (xatlas pack padding)
     max_chart_cost: float = 2.0  # xatlas ChartOptions.max_cost: higher = fewer, more distorted charts
-    depth_tolerance: float = 0.02  # visibility: |z_texel - z_gbuffer| <= this * z_texel (relative)
+    depth_tolerance: float = 0.01  # visibility: |z_texel - z_gbuffer| <= (this + 1.5 tan(angle) / f) * z_texel
     edge_margin_px: int = 1  # pixels rejected around depth discontinuities and the mesh silhouette
     min_cos: float = 0.1  # samples seen more grazing than this cosine (normal vs. view ray) are dropped
     normal_agreement: float = 0.0  # visible only if dot(texel normal, G-buffer normal) > this (thin walls)
@@ -80,11 +81,13 @@ class TexelMap:
 @dataclass
 class BakeResult:
     """``rgb`` (H, W, 3) linear float32 (filled everywhere), ``seen`` (H, W) bool (observed by >= 1 view),
-    ``covered`` (H, W) bool (inside a chart), ``contributions`` {view: number of texels it was sampled at}."""
+    ``covered`` (H, W) bool (inside a chart), ``count`` (H, W) int32 samples kept (<= max_samples),
+    ``contributions`` {view: number of texels it was sampled at}."""
 
     rgb: np.ndarray
     seen: np.ndarray
     covered: np.ndarray
+    count: np.ndarray
     contributions: dict[str, int] = field(default_factory=dict)
 
 
@@ -225,17 +228,30 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
             + img[y1, x0] * (1 - fx) * fy + img[y1, x1] * fx * fy)
 
 
-def _unreliable_pixels(gbuf: dict, params: TextureParams) -> np.ndarray:
-    """(H, W) bool: no surface, or within ``edge_margin_px`` of a depth discontinuity / the silhouette."""
+def _slope_tolerance(z: np.ndarray, cos: np.ndarray, focal: float, params: TextureParams) -> np.ndarray:
+    """Depth change (m) allowed between a surface point and a pixel up to ~1 pixel away: the relative
+    ``depth_tolerance`` plus what a surface at angle acos(cos) to the ray spans over one pixel
+    (z * tan / focal)."""
+    c = np.clip(np.abs(cos), max(params.min_cos, 1e-3), 1.0)
+    return z * (params.depth_tolerance + np.sqrt(1.0 - c * c) / c / focal)
+
+
+def _unreliable_pixels(gbuf: dict, camera: Camera, params: TextureParams) -> np.ndarray:
+    """(H, W) bool: no surface, or within ``edge_margin_px`` of a depth discontinuity / the silhouette.
+
+    A discontinuity is a 3x3 depth spread larger than twice the slope tolerance of the centre pixel.
+    """
     from scipy import ndimage
 
     d = gbuf["depth"].astype(np.float64)
     valid = gbuf["valid"]
+    ray = gbuf["position"].astype(np.float64) - camera.center
+    ray /= np.maximum(np.linalg.norm(ray, axis=-1, keepdims=True), 1e-12)
+    cos = np.einsum("hwc,hwc->hw", ray, gbuf["normal"].astype(np.float64))
     big = np.where(valid, d, np.inf)
     small = np.where(valid, d, 0.0)
     spread = ndimage.maximum_filter(small, size=3) - ndimage.minimum_filter(big, size=3)
-    # Across a 3x3 window the depth of a smooth surface changes over 2 pixels: allow twice the tolerance.
-    bad = ~valid | (spread > 2.0 * params.depth_tolerance * np.maximum(d, 1e-9))
+    bad = ~valid | (spread > 2.0 * _slope_tolerance(d, cos, camera.K[0, 0], params))
     if params.edge_margin_px > 0:
         bad = ndimage.binary_dilation(bad, iterations=int(params.edge_margin_px))
     return bad
@@ -267,14 +283,14 @@ def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, g
     ok &= cos > params.min_cos
     idx = np.nonzero(ok)[0]
     x, y, z, cos = x[idx], y[idx], z[idx], cos[idx]
-    bad = _unreliable_pixels(gbuf, params)
+    bad = _unreliable_pixels(gbuf, camera, params)
     depth = gbuf["depth"]
     # All 4 pixels of the bilinear footprint must see this surface point.
     x0 = np.clip(np.floor(x - 0.5).astype(np.int64), 0, w - 1)
     y0 = np.clip(np.floor(y - 0.5).astype(np.int64), 0, h - 1)
     x1, y1 = np.clip(x0 + 1, 0, w - 1), np.clip(y0 + 1, 0, h - 1)
     vis = np.ones(len(idx), bool)
-    tol = params.depth_tolerance * z
+    tol = 1.5 * _slope_tolerance(z, cos, camera.K[0, 0], params)  # neighbours are up to 1.4 px away
     for yy, xx in ((y0, x0), (y0, x1), (y1, x0), (y1, x1)):
         vis &= ~bad[yy, xx] & (np.abs(depth[yy, xx] - z) <= tol)
     xn = np.clip(np.floor(x).astype(np.int64), 0, w - 1)
@@ -306,6 +322,11 @@ class SampleBuffer:
     @property
     def seen(self) -> np.ndarray:
         return self.weight.max(axis=1) > 0
+
+    @property
+    def count(self) -> np.ndarray:
+        """(N,) int32 samples kept per texel."""
+        return (self.weight > 0).sum(axis=1).astype(np.int32)
 
     def weighted_median(self, chunk: int = 1 << 20) -> np.ndarray:
         """(N, 3) float32 per-channel weighted median (the lower one); 0 where no sample."""
@@ -374,15 +395,18 @@ def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callab
     med = buf.weighted_median(params.chunk_texels)
     rgb = np.zeros((h * w, 3), np.float32)
     seen = np.zeros(h * w, bool)
+    count = np.zeros(h * w, np.int32)
     rgb[cov_idx] = med
     seen[cov_idx] = seen_cov
+    count[cov_idx] = buf.count
     rgb, seen = rgb.reshape(h, w, 3), seen.reshape(h, w)
     rgb = fill_unseen(rgb, seen)
     n_cov = max(len(cov_idx), 1)
-    log.info("baked %d views: %d texels in charts, %.1f%% of them seen, %d texels filled from neighbours",
-             len(cameras), len(cov_idx), 100.0 * seen_cov.sum() / n_cov, int((~seen).sum()))
+    log.info("baked %d views: %d texels in charts, %.1f%% of them seen (mean %.1f samples), %d texels filled "
+             "from neighbours", len(cameras), len(cov_idx), 100.0 * seen_cov.sum() / n_cov,
+             float(buf.count[seen_cov].mean()) if seen_cov.any() else 0.0, int((~seen).sum()))
     return BakeResult(np.nan_to_num(rgb, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seen, covered,
-                      contributions)
+                      count.reshape(h, w), contributions)
 
 
 def bake_texture(mesh: Mesh, cameras: list[Camera], load_image: Callable[[str], np.ndarray],
