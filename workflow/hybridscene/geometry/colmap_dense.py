@@ -1,0 +1,207 @@
+"""COLMAP's dense workspace format and ``pycolmap.stereo_fusion`` (CPU).
+
+Layout written by :func:`write_workspace` (what COLMAP's ``image_undistorter`` + ``patch_match_stereo`` leave)::
+
+    <workspace>/images/<view>.png                       8-bit sRGB colours (fusion reads point colours here)
+    <workspace>/sparse/{cameras,images,points3D}.txt     PINHOLE cameras and poses (text model)
+    <workspace>/stereo/depth_maps/<view>.png.geometric.bin
+    <workspace>/stereo/normal_maps/<view>.png.geometric.bin
+    <workspace>/stereo/patch-match.cfg                  per reference view: its name, then its sources
+    <workspace>/stereo/fusion.cfg                       the views to fuse, one name a line
+
+Array files (COLMAP ``mvs::Mat<float>``): an ASCII header ``"<width>&<height>&<channels>&"`` followed by
+little-endian float32 data stored plane by plane, each plane row-major: ``data[c, row, col]``, i.e. a
+``(channels, height, width)`` C-order array (equivalently ``(width, height, channels)`` in Fortran order, as
+COLMAP's ``read_write_dense.py`` reads it). Depth maps: 1 channel, z along the camera axis, <= 0 = no value.
+Normal maps: 3 channels, unit normals in the *camera* frame (fusion rotates them by R^T).
+
+Pixel convention: COLMAP's fusion back-projects pixel ``(row, col)`` as the image point ``(col, row)``,
+i.e. it puts pixel centres at integer coordinates, whereas the project puts them at +0.5
+(CONVENTIONS.md). :func:`write_workspace` therefore writes ``cx - 0.5, cy - 0.5`` into the sparse model so
+that fused points land where the project's cameras put them.
+
+Fusion also needs to know which views overlap: COLMAP derives that from shared sparse points
+(``Model::GetMaxOverlappingImages``). The workspace's ``points3D.txt`` holds points sampled from the depth
+maps themselves, each observed by the views whose depth maps agree with it (:func:`overlap_tracks`).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from ..core.cameras import Camera
+from ..core.errors import PipelineError
+
+log = logging.getLogger(__name__)
+
+
+def write_colmap_array(path: str | Path, array: np.ndarray) -> None:
+    """Write an (H, W) or (H, W, C) float array in COLMAP's ``.bin`` array format (see module doc)."""
+    a = np.asarray(array, dtype=np.float32)
+    if a.ndim == 2:
+        a = a[..., None]
+    if a.ndim != 3:
+        raise ValueError(f"write_colmap_array {path}: expected (H, W) or (H, W, C), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"write_colmap_array {path}: NaN or Inf")
+    h, w, c = a.shape
+    with open(path, "wb") as f:
+        f.write(f"{w}&{h}&{c}&".encode("ascii"))
+        f.write(np.ascontiguousarray(a.transpose(2, 0, 1)).astype("<f4").tobytes())
+
+
+def read_colmap_array(path: str | Path) -> np.ndarray:
+    """Read a COLMAP ``.bin`` array -> (H, W, C) float32 (C = 1 for depth maps)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise PipelineError("file not found", path) from None
+    pos, fields = 0, []
+    for _ in range(3):
+        end = raw.find(b"&", pos)
+        if end < 0 or end - pos > 12:
+            raise PipelineError("not a COLMAP array file (header 'width&height&channels&' missing)", path)
+        try:
+            fields.append(int(raw[pos:end]))
+        except ValueError:
+            raise PipelineError("not a COLMAP array file (bad header)", path) from None
+        pos = end + 1
+    w, h, c = fields
+    data = np.frombuffer(raw, dtype="<f4", offset=pos)
+    if data.size != w * h * c:
+        raise PipelineError(f"COLMAP array holds {data.size} values, header says {w}x{h}x{c}", path)
+    return data.reshape(c, h, w).transpose(1, 2, 0).astype(np.float32)
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation -> unit quaternion (w, x, y, z), w >= 0 (COLMAP's images.txt order)."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    q = np.array([w, x, y, z])
+    return q if q[0] >= 0 else -q
+
+
+def overlap_tracks(cameras: list[Camera], depths: list[np.ndarray], samples: int = 300,
+                   rel_tol: float = 0.01, seed: int = 0) -> tuple[np.ndarray, list[list[tuple[int, float, float]]]]:
+    """Sparse points that tell COLMAP's fusion which views overlap.
+
+    For each view, ``samples`` seeded random valid pixels of its (H, W) depth map (z, m; 0 = none) become
+    world points; a point is observed by every view that sees it in front, inside the image, with a depth
+    map value within ``rel_tol`` (relative) of its own depth. Returns ((P, 3) world points, per point the
+    list of (view index, x, y) observations in the project's pixel convention), only points seen by >= 2 views.
+    """
+    rng = np.random.default_rng(seed)
+    points, tracks = [], []
+    for i, (cam, d) in enumerate(zip(cameras, depths)):
+        ys, xs = np.nonzero(d > 0)
+        if len(ys) == 0:
+            continue
+        pick = rng.choice(len(ys), size=min(samples, len(ys)), replace=False)
+        px = np.stack([xs[pick] + 0.5, ys[pick] + 0.5], axis=1)
+        z = d[ys[pick], xs[pick]].astype(np.float64)
+        cam_pts = np.concatenate([px, np.ones((len(px), 1))], axis=1) @ np.linalg.inv(cam.K).T * z[:, None]
+        world = (cam_pts - cam.t) @ cam.R  # R^T (x - t)
+        obs = [[(i, float(a), float(b))] for a, b in px]
+        for j, (cj, dj) in enumerate(zip(cameras, depths)):
+            if j == i:
+                continue
+            uv, zj = cj.project(world)
+            col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+            inside = (zj > 0) & (col >= 0) & (row >= 0) & (col < dj.shape[1]) & (row < dj.shape[0])
+            dval = np.zeros(len(world))
+            dval[inside] = dj[row[inside], col[inside]]
+            ok = inside & (dval > 0) & (np.abs(dval - zj) <= rel_tol * np.maximum(zj, 1e-9))
+            for k in np.nonzero(ok)[0]:
+                obs[k].append((j, float(uv[k, 0]), float(uv[k, 1])))
+        keep = [k for k in range(len(world)) if len(obs[k]) >= 2]
+        points += [world[k] for k in keep]
+        tracks += [obs[k] for k in keep]
+    return (np.array(points, np.float64).reshape(-1, 3), tracks)
+
+
+def write_sparse_text(folder: Path, cameras: list[Camera], points: np.ndarray,
+                      tracks: list[list[tuple[int, float, float]]]) -> None:
+    """COLMAP text model (cameras.txt, images.txt, points3D.txt) of PINHOLE ``cameras`` with the
+    principal point shifted by -0.5 px (COLMAP MVS puts pixel centres at integers, see module doc)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    obs_per_image: list[list[tuple[float, float, int]]] = [[] for _ in cameras]
+    point_lines = []
+    for pid, (xyz, track) in enumerate(zip(points, tracks), start=1):
+        elems = []
+        for view, x, y in track:
+            elems.append(f"{view + 1} {len(obs_per_image[view])}")
+            obs_per_image[view].append((x - 0.5, y - 0.5, pid))
+        point_lines.append(f"{pid} {xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g} 128 128 128 0 " + " ".join(elems))
+    cam_lines, img_lines = [], []
+    for i, c in enumerate(cameras, start=1):
+        fx, fy, cx, cy = c.K[0, 0], c.K[1, 1], c.K[0, 2] - 0.5, c.K[1, 2] - 0.5
+        cam_lines.append(f"{i} PINHOLE {c.width} {c.height} {fx:.12g} {fy:.12g} {cx:.12g} {cy:.12g}")
+        q = _quat_wxyz(c.R)
+        img_lines.append(f"{i} {q[0]:.15g} {q[1]:.15g} {q[2]:.15g} {q[3]:.15g} "
+                         f"{c.t[0]:.15g} {c.t[1]:.15g} {c.t[2]:.15g} {i} {c.name}.png")
+        img_lines.append(" ".join(f"{x:.6f} {y:.6f} {p}" for x, y, p in obs_per_image[i - 1]))
+    (folder / "cameras.txt").write_text("\n".join(cam_lines) + "\n")
+    (folder / "images.txt").write_text("\n".join(img_lines) + "\n")
+    (folder / "points3D.txt").write_text("\n".join(point_lines) + ("\n" if point_lines else ""))
+
+
+def write_workspace(workspace: str | Path, cameras: list[Camera], images_srgb: list[np.ndarray],
+                    depths: list[np.ndarray], normals_world: list[np.ndarray],
+                    neighbours: dict[str, list[str]] | None = None, overlap_samples: int = 300,
+                    overlap_tol: float = 0.01, seed: int = 0) -> None:
+    """Write a COLMAP dense workspace (module doc) for ``cameras`` (the metric frame).
+
+    ``images_srgb``: (H, W, 3) uint8 per view; ``depths``: (H, W) z in metres (0 = invalid) of the camera
+    size; ``normals_world``: (H, W, 3) unit world-space normals (rotated into each camera frame here).
+    ``neighbours``: sources per view for ``patch-match.cfg`` (default: COLMAP's ``__auto__, 20``).
+    """
+    from ..core.image_io import write_photo
+
+    ws = Path(workspace)
+    for sub in ("images", "sparse", "stereo/depth_maps", "stereo/normal_maps"):
+        (ws / sub).mkdir(parents=True, exist_ok=True)
+    for cam, img, d, n in zip(cameras, images_srgb, depths, normals_world):
+        if d.shape != (cam.height, cam.width) or img.shape[:2] != d.shape or n.shape[:2] != d.shape:
+            raise ValueError(f"view {cam.name}: image {img.shape}, depth {d.shape}, normal {n.shape} do not "
+                             f"match the camera {cam.width}x{cam.height}")
+        write_photo(ws / "images" / f"{cam.name}.png", img)
+        valid = d > 0
+        write_colmap_array(ws / "stereo/depth_maps" / f"{cam.name}.png.geometric.bin",
+                           np.where(valid, d, 0.0))
+        n_cam = (n.reshape(-1, 3) @ cam.R.T).reshape(n.shape)
+        write_colmap_array(ws / "stereo/normal_maps" / f"{cam.name}.png.geometric.bin",
+                           np.where(valid[..., None], n_cam, 0.0))
+    points, tracks = overlap_tracks(cameras, depths, overlap_samples, overlap_tol, seed)
+    log.info("fusion workspace %s: %d views, %d overlap points", ws, len(cameras), len(points))
+    write_sparse_text(ws / "sparse", cameras, points, tracks)
+    pm = []
+    for cam in cameras:
+        pm.append(f"{cam.name}.png")
+        srcs = (neighbours or {}).get(cam.name)
+        pm.append(", ".join(f"{s}.png" for s in srcs) if srcs else "__auto__, 20")
+    (ws / "stereo/patch-match.cfg").write_text("\n".join(pm) + "\n")
+    (ws / "stereo/fusion.cfg").write_text("\n".join(f"{c.name}.png" for c in cameras) + "\n")
+
+
+def run_fusion(workspace: str | Path, output_ply: str | Path, min_num_pixels: int = 3,
+               max_reproj_error: float = 2.0, max_depth_error: float = 0.01, max_normal_error: float = 10.0,
+               num_threads: int = 2) -> None:
+    """``pycolmap.stereo_fusion`` (CPU) on a workspace from :func:`write_workspace` -> PLY at ``output_ply``
+    (COLMAP's PLY: x y z nx ny nz red green blue, plus a ``.vis`` file next to it)."""
+    import pycolmap
+
+    opts = pycolmap.StereoFusionOptions()
+    opts.min_num_pixels = int(min_num_pixels)
+    opts.max_reproj_error = float(max_reproj_error)
+    opts.max_depth_error = float(max_depth_error)
+    opts.max_normal_error = float(max_normal_error)
+    opts.num_threads = int(num_threads)
+    pycolmap.stereo_fusion(str(output_ply), str(workspace), workspace_format="COLMAP", input_type="geometric",
+                           options=opts, output_type="PLY")
+    if not Path(output_ply).exists():
+        raise PipelineError("pycolmap.stereo_fusion wrote no point cloud", output_ply)

@@ -1,0 +1,492 @@
+"""Multi-view stereo on the CPU (or CUDA when torch sees one): view selection, plane-sweep depth, geometric
+consistency filtering.
+
+Everything here works in the metric frame of a ``cameras.json`` (metres, CONVENTIONS.md cameras) on linear
+float32 images. The depth estimator is a vectorized torch plane sweep:
+
+* hypotheses: planes sampled uniformly in inverse depth between the view's ``depth_min`` and
+  ``depth_max``; the fronto-parallel family, plus optionally four families tilted by ``slant_deg`` (about the
+  camera x and y axes), each swept the same way (Gallup et al. 2007);
+* matching cost: ``1 - ZNCC`` over a ``window`` x ``window`` box (separable ``avg_pool2d``) on Rec. 709
+  luminance, which is invariant to per-view gain and offset (exposure, and nearly to white balance);
+* aggregation: mean of the best ``top_k`` of the neighbours' costs per pixel and plane (robust to
+  occlusion and to neighbours that do not see the pixel); a running top-k buffer keeps memory independent of
+  the number of neighbours;
+* winner-take-all per pixel, then a parabola through the costs of the neighbouring planes (sub-plane
+  refinement in inverse depth);
+* invalid: cost above ``max_cost``, low relative local contrast (textureless), winner at a bound of the range.
+
+The sweep runs at ``1 / downscale`` of the image size; depth is brought back to the camera size
+(bilinear inside smooth regions, nearest across depth edges). Memory per view is about
+``num_planes * (h * w)`` floats for one plane family's cost volume plus ``(top_k + 4) * plane_chunk * h * w``
+floats of work buffers (h, w = working size); it does not grow with the number of views.
+
+``pycolmap.patch_match_stereo`` (COLMAP's PatchMatch) needs CUDA; :func:`patch_match_available` says whether
+this pycolmap build has it. The pipeline uses the plane sweep here, which runs everywhere.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.cameras import Camera
+from ..core.errors import PipelineError
+
+log = logging.getLogger(__name__)
+
+
+def torch_device():
+    """``cuda`` when torch sees a GPU, else ``cpu``."""
+    import torch
+
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def patch_match_available() -> bool:
+    """True when pycolmap was built with CUDA (then ``pycolmap.patch_match_stereo`` can run)."""
+    try:
+        import pycolmap
+
+        return bool(getattr(pycolmap, "has_cuda", False))
+    except ImportError:
+        return False
+
+
+# ----------------------------------------------------------------------------------------------- selection
+
+@dataclass
+class SelectParams:
+    """Parameters of :func:`select_neighbours` (the ``select_views`` stage)."""
+
+    num_neighbours: int = 8  # source views kept per reference view
+    min_angle_deg: float = 5.0  # triangulation angles (at shared points) below this are down-weighted
+    max_angle_deg: float = 40.0  # ... and above this
+    angle_sigma_deg: float = 5.0  # width of the Gaussian fall-off outside [min_angle_deg, max_angle_deg]
+    max_view_angle_deg: float = 80.0  # pairs whose viewing directions differ by more are never neighbours
+    depth_percentiles: tuple[float, float] = (1.0, 99.0)  # percentiles of sparse point depths -> depth range
+    depth_margin: float = 0.25  # range widened to [p_lo / (1 + m), p_hi * (1 + m)]
+    min_points: int = 20  # fewer visible sparse points: range from all points in front of the camera
+
+
+def angle_weight(theta_deg: np.ndarray, lo: float, hi: float, sigma: float) -> np.ndarray:
+    """Weight in [0, 1] of triangulation angles (degrees): 1 inside [lo, hi], Gaussian fall-off outside."""
+    th = np.asarray(theta_deg, np.float64)
+    below = np.exp(-0.5 * ((th - lo) / sigma) ** 2)
+    above = np.exp(-0.5 * ((th - hi) / sigma) ** 2)
+    return np.where(th < lo, below, np.where(th > hi, above, 1.0))
+
+
+def visibility(cameras: list[Camera], points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V, P) bool: point in front of camera and inside its image; (V, P) float64 depths z (m)."""
+    vis = np.zeros((len(cameras), len(points)), bool)
+    depth = np.zeros((len(cameras), len(points)))
+    for i, c in enumerate(cameras):
+        uv, z = c.project(points)
+        vis[i] = (z > 1e-6) & (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] < c.width) & (uv[:, 1] < c.height)
+        depth[i] = z
+    return vis, depth
+
+
+def select_neighbours(cameras: list[Camera], points: np.ndarray, p: SelectParams) -> dict:
+    """Per view: the best ``p.num_neighbours`` source views and a depth range.
+
+    ``points``: (P, 3) sparse points in the cameras' (metric) frame. Pair score = sum over points visible in
+    both views of :func:`angle_weight` (triangulation angle at the point), 0 for pairs whose viewing
+    directions differ by more than ``max_view_angle_deg``. Returns ``{view: {"neighbours": [names, best
+    first], "scores": [...], "depth_min": m, "depth_max": m, "num_points": visible sparse points}}``.
+    """
+    if len(cameras) < 2:
+        raise PipelineError(f"multi-view stereo needs at least 2 views, got {len(cameras)}")
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    vis, depth = visibility(cameras, points)
+    centers = np.stack([c.center for c in cameras])
+    fwd = np.stack([c.forward for c in cameras])
+    # Unit rays from each point to each camera centre, (V, P, 3), only where needed (small V * P).
+    rays = centers[:, None, :] - points[None]
+    rays /= np.maximum(np.linalg.norm(rays, axis=2, keepdims=True), 1e-12)
+    v = len(cameras)
+    score = np.zeros((v, v))
+    max_cos = math.cos(math.radians(p.max_view_angle_deg))
+    for i in range(v):
+        for j in range(i + 1, v):
+            if fwd[i] @ fwd[j] < max_cos:
+                continue
+            both = vis[i] & vis[j]
+            if not both.any():
+                continue
+            cosang = np.clip(np.einsum("pk,pk->p", rays[i, both], rays[j, both]), -1.0, 1.0)
+            theta = np.degrees(np.arccos(cosang))
+            score[i, j] = score[j, i] = angle_weight(theta, p.min_angle_deg, p.max_angle_deg,
+                                                     p.angle_sigma_deg).sum()
+    out = {}
+    lo_pct, hi_pct = p.depth_percentiles
+    for i, c in enumerate(cameras):
+        order = [j for j in np.argsort(-score[i], kind="stable") if j != i and score[i, j] > 0]
+        order = order[: p.num_neighbours]
+        z = depth[i, vis[i]]
+        if len(z) < p.min_points:
+            z = depth[i, depth[i] > 1e-6]
+            log.warning("view %s sees %d sparse points (< %d): depth range from all %d points in front",
+                        c.name, int(vis[i].sum()), p.min_points, len(z))
+        if len(z) == 0:
+            raise PipelineError(f"view {c.name}: no sparse point in front of the camera, no depth range")
+        zlo, zhi = np.percentile(z, [lo_pct, hi_pct])
+        dmin, dmax = zlo / (1.0 + p.depth_margin), zhi * (1.0 + p.depth_margin)
+        if not order:
+            log.warning("view %s: no neighbour shares sparse points at a usable angle", c.name)
+        out[c.name] = {"neighbours": [cameras[j].name for j in order],
+                       "scores": [float(score[i, j]) for j in order],
+                       "depth_min": float(dmin), "depth_max": float(dmax), "num_points": int(vis[i].sum())}
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- plane sweep
+
+@dataclass
+class DepthParams:
+    """Parameters of :func:`estimate_depth` (the ``estimate_depth`` stage)."""
+
+    downscale: int = 2  # the sweep runs at 1/downscale of the image size (1 = full resolution)
+    num_planes: int = 128  # depth hypotheses per plane family, uniform in inverse depth
+    window: int = 7  # ZNCC window side (pixels at the working resolution, odd)
+    top_k: int = 3  # per pixel and plane, the mean of the best top_k neighbour costs is the cost
+    max_neighbours: int = 8  # at most this many of the selected neighbours are used
+    slant_deg: float = 0.0  # > 0: also sweep 4 plane families tilted by this angle about camera x and y
+    max_cost: float = 0.5  # valid only where the aggregated cost 1 - ZNCC is below this
+    min_rel_std: float = 0.01  # valid only where local std / local mean of the luminance exceeds this
+    plane_chunk: int = 16  # planes processed together (memory / speed trade-off)
+    refine_steps: int = 4  # local refinement: 2 * refine_steps + 1 per-pixel hypotheses over +-1 plane step (0 = off)
+    edge_rel_depth: float = 0.02  # upsampling and normals: neighbours differing by more are a depth edge
+    normal_radius: int = 2  # normals from depth differences over +-this many working pixels (box-smoothed)
+
+
+def _box(x, k: int):
+    """Mean over a k x k window (separable, borders averaged over the pixels inside). x: (B, C, H, W)."""
+    import torch.nn.functional as F
+
+    r = k // 2
+    x = F.avg_pool2d(x, (1, k), stride=1, padding=(0, r), count_include_pad=False)
+    return F.avg_pool2d(x, (k, 1), stride=1, padding=(r, 0), count_include_pad=False)
+
+
+def scaled_camera(cam: Camera, downscale: int) -> Camera:
+    """The camera of the image resized by 1/downscale (pixel-centre convention kept: K rows 0, 1 scaled)."""
+    if downscale == 1:
+        return cam
+    w, h = max(1, round(cam.width / downscale)), max(1, round(cam.height / downscale))
+    sx, sy = w / cam.width, h / cam.height
+    K = cam.K.copy()
+    K[0] *= sx
+    K[1] *= sy
+    return Camera(cam.name, w, h, K, cam.R, cam.t)
+
+
+def _plane_normals(slant_deg: float) -> np.ndarray:
+    """(F, 3) plane normals in the reference camera frame, pointing back at the camera (-z first)."""
+    ns = [np.array([0.0, 0.0, -1.0])]
+    if slant_deg > 0:
+        s, c = math.sin(math.radians(slant_deg)), math.cos(math.radians(slant_deg))
+        ns += [np.array([s, 0, -c]), np.array([-s, 0, -c]), np.array([0, s, -c]), np.array([0, -s, -c])]
+    return np.stack(ns)
+
+
+def _backproject(depth: np.ndarray, cam: Camera) -> np.ndarray:
+    """(H, W) z (m) -> (H, W, 3) camera-frame points."""
+    h, w = depth.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    pix = np.stack([xs + 0.5, ys + 0.5, np.ones_like(xs, dtype=np.float64)], axis=-1)
+    return (pix @ np.linalg.inv(cam.K).T) * depth[..., None]
+
+
+def normals_from_depth(depth: np.ndarray, valid: np.ndarray, cam: Camera, edge_rel: float = 0.02,
+                       radius: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """World-space unit normals (H, W, 3) facing the camera, and their (H, W) validity, from the depth map.
+
+    The back-projected points are averaged over a (2 radius + 1)^2 box (valid pixels only; the depth noise of
+    stereo makes single-pixel differences useless), then differenced over +-radius pixels. A normal is valid
+    where the pixel and its four +-radius neighbours are valid and their depths differ by at most
+    ``edge_rel`` (relative) per pixel of distance (no depth edge in between).
+    """
+    from scipy.ndimage import uniform_filter
+
+    h, w = depth.shape
+    r = max(1, int(radius))
+    d = np.where(valid, depth, 0.0).astype(np.float64)
+    P = _backproject(d, cam)
+    k = 2 * r + 1
+    wsum = uniform_filter(valid.astype(np.float64), k, mode="constant")
+    Ps = np.stack([uniform_filter(P[..., i], k, mode="constant") for i in range(3)], -1)
+    Ps = Ps / np.maximum(wsum, 1e-12)[..., None]
+    ok = np.zeros((h, w), bool)
+    if h <= 2 * r or w <= 2 * r:
+        return np.zeros((h, w, 3), np.float32), ok
+    c = (slice(r, h - r), slice(r, w - r))
+    xa, xb = (slice(r, h - r), slice(2 * r, None)), (slice(r, h - r), slice(None, w - 2 * r))
+    ya, yb = (slice(2 * r, None), slice(r, w - r)), (slice(None, h - 2 * r), slice(r, w - r))
+    good = valid[c].copy()
+    for sa in (xa, xb, ya, yb):
+        good &= valid[sa] & (np.abs(d[sa] - d[c]) <= edge_rel * r * d[c])
+    ok[c] = good
+    n = np.zeros((h, w, 3))
+    n[c] = np.cross(Ps[xa] - Ps[xb], Ps[ya] - Ps[yb])
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    ok &= norm[..., 0] > 1e-12
+    n = np.where(ok[..., None], n / np.maximum(norm, 1e-12), 0.0)
+    flip = np.einsum("hwk,hwk->hw", n, P) > 0  # must face the camera: n . (point - centre) < 0
+    n[flip] *= -1
+    n_world = n @ cam.R  # R^T n
+    return np.where(ok[..., None], n_world, 0.0).astype(np.float32), ok
+
+
+def upsample_depth(depth: np.ndarray, valid: np.ndarray, width: int, height: int,
+                   edge_rel: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(h, w) depth at a working resolution -> (height, width): bilinear where the four source pixels are
+    valid and within ``edge_rel`` of each other, else the nearest source pixel. Returns (depth, valid,
+    (height, width, 2) int nearest source pixel indices (row, col)) for carrying other maps along."""
+    h, w = depth.shape
+    ys = (np.arange(height) + 0.5) * h / height - 0.5
+    xs = (np.arange(width) + 0.5) * w / width - 0.5
+    y0 = np.clip(np.floor(ys).astype(int), 0, h - 1)
+    x0 = np.clip(np.floor(xs).astype(int), 0, w - 1)
+    y1, x1 = np.clip(y0 + 1, 0, h - 1), np.clip(x0 + 1, 0, w - 1)
+    fy = np.clip(ys - y0, 0, 1)[:, None]
+    fx = np.clip(xs - x0, 0, 1)[None, :]
+    d = np.where(valid, depth, 0.0)
+    corners = [d[np.ix_(y0, x0)], d[np.ix_(y0, x1)], d[np.ix_(y1, x0)], d[np.ix_(y1, x1)]]
+    cv = [valid[np.ix_(y0, x0)], valid[np.ix_(y0, x1)], valid[np.ix_(y1, x0)], valid[np.ix_(y1, x1)]]
+    bil = (corners[0] * (1 - fx) * (1 - fy) + corners[1] * fx * (1 - fy) + corners[2] * (1 - fx) * fy
+           + corners[3] * fx * fy)
+    stack = np.stack(corners)
+    all_valid = cv[0] & cv[1] & cv[2] & cv[3]
+    smooth = all_valid & (stack.max(0) <= (1 + edge_rel) * stack.min(0))
+    yn = np.clip(np.round(ys).astype(int), 0, h - 1)
+    xn = np.clip(np.round(xs).astype(int), 0, w - 1)
+    near_idx = np.stack(np.meshgrid(yn, xn, indexing="ij"), axis=-1)
+    near_d = d[near_idx[..., 0], near_idx[..., 1]]
+    near_v = valid[near_idx[..., 0], near_idx[..., 1]]
+    out = np.where(smooth, bil, np.where(near_v, near_d, 0.0))
+    out_valid = smooth | near_v
+    return out.astype(np.float32), out_valid, near_idx
+
+
+def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.ndarray],
+                   src_cams: list[Camera], depth_min: float, depth_max: float, p: DepthParams) -> dict:
+    """Plane-sweep depth of one reference view (module doc).
+
+    ``ref_image``/``src_images``: (H, W, 3) linear RGB (or (H, W) luminance) of the cameras' sizes;
+    depth range in metres (z). Returns maps of the reference camera size: ``depth`` (H, W) float32 z in
+    metres (0 where invalid), ``valid`` bool, ``normal`` (H, W, 3) world-space unit normals facing the
+    camera (0 where unknown), ``cost`` (H, W) best aggregated 1 - ZNCC in [0, 2] (2 where no match), and
+    ``stats`` (dict of counts for the log).
+    """
+    import torch
+    import torch.nn.functional as F
+
+    from ..core.image_io import resize_linear
+
+    if not (0 < depth_min < depth_max) or not np.isfinite(depth_max):
+        raise PipelineError(f"view {ref_cam.name}: bad depth range [{depth_min}, {depth_max}]")
+    if not src_cams:
+        raise PipelineError(f"view {ref_cam.name}: no source views")
+    if p.window % 2 != 1 or p.window < 3:
+        raise PipelineError(f"window must be odd and >= 3, got {p.window}")
+    dev = torch_device()
+    src_cams, src_images = src_cams[: p.max_neighbours], src_images[: p.max_neighbours]
+    k_top = max(1, min(p.top_k, len(src_cams)))
+
+    def lum_at(img, cam):
+        img = np.asarray(img, np.float32)
+        if img.shape[:2] != (cam.height, cam.width):
+            raise PipelineError(f"view {cam.name}: image is {img.shape[1]}x{img.shape[0]}, camera "
+                                f"{cam.width}x{cam.height}")
+        lum = img @ np.array([0.2126, 0.7152, 0.0722], np.float32) if img.ndim == 3 else img
+        wc = scaled_camera(cam, p.downscale)
+        if p.downscale != 1:
+            lum = resize_linear(lum[..., None], wc.width, wc.height)[..., 0]
+        return torch.from_numpy(np.ascontiguousarray(lum)).to(dev), wc
+
+    ref_l, rc = lum_at(ref_image, ref_cam)
+    h, w = ref_l.shape
+    n_pix = h * w
+    kw = p.window
+    ref4 = ref_l[None, None]
+    mu_r = _box(ref4, kw)
+    var_r = (_box(ref4 * ref4, kw) - mu_r * mu_r).clamp_min(0)
+    rel_std = (var_r.sqrt() / mu_r.abs().clamp_min(1e-6))[0, 0]
+
+    ys, xs = torch.meshgrid(torch.arange(h, device=dev, dtype=torch.float64) + 0.5,
+                            torch.arange(w, device=dev, dtype=torch.float64) + 0.5, indexing="ij")
+    pix = torch.stack([xs.ravel(), ys.ravel(), torch.ones(n_pix, device=dev, dtype=torch.float64)])
+    rays = torch.from_numpy(np.linalg.inv(rc.K)).to(dev) @ pix  # (3, N), z = 1
+    r_c = np.linalg.inv(rc.K) @ np.array([w / 2, h / 2, 1.0])
+
+    srcs = []
+    for img, cam in zip(src_images, src_cams):
+        sl, sc = lum_at(img, cam)
+        R_rel = sc.R @ ref_cam.R.T
+        t_rel = sc.t - R_rel @ ref_cam.t
+        Kt = torch.from_numpy(sc.K).to(dev)
+        A = (Kt @ torch.from_numpy(R_rel).to(dev) @ rays).float()  # (3, N)
+        b = (Kt @ torch.from_numpy(t_rel).to(dev)).float()  # (3,)
+        srcs.append((sl[None, None], A, b, sc.width, sc.height))
+
+    mr, vr = mu_r[0], var_r[0]  # (1, h, w)
+    ref_b = ref4[0]
+
+    def sweep(lam):
+        """(nd, N) z depth hypotheses per pixel -> (nd, h, w) aggregated cost (top-k mean of 1 - ZNCC)."""
+        nd = lam.shape[0]
+        topk = torch.full((k_top, nd, h, w), 2.0, device=dev)
+        for s_img, A, b, sw, sh in srcs:
+            P = lam[:, None, :] * A[None] + b[None, :, None]  # (nd, 3, N) homogeneous source pixels
+            z = P[:, 2]
+            front = z > 1e-6
+            zs = torch.where(front, z, torch.ones_like(z))
+            u, v = P[:, 0] / zs, P[:, 1] / zs
+            inside = (front & (u >= 0) & (v >= 0) & (u <= sw) & (v <= sh)).view(nd, h, w)
+            grid = torch.stack([2 * u / sw - 1, 2 * v / sh - 1], dim=-1).view(nd, h, w, 2)
+            grid = torch.where(inside[..., None], grid, torch.full_like(grid, -2.0))
+            smp = F.grid_sample(s_img.expand(nd, 1, -1, -1), grid, mode="bilinear",
+                                padding_mode="border", align_corners=False)  # (nd, 1, h, w)
+            stats = _box(torch.cat([smp, smp * smp, smp * ref_b[None]], dim=1), kw)
+            mu_s = stats[:, 0]
+            var_s = (stats[:, 1] - mu_s * mu_s).clamp_min(0)
+            ncc = (stats[:, 2] - mu_s * mr) / torch.sqrt(var_s * vr + 1e-20)
+            textured = var_s.sqrt() > p.min_rel_std * 0.5 * mu_s.abs().clamp_min(1e-6)
+            cost = torch.where(inside & textured, (1 - ncc).clamp(0, 2), torch.full_like(ncc, 2.0))
+            topk = torch.cat([topk, cost[None]]).topk(k_top, dim=0, largest=False).values
+        return topk.mean(0)
+
+    def parabola(volume):
+        """(D, h, w) costs -> (best cost, fractional index, winner strictly inside)."""
+        nd = volume.shape[0]
+        cmin, idx = volume.min(0)
+        inner = (idx > 0) & (idx < nd - 1)
+        i0 = idx.clamp(1, nd - 2)
+        cm = volume.gather(0, (i0 - 1)[None])[0]
+        cp = volume.gather(0, (i0 + 1)[None])[0]
+        denom = cm - 2 * cmin + cp
+        delta = torch.where(inner & (denom > 1e-9), 0.5 * (cm - cp) / denom.clamp_min(1e-9),
+                            torch.zeros_like(denom)).clamp(-0.5, 0.5)
+        return cmin, idx.double() + delta.double(), inner
+
+    inv = torch.linspace(1.0 / depth_min, 1.0 / depth_max, p.num_planes, device=dev, dtype=torch.float64)
+    step = float(inv[1] - inv[0]) if p.num_planes > 1 else -(1.0 / depth_min - 1.0 / depth_max)
+    best_cost = torch.full((h, w), 2.0, device=dev)
+    best_depth = torch.ones((h, w), device=dev, dtype=torch.float64)
+    best_inner = torch.zeros((h, w), dtype=torch.bool, device=dev)
+    for n_cam in _plane_normals(p.slant_deg):
+        n_t = torch.from_numpy(n_cam).to(dev)
+        # z depth at pixel p of the plane with normal n through z = d0 on the central ray: d0 (n.r_c) / (n.r_p)
+        ratio = float(n_cam @ r_c) / (n_t @ rays)  # (N,)
+        volume = torch.empty((p.num_planes, h, w), device=dev)
+        for c0 in range(0, p.num_planes, p.plane_chunk):
+            lam = (1.0 / inv[c0: c0 + p.plane_chunk])[:, None] * ratio[None]  # (nd, N)
+            in_range = ((lam >= depth_min * 0.999) & (lam <= depth_max * 1.001)).view(-1, h, w)
+            agg = sweep(lam.float())
+            volume[c0: c0 + len(lam)] = torch.where(in_range, agg, torch.full_like(agg, 2.0))
+        cmin, fidx, inner = parabola(volume)
+        del volume
+        depth = (1.0 / (inv[0] + fidx * step)) * ratio.view(h, w)
+        better = cmin < best_cost
+        best_cost = torch.where(better, cmin, best_cost)
+        best_depth = torch.where(better, depth, best_depth)
+        best_inner = torch.where(better, inner, best_inner)
+
+    # Local refinement: per-pixel hypotheses around the winner, spanning +-1 plane step in inverse depth.
+    r_n = max(0, p.refine_steps)
+    if r_n > 0:
+        offs = torch.arange(-r_n, r_n + 1, device=dev, dtype=torch.float64) * (step / r_n)
+        inv_h = (1.0 / best_depth.view(1, -1)) + offs[:, None]  # (2R+1, N)
+        inv_h = inv_h.clamp_min(1e-9)
+        vol = sweep((1.0 / inv_h).float()).view(len(offs), h, w)
+        cmin, fidx, inner = parabola(vol)
+        inv_best = (1.0 / best_depth) + (fidx - r_n) * (step / r_n)
+        keep = inner & (cmin <= best_cost + 1e-6)
+        best_depth = torch.where(keep, 1.0 / inv_best.clamp_min(1e-9), best_depth)
+        best_cost = torch.where(keep, cmin, best_cost)
+        del vol
+
+    cost = best_cost.cpu().numpy()
+    depth = best_depth.cpu().numpy()
+    rel_std = rel_std.cpu().numpy()
+    textured = rel_std > p.min_rel_std
+    ok_cost = cost < p.max_cost
+    inner = best_inner.cpu().numpy()
+    valid = textured & ok_cost & inner & np.isfinite(depth) & (depth > 0)
+    stats = {"pixels": int(valid.size), "textureless": int((~textured).sum()),
+             "high_cost": int((textured & ~ok_cost).sum()), "at_bound": int((textured & ok_cost & ~inner).sum()),
+             "valid": int(valid.sum()), "working_size": [w, h]}
+    depth = np.where(valid, depth, 0.0)
+    n_w, n_ok = normals_from_depth(depth, valid, rc, p.edge_rel_depth, p.normal_radius)
+    full_d, full_v, near = upsample_depth(depth, valid, ref_cam.width, ref_cam.height, p.edge_rel_depth)
+    ny, nx = near[..., 0], near[..., 1]
+    full_n = np.where((full_v & n_ok[ny, nx])[..., None], n_w[ny, nx], 0.0)
+    full_c = np.where(np.isfinite(cost), cost, 2.0)[ny, nx]
+    return {"depth": full_d, "valid": full_v, "normal": full_n.astype(np.float32),
+            "cost": full_c.astype(np.float32), "stats": stats}
+
+
+# ------------------------------------------------------------------------------------ geometric filtering
+
+@dataclass
+class FilterParams:
+    """Parameters of :func:`geometric_consistency` (the ``filter_depth`` stage)."""
+
+    max_rel_depth: float = 0.01  # |z_back - z| / z below this (forward-backward depth agreement)
+    max_reproj_px: float = 1.0  # forward-backward reprojection error below this (pixels, reference image)
+    min_consistent: int = 2  # keep pixels consistent with at least this many neighbours
+    max_neighbours: int = 8  # at most this many of the selected neighbours are checked
+
+
+def geometric_consistency(ref_cam: Camera, ref_depth: np.ndarray, src_cams: list[Camera],
+                          src_depths: list[np.ndarray], max_rel_depth: float = 0.01,
+                          max_reproj_px: float = 1.0) -> np.ndarray:
+    """(H, W) int32: for each reference pixel with depth > 0, the number of source views whose depth map
+    agrees with it.
+
+    Per source: the reference pixel's 3D point projects to (u, v) in the source; the source depth at the
+    nearest pixel (0 = none) back-projects (u, v) to a 3D point, which projects back into the reference at
+    (x', y') with depth z'. Consistent when |(x', y') - (x, y)| < ``max_reproj_px`` and
+    |z' - z| / z < ``max_rel_depth``. ``ref_depth``/``src_depths``: z in metres of each camera's size.
+    """
+    h, w = ref_depth.shape
+    ys, xs = np.nonzero(ref_depth > 0)
+    count = np.zeros((h, w), np.int32)
+    if len(ys) == 0:
+        return count
+    px = np.stack([xs + 0.5, ys + 0.5], axis=1).astype(np.float64)
+    z = ref_depth[ys, xs].astype(np.float64)
+    Kinv = np.linalg.inv(ref_cam.K)
+    world = ((np.concatenate([px, np.ones((len(px), 1))], axis=1) @ Kinv.T) * z[:, None] - ref_cam.t) @ ref_cam.R
+    for sc, sd in zip(src_cams, src_depths):
+        uv, zs = sc.project(world)
+        col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+        inside = (zs > 1e-9) & (col >= 0) & (row >= 0) & (col < sd.shape[1]) & (row < sd.shape[0])
+        ds = np.zeros(len(z))
+        ds[inside] = sd[row[inside], col[inside]]
+        has = inside & (ds > 0)
+        cam_pts = np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ np.linalg.inv(sc.K).T * ds[:, None]
+        back = (cam_pts - sc.t) @ sc.R
+        uv2, z2 = ref_cam.project(back)
+        err = np.linalg.norm(uv2 - px, axis=1)
+        ok = has & (err < max_reproj_px) & (np.abs(z2 - z) < max_rel_depth * z)
+        count[ys[ok], xs[ok]] += 1
+    return count
+
+
+@dataclass
+class FusionParams:
+    """Parameters of the ``fuse_depth`` stage (``pycolmap.stereo_fusion`` options and workspace set-up)."""
+
+    min_num_pixels: int = 3  # a fused point needs this many agreeing pixels (over all views)
+    max_reproj_error: float = 2.0  # pixels: reprojection tolerance when collecting pixels of one point
+    max_depth_error: float = 0.01  # relative depth tolerance (also for the overlap graph)
+    max_normal_error: float = 10.0  # degrees between the normals of pixels of one point
+    overlap_samples: int = 300  # pixels sampled per view to tell fusion which views overlap
+    num_threads: int = 2  # fusion threads
+    seed: int = 0  # seed of the overlap sampling
