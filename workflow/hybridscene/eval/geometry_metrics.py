@@ -1,0 +1,274 @@
+"""Geometry accuracy against ground truth: per-view depth maps and the global mesh.
+
+* :func:`depth_accuracy`: relative depth errors of an estimated depth map against a ground-truth one.
+* :func:`gt_depth_for_camera`: ground-truth depth for any pinhole camera (e.g. 639x479 undistorted SfM
+  cameras aligned to the true frame), by ray casting the GT mesh with :mod:`hybridscene.render.gbuffer`.
+* :func:`mesh_fscore`: precision / recall / F-score of an estimated mesh at a distance threshold, from
+  seeded, area-weighted surface samples and sample-to-surface distances (scipy ``cKDTree`` nearest samples,
+  refined to exact point-to-triangle distances). Recall can be restricted to the GT surface seen by the
+  cameras (:func:`visible_from_cameras`): a closed room's GT mesh includes walls and backs that no camera
+  sees, which no reconstruction can recover.
+* :func:`scene_extent`: the length the thresholds are relative to.
+
+Units: metres; depth is z along the camera axis (CONVENTIONS.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.cameras import Camera
+from ..core.mesh_io import Mesh
+
+
+def depth_accuracy(est_depth: np.ndarray, est_valid: np.ndarray, gt_depth: np.ndarray,
+                   gt_valid: np.ndarray, thresholds=(0.01, 0.05)) -> dict:
+    """Accuracy of an (H, W) estimated depth map (m) against an (H, W) ground truth (m).
+
+    ``est_valid`` / ``gt_valid``: (H, W) bool (or 0/1). Pixels compared: estimated-valid and gt-valid with
+    gt depth > 0 and finite estimates. Returns plain floats / ints:
+
+    * ``within_1pct``, ``within_5pct`` (one key per threshold t, named ``within_{100 t:g}pct``): fraction of the
+      compared pixels with ``|d - gt| / gt < t`` (0 when nothing is compared);
+    * ``completeness``: fraction of gt-valid pixels that have a valid estimate;
+    * ``complete_within_1pct`` ...: fraction of gt-valid pixels with a valid estimate within t (accuracy
+      and completeness in one number);
+    * ``mean_abs_rel``, ``median_abs_rel``: of ``|d - gt| / gt`` over the compared pixels; ``rmse_m``;
+    * counts ``n_est_valid``, ``n_gt_valid``, ``n_compared``, ``n_est_valid_without_gt`` (estimates where the
+      ground truth has no surface; not in the fractions above).
+    """
+    est = np.asarray(est_depth, np.float64)
+    gt = np.asarray(gt_depth, np.float64)
+    if est.shape != gt.shape:
+        raise ValueError(f"depth_accuracy: estimated depth {est.shape} and ground truth {gt.shape} differ")
+    ev = np.asarray(est_valid).astype(bool) & np.isfinite(est) & (est > 0)
+    gv = np.asarray(gt_valid).astype(bool) & np.isfinite(gt) & (gt > 0)
+    both = ev & gv
+    n_cmp, n_gt = int(both.sum()), int(gv.sum())
+    rel = np.abs(est[both] - gt[both]) / gt[both]
+    out: dict = {}
+    for t in thresholds:
+        hits = int(np.count_nonzero(rel < t))
+        key = f"{100 * t:g}pct"
+        out[f"within_{key}"] = hits / n_cmp if n_cmp else 0.0
+        out[f"complete_within_{key}"] = hits / n_gt if n_gt else 0.0
+    out["completeness"] = n_cmp / n_gt if n_gt else 0.0
+    out["mean_abs_rel"] = float(rel.mean()) if n_cmp else 0.0
+    out["median_abs_rel"] = float(np.median(rel)) if n_cmp else 0.0
+    out["rmse_m"] = float(np.sqrt(np.mean((est[both] - gt[both]) ** 2))) if n_cmp else 0.0
+    out.update(n_est_valid=int(ev.sum()), n_gt_valid=n_gt, n_compared=n_cmp,
+               n_est_valid_without_gt=int((ev & ~gv).sum()))
+    return out
+
+
+def gt_scene(gt_mesh: Mesh):
+    """Mitsuba scene of the GT mesh alone, for :func:`gt_depth_for_camera` (build once, reuse per view)."""
+    from ..render.scene import mesh_to_mitsuba
+    from ..render.variant import use_mitsuba
+
+    mi = use_mitsuba()
+    plain = Mesh(np.asarray(gt_mesh.vertices, np.float32), np.asarray(gt_mesh.faces, np.int32))
+    return mi.load_dict({"type": "scene", "gt": mesh_to_mitsuba(plain, "gt")})
+
+
+def gt_depth_for_camera(gt, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth (depth (H, W) float32 z in m, valid (H, W) bool) for ``camera`` (H x W = its size).
+
+    ``gt``: the GT :class:`Mesh` or, to reuse across views, the scene from :func:`gt_scene`.
+    """
+    from ..render.gbuffer import render_gbuffer
+
+    scene = gt_scene(gt) if isinstance(gt, Mesh) else gt
+    g = render_gbuffer(scene, camera)
+    return g["depth"], g["valid"]
+
+
+def scene_extent(reference) -> float:
+    """Scene size (m) that thresholds are relative to: the diagonal of the axis-aligned bounding box of the
+    GT mesh vertices (a :class:`Mesh`), or, for a list of :class:`Camera` (scenes without GT), of the camera
+    centres. Toy room 5 x 2.8 x 4 m: 7.0 m."""
+    if isinstance(reference, Mesh):
+        pts = np.asarray(reference.vertices, np.float64)
+    else:
+        pts = np.array([c.center for c in reference], np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        raise ValueError("scene_extent: no points")
+    return float(np.linalg.norm(pts.max(0) - pts.min(0)))
+
+
+def face_areas(mesh: Mesh) -> np.ndarray:
+    """(F,) float64 triangle areas (m^2); 0 for degenerate triangles and non-finite vertices."""
+    v = np.asarray(mesh.vertices, np.float64)
+    f = np.asarray(mesh.faces, np.int64).reshape(-1, 3)
+    if len(f) == 0:
+        return np.zeros(0)
+    a = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    return np.where(np.isfinite(a), a, 0.0)
+
+
+def sample_surface(mesh: Mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points uniformly distributed over the surface area of ``mesh`` (seeded).
+
+    Returns ((n, 3) float64 points, (n,) int64 face indices); empty arrays when the mesh has no area
+    (no faces, only degenerate ones).
+    """
+    area = face_areas(mesh)
+    total = float(area.sum()) if len(area) else 0.0
+    if n <= 0 or not total > 0:
+        return np.zeros((0, 3)), np.zeros(0, np.int64)
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(area), size=int(n), p=area / total)
+    r1, r2 = rng.random(int(n)), rng.random(int(n))
+    s = np.sqrt(r1)
+    w0, w1, w2 = 1.0 - s, s * (1.0 - r2), s * r2
+    v = np.asarray(mesh.vertices, np.float64)
+    f = np.asarray(mesh.faces, np.int64)[face]
+    pts = w0[:, None] * v[f[:, 0]] + w1[:, None] * v[f[:, 1]] + w2[:, None] * v[f[:, 2]]
+    return pts, face
+
+
+def visible_from_cameras(points: np.ndarray, cameras: list[Camera], depth_maps: list[np.ndarray],
+                         valid_maps: list[np.ndarray], rel_tol: float = 0.02) -> np.ndarray:
+    """(N,) bool: which of the (N, 3) surface points are seen by at least one camera.
+
+    A point is seen by a camera when it projects inside its image, in front of it, and its depth z is at most
+    ``(1 + rel_tol)`` x the largest valid G-buffer depth among the 2 x 2 pixel centres around its projection
+    (the bilinear neighbourhood), i.e. no surface lies in front of it. Taking the largest of the four keeps
+    points on surfaces seen at grazing angles and at silhouettes, where the depth varies within a pixel.
+    ``depth_maps`` / ``valid_maps``: the (H, W) G-buffer depth (m) and validity of each camera, rendered from
+    the same surface (:func:`gt_depth_for_camera`).
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    seen = np.zeros(len(pts), bool)
+    for cam, depth, valid in zip(cameras, depth_maps, valid_maps):
+        todo = np.flatnonzero(~seen)
+        if len(todo) == 0:
+            break
+        px, z = cam.project(pts[todo])
+        h, w = depth.shape
+        inside = (z > 0) & (px[:, 0] >= 0) & (px[:, 0] <= w) & (px[:, 1] >= 0) & (px[:, 1] <= h)
+        idx, px, z = todo[inside], px[inside], z[inside]
+        c0 = np.clip(np.floor(px[:, 0] - 0.5).astype(np.int64), 0, w - 1)
+        r0 = np.clip(np.floor(px[:, 1] - 0.5).astype(np.int64), 0, h - 1)
+        c1, r1 = np.minimum(c0 + 1, w - 1), np.minimum(r0 + 1, h - 1)
+        dmax = np.zeros(len(z))
+        for r, c in ((r0, c0), (r0, c1), (r1, c0), (r1, c1)):
+            dmax = np.maximum(dmax, np.where(valid[r, c], depth[r, c], 0.0))
+        ok = (dmax > 0) & (z <= (1.0 + rel_tol) * dmax)
+        seen[idx[ok]] = True
+    return seen
+
+
+def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(N,) exact Euclidean distance of (N, 3) points ``p`` to the (N, 3)-cornered triangles (a, b, c).
+
+    Closest-point region tests of Ericson, *Real-Time Collision Detection* (2005), sec. 5.1.5, vectorized.
+    Triangles must have non-zero area.
+    """
+    p, a, b, c = (np.asarray(x, np.float64) for x in (p, a, b, c))
+
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    def safe(x):
+        return np.where(np.abs(x) > 1e-300, x, 1e-300)
+
+    ab, ac, ap, bp, cp = b - a, c - a, p - a, p - b, p - c
+    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = safe(va + vb + vc)
+    q = a + ab * (vb / denom)[:, None] + ac * (vc / denom)[:, None]  # interior
+    # Apply the regions in reverse order of precedence, so the first matching test of Ericson wins.
+    e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+    q = np.where(e_bc[:, None], b + (c - b) * ((d4 - d3) / safe((d4 - d3) + (d5 - d6)))[:, None], q)
+    e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    q = np.where(e_ac[:, None], a + ac * (d2 / safe(d2 - d6))[:, None], q)
+    q = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, q)
+    e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    q = np.where(e_ab[:, None], a + ab * (d1 / safe(d1 - d3))[:, None], q)
+    q = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, q)
+    q = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, q)
+    return np.linalg.norm(p - q, axis=1)
+
+
+def _surface_distance(query: np.ndarray, ref_pts: np.ndarray, ref_face: np.ndarray, ref: Mesh, k: int = 8,
+                      chunk: int = 200_000) -> np.ndarray:
+    """(N,) distance of (N, 3) ``query`` points to the surface of ``ref``, from its samples ``ref_pts`` (with
+    their faces ``ref_face``): exact point-to-triangle distance to the faces of the ``k`` nearest samples,
+    never more than the distance to the nearest sample."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(ref_pts)
+    v = np.asarray(ref.vertices, np.float64)
+    f = np.asarray(ref.faces, np.int64)
+    k = int(min(k, len(ref_pts)))
+    out = np.empty(len(query))
+    for s in range(0, len(query), chunk):
+        q = query[s:s + chunk]
+        d, idx = tree.query(q, k=k)
+        d, idx = d.reshape(len(q), k), idx.reshape(len(q), k)
+        tri = f[ref_face[idx.ravel()]]
+        qq = np.repeat(q, k, axis=0)
+        dt = point_triangle_distance(qq, v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]).reshape(len(q), k)
+        out[s:s + chunk] = np.minimum(d[:, 0], dt.min(axis=1))
+    return out
+
+
+def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0, gt_visible=None) -> dict:
+    """Sample-to-surface distances between the two meshes (see :func:`mesh_fscore` for the sampling).
+
+    Returns ``d_est`` ((n,) m, each estimated sample to the GT surface), ``d_gt`` ((n,) m, each GT sample
+    to the estimated surface), ``gt_visible`` ((n,) bool), and the areas / sample spacing. Empty distance
+    arrays when a mesh has no area.
+    """
+    est_pts, est_face = sample_surface(est_mesh, n_samples, seed)
+    gt_pts, gt_face = sample_surface(gt_mesh, n_samples, seed + 1)
+    gt_area = float(face_areas(gt_mesh).sum())
+    vis = np.ones(len(gt_pts), bool) if gt_visible is None else np.asarray(gt_visible(gt_pts), bool)
+    out = {"est_area_m2": float(face_areas(est_mesh).sum()), "gt_area_m2": gt_area,
+           "gt_sample_spacing_m": float(np.sqrt(gt_area / n_samples)) if n_samples > 0 else 0.0,
+           "gt_visible": vis, "d_est": np.zeros(0), "d_gt": np.zeros(0)}
+    if len(est_pts) and len(gt_pts):
+        out["d_est"] = _surface_distance(est_pts, gt_pts, gt_face, gt_mesh)
+        out["d_gt"] = _surface_distance(gt_pts, est_pts, est_face, est_mesh)
+    return out
+
+
+def fscore_from_distances(dist: dict, threshold_m: float) -> dict:
+    """Precision / recall / F-score at ``threshold_m`` from :func:`mesh_distances` output (plain floats).
+
+    ``recall`` counts the visible GT samples only; ``recall_all_gt`` all of them."""
+    d_est, d_gt, vis = dist["d_est"], dist["d_gt"], dist["gt_visible"]
+    p = float(np.mean(d_est < threshold_m)) if len(d_est) else 0.0
+    r = float(np.mean(d_gt[vis] < threshold_m)) if len(d_gt) and vis.any() else 0.0
+    r_all = float(np.mean(d_gt < threshold_m)) if len(d_gt) else 0.0
+    f = 2 * p * r / (p + r) if p + r > 0 else 0.0
+    return {"threshold": float(threshold_m), "precision": p, "recall": r, "fscore": float(f), "recall_all_gt": r_all}
+
+
+def mesh_fscore(est_mesh: Mesh, gt_mesh: Mesh, threshold_m: float, n_samples: int, seed: int = 0,
+                gt_visible=None) -> dict:
+    """Precision, recall and F-score of ``est_mesh`` against ``gt_mesh`` at ``threshold_m`` (m).
+
+    ``n_samples`` seeded, area-weighted surface samples are drawn on each mesh. Precision: fraction of the
+    estimated samples within ``threshold_m`` of the GT surface; recall: fraction of the GT samples within
+    ``threshold_m`` of the estimated surface; F = 2PR / (P + R) (0 when both are 0). Sample-to-surface
+    distance: nearest samples of the other mesh (``cKDTree``), refined by the exact distance to the
+    triangles those samples lie on, so identical meshes give 0; plain sample-to-sample distances would be
+    off by about the sample spacing ``sqrt(area / n_samples)`` (reported as ``gt_sample_spacing_m``).
+
+    ``gt_visible``: optional callable ``(N, 3) points -> (N,) bool`` (e.g. :func:`visible_from_cameras`
+    with the cameras' G-buffers); when given, ``recall`` counts only the visible GT samples (all GT samples
+    still serve as the reference for precision; ``recall_all_gt`` counts all). Degenerate faces and holes
+    are fine: zero-area faces are never sampled; a mesh without area gives precision / recall 0.
+    Returns plain floats and counts.
+    """
+    dist = mesh_distances(est_mesh, gt_mesh, n_samples, seed, gt_visible)
+    out = fscore_from_distances(dist, threshold_m)
+    vis = dist["gt_visible"]
+    out.update(n_samples=int(n_samples), est_area_m2=dist["est_area_m2"], gt_area_m2=dist["gt_area_m2"],
+               gt_sample_spacing_m=dist["gt_sample_spacing_m"], n_gt_samples_visible=int(vis.sum()),
+               gt_visible_fraction=float(vis.mean()) if len(vis) else 0.0,
+               est_to_gt_median_m=float(np.median(dist["d_est"])) if len(dist["d_est"]) else 0.0,
+               gt_to_est_median_m=float(np.median(dist["d_gt"][vis])) if len(dist["d_gt"]) and vis.any() else 0.0)
+    return out
