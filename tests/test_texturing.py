@@ -256,7 +256,7 @@ def test_holes_degenerate_faces_finite(mi, tmp_path, load_stage):
     bad = Mesh(v.astype(np.float32), faces)
     cams = ring_cameras(4)
     write_case(tmp_path, bad, cams, synth_views(bad, cams))
-    out = run_texture_stage(load_stage, tmp_path)
+    out = run_texture_stage(load_stage, tmp_path, chunk_texels=1000)  # also exercises the chunked paths
     tex = read_exr(out / "texture.exr", RGB + ("seen",))  # read_exr rejects NaN / Inf
     assert tex[..., 3].sum() > 0
     tm = read_ply(out / "textured.ply")

@@ -236,7 +236,7 @@ def _slope_tolerance(z: np.ndarray, cos: np.ndarray, focal: float, params: Textu
     return z * (params.depth_tolerance + np.sqrt(1.0 - c * c) / c / focal)
 
 
-def _unreliable_pixels(gbuf: dict, camera: Camera, params: TextureParams) -> np.ndarray:
+def unreliable_pixels(gbuf: dict, camera: Camera, params: TextureParams) -> np.ndarray:
     """(H, W) bool: no surface, or within ``edge_margin_px`` of a depth discontinuity / the silhouette.
 
     A discontinuity is a 3x3 depth spread larger than twice the slope tolerance of the centre pixel.
@@ -258,13 +258,16 @@ def _unreliable_pixels(gbuf: dict, camera: Camera, params: TextureParams) -> np.
 
 
 def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, gbuf: dict, image: np.ndarray,
-                 params: TextureParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 params: TextureParams, bad: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples of one view at (N, 3) texel positions with (N, 3) unit normals.
 
     ``gbuf``: :func:`render_gbuffer` of the mesh for ``camera`` (built without vertex normals, so its
     ``normal`` is the face normal); ``image``: (H, W, 3) linear RGB of the same size. Returns (indices (M,)
     into the N texels that the view sees reliably, colours (M, 3) float32, weights (M,) float32 > 0).
+    ``bad``: the view's :func:`unreliable_pixels` when already computed.
     """
+    texels_pos = np.asarray(texels_pos, np.float64)
+    texels_n = np.asarray(texels_n, np.float64)
     h, w = gbuf["depth"].shape
     if image.shape[:2] != (h, w):
         raise ValueError(f"view {camera.name}: image {image.shape[:2]} != camera {(h, w)}")
@@ -283,7 +286,8 @@ def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, g
     ok &= cos > params.min_cos
     idx = np.nonzero(ok)[0]
     x, y, z, cos = x[idx], y[idx], z[idx], cos[idx]
-    bad = _unreliable_pixels(gbuf, camera, params)
+    if bad is None:
+        bad = unreliable_pixels(gbuf, camera, params)
     depth = gbuf["depth"]
     # All 4 pixels of the bilinear footprint must see this surface point.
     x0 = np.clip(np.floor(x - 0.5).astype(np.int64), 0, w - 1)
@@ -377,8 +381,9 @@ def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callab
     h, w = texels.triangle.shape
     covered = texels.covered
     cov_idx = np.nonzero(covered.ravel())[0]
-    pos = texels.position.reshape(-1, 3)[cov_idx].astype(np.float64)
-    nrm = texels.normal.reshape(-1, 3)[cov_idx].astype(np.float64)
+    pos = texels.position.reshape(-1, 3)[cov_idx]  # float32; chunks go to float64 in view_samples
+    nrm = texels.normal.reshape(-1, 3)[cov_idx]
+    chunk = max(int(params.chunk_texels), 1)
     buf = SampleBuffer(len(cov_idx), params.max_samples)
     scene = visibility_scene(mesh)
     contributions: dict[str, int] = {}
