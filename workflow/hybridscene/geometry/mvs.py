@@ -159,7 +159,9 @@ class DepthParams:
     max_cost: float = 0.5  # valid only where the aggregated cost 1 - ZNCC is below this
     min_rel_std: float = 0.01  # valid only where local std / local mean of the luminance exceeds this
     plane_chunk: int = 16  # planes processed together (memory / speed trade-off)
-    refine_steps: int = 4  # local refinement: 2 * refine_steps + 1 per-pixel hypotheses over +-1 plane step (0 = off)
+    coarse_factor: int = 2  # the full sweep runs at 1/(downscale * coarse_factor); refinement at 1/downscale
+    refine_steps: int = 4  # refinement: 2 * refine_steps + 1 per-pixel hypotheses (0 = off)
+    refine_range: float = 1.5  # ... spanning +-this many coarse plane steps in inverse depth
     edge_rel_depth: float = 0.02  # upsampling and normals: neighbours differing by more are a depth edge
     normal_radius: int = 2  # normals from depth differences over +-this many working pixels (box-smoothed)
 
@@ -273,9 +275,109 @@ def upsample_depth(depth: np.ndarray, valid: np.ndarray, width: int, height: int
     return out.astype(np.float32), out_valid, near_idx
 
 
+class _Level:
+    """Reference and source luminance at one working resolution, with the per-pixel warp terms."""
+
+    def __init__(self, ref_image, ref_cam, src_images, src_cams, downscale: int, window: int, dev):
+        import torch
+
+        from ..core.image_io import resize_linear
+
+        def lum_at(img, cam):
+            img = np.asarray(img, np.float32)
+            lum = img @ np.array([0.2126, 0.7152, 0.0722], np.float32) if img.ndim == 3 else img
+            wc = scaled_camera(cam, downscale)
+            if downscale != 1:
+                lum = resize_linear(lum[..., None], wc.width, wc.height)[..., 0]
+            return torch.from_numpy(np.ascontiguousarray(lum)).to(dev), wc
+
+        self.dev, self.kw = dev, window
+        self.ref, self.cam = lum_at(ref_image, ref_cam)
+        h, w = self.h, self.w = self.ref.shape
+        ref4 = self.ref[None, None]
+        mu = _box(ref4, window)
+        var = (_box(ref4 * ref4, window) - mu * mu).clamp_min(0)
+        self.mu_r, self.var_r = mu[0, 0], var[0, 0]
+        self.rel_std = (var.sqrt() / mu.abs().clamp_min(1e-6))[0, 0].cpu().numpy()
+        ys, xs = torch.meshgrid(torch.arange(h, device=dev, dtype=torch.float64) + 0.5,
+                                torch.arange(w, device=dev, dtype=torch.float64) + 0.5, indexing="ij")
+        pix = torch.stack([xs.ravel(), ys.ravel(), torch.ones(h * w, device=dev, dtype=torch.float64)])
+        self.rays = torch.from_numpy(np.linalg.inv(self.cam.K)).to(dev) @ pix  # (3, N), z = 1
+        self.r_c = np.linalg.inv(self.cam.K) @ np.array([w / 2, h / 2, 1.0])
+        self.srcs = []
+        for img, cam in zip(src_images, src_cams):
+            sl, sc = lum_at(img, cam)
+            R_rel = sc.R @ ref_cam.R.T
+            t_rel = sc.t - R_rel @ ref_cam.t
+            Kt = torch.from_numpy(sc.K).to(dev)
+            A = (Kt @ torch.from_numpy(R_rel).to(dev) @ self.rays).float()  # (3, N)
+            b = (Kt @ torch.from_numpy(t_rel).to(dev)).float()  # (3,)
+            self.srcs.append((sl[None, None], A, b, sc.width, sc.height))
+
+    def sweep(self, lam, k_top: int, min_rel_std: float):
+        """(nd, N) z depth hypotheses per pixel -> (nd, h, w) aggregated cost (top-k mean of 1 - ZNCC)."""
+        import torch
+        import torch.nn.functional as F
+
+        nd, h, w, dev = lam.shape[0], self.h, self.w, self.dev
+        # Running sorted top-k (smallest first) by insertion: 2k elementwise ops per source, no sort.
+        best = [torch.full((nd, h, w), 2.0, device=dev) for _ in range(k_top)]
+        buf = torch.empty((nd, 3, h, w), device=dev)
+        two = torch.tensor(2.0, device=dev)
+        for s_img, A, b, sw, sh in self.srcs:
+            P = torch.addcmul(b[None, :, None], lam[:, None, :], A[None])  # (nd, 3, N) homogeneous pixels
+            z = P[:, 2]
+            front = z > 1e-6
+            zs = torch.where(front, z, torch.ones_like(z))
+            u, v = P[:, 0] / zs, P[:, 1] / zs
+            inside = (front & (u >= 0) & (v >= 0) & (u <= sw) & (v <= sh)).view(nd, h, w)
+            grid = torch.stack([u.mul_(2.0 / sw).sub_(1.0), v.mul_(2.0 / sh).sub_(1.0)], dim=-1).view(nd, h, w, 2)
+            smp = F.grid_sample(s_img.expand(nd, 1, -1, -1), grid, mode="bilinear",
+                                padding_mode="border", align_corners=False)[:, 0]  # (nd, h, w)
+            buf[:, 0] = smp
+            torch.mul(smp, smp, out=buf[:, 1])
+            torch.mul(smp, self.ref, out=buf[:, 2])
+            stats = _box(buf, self.kw)
+            mu_s = stats[:, 0]
+            var_s = stats[:, 1].addcmul_(mu_s, mu_s, value=-1.0).clamp_min_(0)
+            cov = stats[:, 2].addcmul_(mu_s, self.mu_r, value=-1.0)
+            textured = var_s > (min_rel_std * 0.5) ** 2 * mu_s * mu_s
+            cost = (1.0 - cov / torch.sqrt(var_s * self.var_r + 1e-20)).clamp_(0, 2)
+            cost = torch.where(inside & textured, cost, two)
+            prev = None
+            for j in range(k_top):  # insert cost into the sorted list best[0] <= best[1] <= ...
+                cj = cost if prev is None else torch.maximum(prev, cost)
+                prev = best[j]
+                best[j] = torch.minimum(best[j], cj)
+        agg = best[0]
+        for j in range(1, k_top):
+            agg = agg + best[j]
+        return agg / k_top
+
+
+def _parabola(volume):
+    """(D, h, w) costs -> (best cost, fractional index (float64), winner strictly inside)."""
+    import torch
+
+    nd = volume.shape[0]
+    cmin, idx = volume.min(0)
+    inner = (idx > 0) & (idx < nd - 1)
+    i0 = idx.clamp(1, nd - 2)
+    cm = volume.gather(0, (i0 - 1)[None])[0]
+    cp = volume.gather(0, (i0 + 1)[None])[0]
+    denom = cm - 2 * cmin + cp
+    delta = torch.where(inner & (denom > 1e-9), 0.5 * (cm - cp) / denom.clamp_min(1e-9),
+                        torch.zeros_like(denom)).clamp(-0.5, 0.5)
+    return cmin, idx.double() + delta.double(), inner
+
+
 def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.ndarray],
                    src_cams: list[Camera], depth_min: float, depth_max: float, p: DepthParams) -> dict:
     """Plane-sweep depth of one reference view (module doc).
+
+    The sweep over all planes runs at ``1 / (downscale * coarse_factor)`` of the image size; its depth is
+    upsampled to ``1 / downscale`` and refined there with ``2 * refine_steps + 1`` per-pixel hypotheses over
+    +-``refine_range`` coarse plane steps (inverse depth), then a parabola.
 
     ``ref_image``/``src_images``: (H, W, 3) linear RGB (or (H, W) luminance) of the cameras' sizes;
     depth range in metres (z). Returns maps of the reference camera size: ``depth`` (H, W) float32 z in
@@ -286,110 +388,43 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
     import torch
     import torch.nn.functional as F
 
-    from ..core.image_io import resize_linear
-
     if not (0 < depth_min < depth_max) or not np.isfinite(depth_max):
         raise PipelineError(f"view {ref_cam.name}: bad depth range [{depth_min}, {depth_max}]")
     if not src_cams:
         raise PipelineError(f"view {ref_cam.name}: no source views")
     if p.window % 2 != 1 or p.window < 3:
         raise PipelineError(f"window must be odd and >= 3, got {p.window}")
-    dev = torch_device()
-    src_cams, src_images = src_cams[: p.max_neighbours], src_images[: p.max_neighbours]
-    k_top = max(1, min(p.top_k, len(src_cams)))
-
-    def lum_at(img, cam):
-        img = np.asarray(img, np.float32)
-        if img.shape[:2] != (cam.height, cam.width):
+    for img, cam in zip([ref_image] + list(src_images), [ref_cam] + list(src_cams)):
+        if np.asarray(img).shape[:2] != (cam.height, cam.width):
             raise PipelineError(f"view {cam.name}: image is {img.shape[1]}x{img.shape[0]}, camera "
                                 f"{cam.width}x{cam.height}")
-        lum = img @ np.array([0.2126, 0.7152, 0.0722], np.float32) if img.ndim == 3 else img
-        wc = scaled_camera(cam, p.downscale)
-        if p.downscale != 1:
-            lum = resize_linear(lum[..., None], wc.width, wc.height)[..., 0]
-        return torch.from_numpy(np.ascontiguousarray(lum)).to(dev), wc
+    dev = torch_device()
+    src_cams, src_images = list(src_cams)[: p.max_neighbours], list(src_images)[: p.max_neighbours]
+    k_top = max(1, min(p.top_k, len(src_cams)))
+    coarse_f = max(1, int(p.coarse_factor))
+    fine = _Level(ref_image, ref_cam, src_images, src_cams, p.downscale, p.window, dev)
+    coarse = fine if coarse_f == 1 else _Level(ref_image, ref_cam, src_images, src_cams, p.downscale * coarse_f,
+                                               p.window, dev)
 
-    ref_l, rc = lum_at(ref_image, ref_cam)
-    h, w = ref_l.shape
-    n_pix = h * w
-    kw = p.window
-    ref4 = ref_l[None, None]
-    mu_r = _box(ref4, kw)
-    var_r = (_box(ref4 * ref4, kw) - mu_r * mu_r).clamp_min(0)
-    rel_std = (var_r.sqrt() / mu_r.abs().clamp_min(1e-6))[0, 0]
-
-    ys, xs = torch.meshgrid(torch.arange(h, device=dev, dtype=torch.float64) + 0.5,
-                            torch.arange(w, device=dev, dtype=torch.float64) + 0.5, indexing="ij")
-    pix = torch.stack([xs.ravel(), ys.ravel(), torch.ones(n_pix, device=dev, dtype=torch.float64)])
-    rays = torch.from_numpy(np.linalg.inv(rc.K)).to(dev) @ pix  # (3, N), z = 1
-    r_c = np.linalg.inv(rc.K) @ np.array([w / 2, h / 2, 1.0])
-
-    srcs = []
-    for img, cam in zip(src_images, src_cams):
-        sl, sc = lum_at(img, cam)
-        R_rel = sc.R @ ref_cam.R.T
-        t_rel = sc.t - R_rel @ ref_cam.t
-        Kt = torch.from_numpy(sc.K).to(dev)
-        A = (Kt @ torch.from_numpy(R_rel).to(dev) @ rays).float()  # (3, N)
-        b = (Kt @ torch.from_numpy(t_rel).to(dev)).float()  # (3,)
-        srcs.append((sl[None, None], A, b, sc.width, sc.height))
-
-    mr, vr = mu_r[0], var_r[0]  # (1, h, w)
-    ref_b = ref4[0]
-
-    def sweep(lam):
-        """(nd, N) z depth hypotheses per pixel -> (nd, h, w) aggregated cost (top-k mean of 1 - ZNCC)."""
-        nd = lam.shape[0]
-        topk = torch.full((k_top, nd, h, w), 2.0, device=dev)
-        for s_img, A, b, sw, sh in srcs:
-            P = lam[:, None, :] * A[None] + b[None, :, None]  # (nd, 3, N) homogeneous source pixels
-            z = P[:, 2]
-            front = z > 1e-6
-            zs = torch.where(front, z, torch.ones_like(z))
-            u, v = P[:, 0] / zs, P[:, 1] / zs
-            inside = (front & (u >= 0) & (v >= 0) & (u <= sw) & (v <= sh)).view(nd, h, w)
-            grid = torch.stack([2 * u / sw - 1, 2 * v / sh - 1], dim=-1).view(nd, h, w, 2)
-            grid = torch.where(inside[..., None], grid, torch.full_like(grid, -2.0))
-            smp = F.grid_sample(s_img.expand(nd, 1, -1, -1), grid, mode="bilinear",
-                                padding_mode="border", align_corners=False)  # (nd, 1, h, w)
-            stats = _box(torch.cat([smp, smp * smp, smp * ref_b[None]], dim=1), kw)
-            mu_s = stats[:, 0]
-            var_s = (stats[:, 1] - mu_s * mu_s).clamp_min(0)
-            ncc = (stats[:, 2] - mu_s * mr) / torch.sqrt(var_s * vr + 1e-20)
-            textured = var_s.sqrt() > p.min_rel_std * 0.5 * mu_s.abs().clamp_min(1e-6)
-            cost = torch.where(inside & textured, (1 - ncc).clamp(0, 2), torch.full_like(ncc, 2.0))
-            topk = torch.cat([topk, cost[None]]).topk(k_top, dim=0, largest=False).values
-        return topk.mean(0)
-
-    def parabola(volume):
-        """(D, h, w) costs -> (best cost, fractional index, winner strictly inside)."""
-        nd = volume.shape[0]
-        cmin, idx = volume.min(0)
-        inner = (idx > 0) & (idx < nd - 1)
-        i0 = idx.clamp(1, nd - 2)
-        cm = volume.gather(0, (i0 - 1)[None])[0]
-        cp = volume.gather(0, (i0 + 1)[None])[0]
-        denom = cm - 2 * cmin + cp
-        delta = torch.where(inner & (denom > 1e-9), 0.5 * (cm - cp) / denom.clamp_min(1e-9),
-                            torch.zeros_like(denom)).clamp(-0.5, 0.5)
-        return cmin, idx.double() + delta.double(), inner
-
+    # 1. Plane sweep at the coarse level.
+    lv = coarse
+    h, w = lv.h, lv.w
     inv = torch.linspace(1.0 / depth_min, 1.0 / depth_max, p.num_planes, device=dev, dtype=torch.float64)
     step = float(inv[1] - inv[0]) if p.num_planes > 1 else -(1.0 / depth_min - 1.0 / depth_max)
     best_cost = torch.full((h, w), 2.0, device=dev)
-    best_depth = torch.ones((h, w), device=dev, dtype=torch.float64)
+    best_depth = torch.full((h, w), float(depth_max), device=dev, dtype=torch.float64)
     best_inner = torch.zeros((h, w), dtype=torch.bool, device=dev)
     for n_cam in _plane_normals(p.slant_deg):
         n_t = torch.from_numpy(n_cam).to(dev)
         # z depth at pixel p of the plane with normal n through z = d0 on the central ray: d0 (n.r_c) / (n.r_p)
-        ratio = float(n_cam @ r_c) / (n_t @ rays)  # (N,)
+        ratio = float(n_cam @ lv.r_c) / (n_t @ lv.rays)  # (N,)
         volume = torch.empty((p.num_planes, h, w), device=dev)
         for c0 in range(0, p.num_planes, p.plane_chunk):
             lam = (1.0 / inv[c0: c0 + p.plane_chunk])[:, None] * ratio[None]  # (nd, N)
             in_range = ((lam >= depth_min * 0.999) & (lam <= depth_max * 1.001)).view(-1, h, w)
-            agg = sweep(lam.float())
+            agg = lv.sweep(lam.float(), k_top, p.min_rel_std)
             volume[c0: c0 + len(lam)] = torch.where(in_range, agg, torch.full_like(agg, 2.0))
-        cmin, fidx, inner = parabola(volume)
+        cmin, fidx, inner = _parabola(volume)
         del volume
         depth = (1.0 / (inv[0] + fidx * step)) * ratio.view(h, w)
         better = cmin < best_cost
@@ -397,32 +432,45 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         best_depth = torch.where(better, depth, best_depth)
         best_inner = torch.where(better, inner, best_inner)
 
-    # Local refinement: per-pixel hypotheses around the winner, spanning +-1 plane step in inverse depth.
-    r_n = max(0, p.refine_steps)
+    # 2. Upsample (inverse depth, bilinear) to the fine level and refine with per-pixel hypotheses.
+    if fine is not coarse:
+        def up(x, mode):
+            return F.interpolate(x[None, None].double(),
+                                 size=(fine.h, fine.w), mode=mode,
+                                 **({"align_corners": False} if mode == "bilinear" else {}))[0, 0]
+        inv_d = up(1.0 / best_depth, "bilinear")
+        best_inner = up(best_inner, "nearest") > 0.5
+        best_cost = up(best_cost, "nearest").float()
+    else:
+        inv_d = 1.0 / best_depth
+    h, w = fine.h, fine.w
+    r_n = max(0, int(p.refine_steps))
     if r_n > 0:
-        offs = torch.arange(-r_n, r_n + 1, device=dev, dtype=torch.float64) * (step / r_n)
-        inv_h = (1.0 / best_depth.view(1, -1)) + offs[:, None]  # (2R+1, N)
-        inv_h = inv_h.clamp_min(1e-9)
-        vol = sweep((1.0 / inv_h).float()).view(len(offs), h, w)
-        cmin, fidx, inner = parabola(vol)
-        inv_best = (1.0 / best_depth) + (fidx - r_n) * (step / r_n)
-        keep = inner & (cmin <= best_cost + 1e-6)
-        best_depth = torch.where(keep, 1.0 / inv_best.clamp_min(1e-9), best_depth)
-        best_cost = torch.where(keep, cmin, best_cost)
+        spacing = abs(step) * p.refine_range / r_n
+        offs = torch.arange(-r_n, r_n + 1, device=dev, dtype=torch.float64) * spacing
+        inv_h = (inv_d.view(1, -1) + offs[:, None]).clamp_min(1e-9)  # (2R+1, N)
+        vol = torch.cat([fine.sweep((1.0 / inv_h[i: i + p.plane_chunk]).float(), k_top, p.min_rel_std)
+                         for i in range(0, len(offs), p.plane_chunk)]).view(len(offs), h, w)
+        cmin, fidx, inner = _parabola(vol)
         del vol
+        inv_d = (inv_d + (fidx - r_n) * spacing).clamp_min(1e-9)
+        best_cost = cmin
+        best_inner = best_inner & inner if fine is not coarse else best_inner
+    best_depth = 1.0 / inv_d
 
     cost = best_cost.cpu().numpy()
     depth = best_depth.cpu().numpy()
-    rel_std = rel_std.cpu().numpy()
-    textured = rel_std > p.min_rel_std
+    textured = fine.rel_std > p.min_rel_std
     ok_cost = cost < p.max_cost
     inner = best_inner.cpu().numpy()
-    valid = textured & ok_cost & inner & np.isfinite(depth) & (depth > 0)
+    in_range = (depth >= depth_min) & (depth <= depth_max)
+    valid = textured & ok_cost & inner & in_range & np.isfinite(depth)
     stats = {"pixels": int(valid.size), "textureless": int((~textured).sum()),
-             "high_cost": int((textured & ~ok_cost).sum()), "at_bound": int((textured & ok_cost & ~inner).sum()),
-             "valid": int(valid.sum()), "working_size": [w, h]}
+             "high_cost": int((textured & ~ok_cost).sum()),
+             "at_bound": int((textured & ok_cost & ~(inner & in_range)).sum()),
+             "valid": int(valid.sum()), "working_size": [w, h], "sweep_size": [coarse.w, coarse.h]}
     depth = np.where(valid, depth, 0.0)
-    n_w, n_ok = normals_from_depth(depth, valid, rc, p.edge_rel_depth, p.normal_radius)
+    n_w, n_ok = normals_from_depth(depth, valid, fine.cam, p.edge_rel_depth, p.normal_radius)
     full_d, full_v, near = upsample_depth(depth, valid, ref_cam.width, ref_cam.height, p.edge_rel_depth)
     ny, nx = near[..., 0], near[..., 1]
     full_n = np.where((full_v & n_ok[ny, nx])[..., None], n_w[ny, nx], 0.0)
