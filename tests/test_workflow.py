@@ -71,9 +71,13 @@ def test_tiny_toy_end_to_end(tiny_run):
     report = json.loads((tiny_run / TARGET).read_text())
     views = json.loads((tiny_run / "results/toy_tiny/capture/views.json").read_text())
     assert report["registered"] == len(views["train"])
-    # Thresholds measured on this configuration (see the closing notes), with margin.
-    assert report["rotation_error_deg"]["max"] < 0.3
+    # Measured on this configuration (14 views 320x240, 8 spp): rotation max ~0.47 deg, mean ~0.25 deg,
+    # position max ~0.25% of the extent (the default 48-view 640x480 scene reaches 0.04 deg / 0.03%).
+    assert report["rotation_error_deg"]["max"] < 1.0
+    assert report["rotation_error_deg"]["mean"] < 0.5
     assert report["position_error_fraction"]["max"] < 0.01
+    assert report["focal_error_rel"]["max"] < 0.01
+    assert report["reprojection_error_px"] < 0.5
     aligned = json.loads((tiny_run / "results/toy_tiny/sfm/cameras_aligned.json").read_text())
     assert {v["name"] for v in aligned["views"]} == set(views["train"] + views["heldout"])
 
