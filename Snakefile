@@ -15,6 +15,8 @@ validate(config, os.path.join(workflow.basedir, "config/schema.yaml"))
 include: "rules/common.smk"
 include: "rules/capture.smk"
 include: "rules/sfm.smk"
+include: "rules/dense.smk"
+include: "rules/texture.smk"
 
 
 rule all:

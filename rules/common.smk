@@ -56,3 +56,23 @@ def registered_views(scene):
 def is_synthetic(scene):
     """Toy and Mitsuba scenes carry ground truth (true cameras, depth, materials)."""
     return scene_cfg(scene)["kind"] in ("toy", "mitsuba")
+
+
+def dense_images(w):
+    """Linear undistorted images of the registered views (inputs of the dense stages)."""
+    return expand("results/{scene}/mvs/images/{view}.exr", scene=w.scene, view=registered_views(w.scene))
+
+
+def dense_depths(kind):
+    """Input function: the depth maps of kind "depth_raw" or "depth" of all registered views."""
+    def inputs(w):
+        return expand("results/{scene}/mvs/{kind}/{view}.exr", scene=w.scene, kind=kind,
+                      view=registered_views(w.scene))
+
+    return inputs
+
+
+def heldout_images(w):
+    """Linear captured images of the held-out views."""
+    heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
+    return expand("results/{scene}/capture/linear/{view}.exr", scene=w.scene, view=heldout)

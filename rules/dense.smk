@@ -1,27 +1,15 @@
 # Dense geometry: metric cameras, per-view depth maps (one job per view), fusion, the global mesh.
 
 
-def dense_images(w):
-    return expand("results/{scene}/dense/images/{view}.exr", scene=w.scene, view=registered_views(w.scene))
-
-
-def dense_depths(kind):
-    def inputs(w):
-        return expand("results/{scene}/dense/{kind}/{view}.exr", scene=w.scene, kind=kind,
-                      view=registered_views(w.scene))
-
-    return inputs
-
-
 rule metric_cameras:
     input:
         cameras=rules.run_sfm.output.cameras,
         points=rules.run_sfm.output.points,
         alignment=lambda w: rules.evaluate_sfm.output.report if is_synthetic(w.scene) else [],
     output:
-        metric="results/{scene}/dense/cameras.json",
-        metric_points="results/{scene}/dense/points.ply",
-        transform="results/{scene}/dense/transform.json",
+        metric="results/{scene}/mvs/cameras.json",
+        metric_points="results/{scene}/mvs/points.ply",
+        transform="results/{scene}/mvs/transform.json",
     params:
         stage=lambda w: {"metres_per_unit": scene_cfg(w.scene).get("metres_per_unit", 1.0)},
     log:
@@ -42,7 +30,7 @@ rule decode_undistorted:
     input:
         rules.run_sfm.output.model,
     output:
-        linear="results/{scene}/dense/images/{view}.exr",
+        linear="results/{scene}/mvs/images/{view}.exr",
     params:
         stage=lambda w: stage_params("colour"),
         image=lambda w: f"results/{w.scene}/sfm/model/images/{w.view}.png",
@@ -58,3 +46,151 @@ rule decode_undistorted:
         "../envs/capture.yaml"
     script:
         "../workflow/scripts/decode_image.py"
+
+
+rule select_views:
+    input:
+        cameras=rules.metric_cameras.output.metric,
+        points=rules.metric_cameras.output.metric_points,
+    output:
+        neighbours="results/{scene}/mvs/neighbours.json",
+    params:
+        stage=lambda w: stage_params("select_views"),
+        transform="",  # the points are already metric
+    log:
+        "results/{scene}/logs/select_views.log",
+    benchmark:
+        "results/{scene}/benchmarks/select_views.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/select_views.py"
+
+
+rule estimate_depth:
+    input:
+        dense_images,
+        cameras=rules.metric_cameras.output.metric,
+        neighbours=rules.select_views.output.neighbours,
+    output:
+        depth="results/{scene}/mvs/depth_raw/{view}.exr",
+    params:
+        stage=lambda w: stage_params("estimate_depth"),
+        images=lambda w: f"results/{w.scene}/mvs/images",
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/estimate_depth/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/estimate_depth/{view}.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=10,
+        gpu=0,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/estimate_depth.py"
+
+
+rule filter_depth:
+    input:
+        dense_depths("depth_raw"),
+        cameras=rules.metric_cameras.output.metric,
+        neighbours=rules.select_views.output.neighbours,
+    output:
+        filtered="results/{scene}/mvs/depth/{view}.exr",
+    params:
+        stage=lambda w: stage_params("filter_depth"),
+        depths=lambda w: f"results/{w.scene}/mvs/depth_raw",
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/filter_depth/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/filter_depth/{view}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/filter_depth.py"
+
+
+rule fuse_depth:
+    input:
+        dense_depths("depth"),
+        dense_images,
+        cameras=rules.metric_cameras.output.metric,
+    output:
+        fused="results/{scene}/mvs/fused.ply",
+    params:
+        stage=lambda w: stage_params("fuse_depth"),
+        images=lambda w: f"results/{w.scene}/mvs/images",
+        depths=lambda w: f"results/{w.scene}/mvs/depth",
+    log:
+        "results/{scene}/logs/fuse_depth.log",
+    benchmark:
+        "results/{scene}/benchmarks/fuse_depth.tsv"
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=20,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/fuse_depth.py"
+
+
+rule mesh_points:
+    input:
+        fused=rules.fuse_depth.output.fused,
+    output:
+        mesh="results/{scene}/mvs/global_mesh.ply",
+        stats="results/{scene}/mvs/global_mesh.json",
+    params:
+        stage=lambda w: stage_params("mesh_points"),
+    log:
+        "results/{scene}/logs/mesh_points.log",
+    benchmark:
+        "results/{scene}/benchmarks/mesh_points.tsv"
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=20,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/mesh_points.py"
+
+
+rule evaluate_mvs:
+    input:
+        dense_depths("depth"),
+        cameras=rules.metric_cameras.output.metric,
+        gt_mesh="results/{scene}/capture/gt/mesh.ply",
+        mesh=rules.mesh_points.output.mesh,
+    output:
+        report="results/{scene}/report/mvs.json",
+    params:
+        stage=lambda w: stage_params("evaluate_mvs"),
+        depths=lambda w: f"results/{w.scene}/mvs/depth",
+    log:
+        "results/{scene}/logs/evaluate_mvs.log",
+    benchmark:
+        "results/{scene}/benchmarks/evaluate_mvs.tsv"
+    wildcard_constraints:
+        scene=TOY_SCENES,
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/evaluate_mvs.py"
