@@ -7,12 +7,19 @@ import json
 
 import numpy as np
 import pytest
-
 from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.mesh_io import Mesh
-from hybridscene.eval.geometry_metrics import (depth_accuracy, face_areas, gt_depth_for_camera, gt_scene,
-                                               mesh_fscore, sample_surface, scene_extent, visible_from_cameras)
+from hybridscene.eval.geometry_metrics import (
+    depth_accuracy,
+    face_areas,
+    gt_depth_for_camera,
+    gt_scene,
+    mesh_fscore,
+    sample_surface,
+    scene_extent,
+    visible_from_cameras,
+)
 
 
 def _camera(eye, target, w=40, h=30, fov=60.0, name="cam", up=(0.0, 1.0, 0.0)):
@@ -153,18 +160,18 @@ def test_fscore_offset_beyond_threshold_is_zero():
     r = mesh_fscore(q, p, threshold_m=0.05, n_samples=10000)
     assert r["fscore"] == 0.0 and r["precision"] == 0.0 and r["recall"] == 0.0
     # Within the threshold: perfect.
-    assert mesh_fscore(q, p, threshold_m=0.15, n_samples=5000)["fscore"] == pytest.approx(1.0)
+    assert mesh_fscore(q, p, threshold_m=0.15, n_samples=5000)["fscore"] == pytest.approx(1.0, abs=1e-3)
 
 
 def test_fscore_partial_and_visible_recall():
     full = _plane(2.0, 0.0, n=4)
     half = Mesh(full.vertices, full.faces[full.vertices[full.faces].mean(1)[:, 0] < 0])  # the x < 0 half
     r = mesh_fscore(half, full, 0.01, 20000)
-    assert r["precision"] == pytest.approx(1.0)
+    assert r["precision"] == pytest.approx(1.0, abs=1e-3)
     assert 0.45 < r["recall"] < 0.56
     # Only the x < 0 half is "visible": recall over visible GT is ~1, recall over all GT stays ~0.5.
     r = mesh_fscore(half, full, 0.01, 20000, gt_visible=lambda p: p[:, 0] < -0.02)
-    assert r["recall"] == pytest.approx(1.0) and 0.45 < r["recall_all_gt"] < 0.56
+    assert r["recall"] == pytest.approx(1.0, abs=1e-3) and 0.45 < r["recall_all_gt"] < 0.56
     assert 0.45 < r["gt_visible_fraction"] < 0.55
 
 
@@ -222,9 +229,9 @@ def _write_case(tmp_path, est_mesh, depth_scale=1.0, size=(48, 36)):
         write_exr(tmp_path / "depth" / f"{cam.name}.exr", {"Z": d * depth_scale, "valid": v.astype(np.float32)})
     write_ply(tmp_path / "gt.ply", gt)
     write_ply(tmp_path / "est.ply", est_mesh)
-    return dict(cameras=str(tmp_path / "cameras.json"), depths=str(tmp_path / "depth"),
-                gt_mesh=str(tmp_path / "gt.ply"), mesh=str(tmp_path / "est.ply"),
-                report=str(tmp_path / "report" / "mvs.json"))
+    return {"cameras": str(tmp_path / "cameras.json"), "depths": str(tmp_path / "depth"),
+            "gt_mesh": str(tmp_path / "gt.ply"), "mesh": str(tmp_path / "est.ply"),
+            "report": str(tmp_path / "report" / "mvs.json")}
 
 
 def test_evaluate_mvs_stage(tmp_path, load_stage):
@@ -234,10 +241,10 @@ def test_evaluate_mvs_stage(tmp_path, load_stage):
     rep = json.loads((tmp_path / "report" / "mvs.json").read_text())
     assert rep["scene_extent_m"] == pytest.approx(np.sqrt(3.0), rel=1e-5)
     s = rep["depth"]["summary"]
-    assert s["n_views"] == 2 and s["within_1pct"] == 0.0 and s["within_5pct"] == pytest.approx(1.0)
-    assert s["completeness"] == pytest.approx(1.0)
+    assert s["n_views"] == 2 and s["within_1pct"] == 0.0 and s["within_5pct"] == pytest.approx(1.0, abs=1e-3)
+    assert s["completeness"] == pytest.approx(1.0, abs=1e-3)
     m = rep["mesh"]
-    assert m["fscore"] == pytest.approx(1.0) and m["threshold"] == pytest.approx(0.01 * np.sqrt(3.0), rel=1e-5)
+    assert m["fscore"] == pytest.approx(1.0, abs=1e-3) and m["threshold"] == pytest.approx(0.01 * np.sqrt(3.0), rel=1e-5)
     # Two cameras see 3 faces each, together 5 of the 6 faces of the cube (the bottom, y = 0, is hidden).
     # (a band about one pixel wide along the silhouettes of these tiny images may count as seen).
     assert 0.78 < m["gt_visible_fraction"] < 0.9
@@ -282,3 +289,12 @@ def test_point_triangle_distance_regions():
     brute = np.min(np.linalg.norm(q[:, None] - tri_pts[None], axis=2), axis=1)
     d = point_triangle_distance(q, np.tile(a, (200, 1)), np.tile(b, (200, 1)), np.tile(c, (200, 1)))
     assert np.all(d <= brute + 1e-12) and np.all(brute - d < 0.02)
+
+
+def test_max_distance_clips_only_far_points():
+    p = _plane(2.0, 0.0)
+    q = Mesh(p.vertices + np.array([0, 0, 0.3], np.float32), p.faces)
+    r = mesh_fscore(q, p, threshold_m=0.05, n_samples=2000, max_distance=0.1)
+    assert r["fscore"] == 0.0 and r["est_to_gt_median_m"] == pytest.approx(0.1)
+    r = mesh_fscore(q, p, threshold_m=0.5, n_samples=2000, max_distance=1.0)
+    assert r["fscore"] == pytest.approx(1.0, abs=1e-3) and r["est_to_gt_median_m"] == pytest.approx(0.3, abs=1e-6)

@@ -6,15 +6,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.core.image_io import DEPTH, read_exr
 from hybridscene.core.mesh_io import read_ply
-from hybridscene.eval.geometry_metrics import (depth_accuracy, fscore_from_distances, gt_depth_for_camera,
-                                               gt_scene, mesh_distances, scene_extent, visible_from_cameras)
+from hybridscene.eval.geometry_metrics import (
+    depth_accuracy,
+    fscore_from_distances,
+    gt_depth_for_camera,
+    gt_scene,
+    mesh_distances,
+    scene_extent,
+    visible_from_cameras,
+)
 
 log = logging.getLogger(__name__)
 
@@ -28,8 +34,12 @@ class EvaluateMvsParams:
     # Further thresholds (fractions of the extent) reported in "mesh.curve".
     extra_threshold_fractions: list[float] = field(default_factory=lambda: [0.0025, 0.005, 0.02, 0.05],
                                                    metadata={"help": "extra F-score thresholds / extent"})
-    # Surface samples drawn on each mesh (area-weighted); 1e6 on the toy room: ~1 cm spacing vs 7 cm threshold.
-    n_samples: int = field(default=1_000_000, metadata={"help": "surface samples per mesh"})
+    # Surface samples drawn on each mesh (area-weighted); distances are refined to exact point-to-triangle ones,
+    # so the spacing (toy room, 3e5: ~1.8 cm) need not be far below the threshold (7 cm).
+    n_samples: int = field(default=300_000, metadata={"help": "surface samples per mesh"})
+    # Sample-to-surface distances are searched up to this fraction of the extent (clipped beyond; keeps the
+    # search fast for unreconstructed GT surface); must exceed every threshold fraction.
+    max_distance_fraction: float = field(default=0.1, metadata={"help": "distance search bound / extent"})
     # Seed of the surface sampling.
     seed: int = field(default=0, metadata={"help": "sampling seed"})
     # A GT sample counts as seen by a camera when its depth is within this relative tolerance of the GT G-buffer.
@@ -90,11 +100,14 @@ def main(cameras: str, depths: str, gt_mesh: str, mesh: str, report: str, params
     if params.recall_visible_only:
         def visible(p):
             return visible_from_cameras(p, cams, gt_depths, gt_valids, params.visibility_rel_tol)
-    dist = mesh_distances(est, gt, params.n_samples, params.seed, visible)
+    fractions = sorted(set(params.extra_threshold_fractions) | {params.fscore_threshold_fraction})
+    if params.max_distance_fraction <= fractions[-1]:
+        raise PipelineError(f"max_distance_fraction {params.max_distance_fraction} must exceed the largest "
+                            f"threshold fraction {fractions[-1]}")
+    dist = mesh_distances(est, gt, params.n_samples, params.seed, visible, params.max_distance_fraction * extent)
     thr = params.fscore_threshold_fraction * extent
     main_score = fscore_from_distances(dist, thr)
-    curve = [{"fraction": fr, **fscore_from_distances(dist, fr * extent)}
-             for fr in sorted(set(params.extra_threshold_fractions) | {params.fscore_threshold_fraction})]
+    curve = [{"fraction": fr, **fscore_from_distances(dist, fr * extent)} for fr in fractions]
     vis = dist["gt_visible"]
     t_mesh = time.perf_counter() - t0
     log.info("mesh: precision %.4f recall %.4f F %.4f at %.4f m (1%% of extent %.3f m); %.1f%% of the GT surface "
@@ -114,8 +127,9 @@ def main(cameras: str, depths: str, gt_mesh: str, mesh: str, report: str, params
                  "gt_sample_spacing_m": dist["gt_sample_spacing_m"], "est_area_m2": dist["est_area_m2"],
                  "gt_area_m2": dist["gt_area_m2"],
                  "est_to_gt_median_m": float(np.median(dist["d_est"])) if len(dist["d_est"]) else 0.0,
-                 "est_faces": int(len(est.faces)), "est_vertices": int(len(est.vertices)),
-                 "gt_faces": int(len(gt.faces))},
+                 "max_distance_m": params.max_distance_fraction * extent,
+                 "est_faces": len(est.faces), "est_vertices": len(est.vertices),
+                 "gt_faces": len(gt.faces)},
         "timing_s": {"depth": t_depth, "mesh": t_mesh},
     })
 

@@ -3,7 +3,6 @@
 import logging
 
 import numpy as np
-
 from hybridscene.core import stage
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json

@@ -191,35 +191,45 @@ def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.n
     return np.linalg.norm(p - q, axis=1)
 
 
-def _surface_distance(query: np.ndarray, ref_pts: np.ndarray, ref_face: np.ndarray, ref: Mesh, k: int = 8,
-                      chunk: int = 200_000) -> np.ndarray:
+def _surface_distance(query: np.ndarray, ref_pts: np.ndarray, ref_face: np.ndarray, ref: Mesh, k: int = 4,
+                      max_distance: float = np.inf, chunk: int = 200_000) -> np.ndarray:
     """(N,) distance of (N, 3) ``query`` points to the surface of ``ref``, from its samples ``ref_pts`` (with
     their faces ``ref_face``): exact point-to-triangle distance to the faces of the ``k`` nearest samples,
-    never more than the distance to the nearest sample."""
+    never more than the distance to the nearest sample. Distances beyond ``max_distance`` are returned as
+    ``max_distance`` (the k-d tree search stops there, which keeps far-away queries fast)."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(ref_pts)
     v = np.asarray(ref.vertices, np.float64)
     f = np.asarray(ref.faces, np.int64)
     k = int(min(k, len(ref_pts)))
+    bound = float(max_distance) if np.isfinite(max_distance) else np.inf
     out = np.empty(len(query))
     for s in range(0, len(query), chunk):
         q = query[s:s + chunk]
-        d, idx = tree.query(q, k=k)
+        d, idx = tree.query(q, k=k, distance_upper_bound=bound)
         d, idx = d.reshape(len(q), k), idx.reshape(len(q), k)
-        tri = f[ref_face[idx.ravel()]]
-        qq = np.repeat(q, k, axis=0)
-        dt = point_triangle_distance(qq, v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]).reshape(len(q), k)
-        out[s:s + chunk] = np.minimum(d[:, 0], dt.min(axis=1))
+        found = idx < len(ref_pts)  # missing neighbours (beyond the bound) have index len(ref_pts)
+        dist = np.full(len(q), bound)
+        rows, cols = np.nonzero(found)
+        if len(rows):
+            tri = f[ref_face[idx[rows, cols]]]
+            dt = point_triangle_distance(q[rows], v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]])
+            best = np.full((len(q), k), np.inf)
+            best[rows, cols] = np.minimum(dt, d[rows, cols])
+            dist = np.minimum(dist, best.min(axis=1))
+        out[s:s + chunk] = dist
     return out
 
 
-def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0, gt_visible=None) -> dict:
+def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0, gt_visible=None,
+                   max_distance: float = np.inf) -> dict:
     """Sample-to-surface distances between the two meshes (see :func:`mesh_fscore` for the sampling).
 
     Returns ``d_est`` ((n,) m, each estimated sample to the GT surface), ``d_gt`` ((n,) m, each GT sample
-    to the estimated surface), ``gt_visible`` ((n,) bool), and the areas / sample spacing. Empty distance
-    arrays when a mesh has no area.
+    to the estimated surface), both clipped at ``max_distance`` (m; set it above every threshold of
+    interest: the search is much faster for far-away points), ``gt_visible`` ((n,) bool), and the areas /
+    sample spacing. Empty distance arrays when a mesh has no area.
     """
     est_pts, est_face = sample_surface(est_mesh, n_samples, seed)
     gt_pts, gt_face = sample_surface(gt_mesh, n_samples, seed + 1)
@@ -229,8 +239,8 @@ def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0,
            "gt_sample_spacing_m": float(np.sqrt(gt_area / n_samples)) if n_samples > 0 else 0.0,
            "gt_visible": vis, "d_est": np.zeros(0), "d_gt": np.zeros(0)}
     if len(est_pts) and len(gt_pts):
-        out["d_est"] = _surface_distance(est_pts, gt_pts, gt_face, gt_mesh)
-        out["d_gt"] = _surface_distance(gt_pts, est_pts, est_face, est_mesh)
+        out["d_est"] = _surface_distance(est_pts, gt_pts, gt_face, gt_mesh, max_distance=max_distance)
+        out["d_gt"] = _surface_distance(gt_pts, est_pts, est_face, est_mesh, max_distance=max_distance)
     return out
 
 
@@ -247,7 +257,7 @@ def fscore_from_distances(dist: dict, threshold_m: float) -> dict:
 
 
 def mesh_fscore(est_mesh: Mesh, gt_mesh: Mesh, threshold_m: float, n_samples: int, seed: int = 0,
-                gt_visible=None) -> dict:
+                gt_visible=None, max_distance: float = np.inf) -> dict:
     """Precision, recall and F-score of ``est_mesh`` against ``gt_mesh`` at ``threshold_m`` (m).
 
     ``n_samples`` seeded, area-weighted surface samples are drawn on each mesh. Precision: fraction of the
@@ -261,9 +271,10 @@ def mesh_fscore(est_mesh: Mesh, gt_mesh: Mesh, threshold_m: float, n_samples: in
     with the cameras' G-buffers); when given, ``recall`` counts only the visible GT samples (all GT samples
     still serve as the reference for precision; ``recall_all_gt`` counts all). Degenerate faces and holes
     are fine: zero-area faces are never sampled; a mesh without area gives precision / recall 0.
-    Returns plain floats and counts.
+    ``max_distance``: distances are clipped there (faster; keep it above ``threshold_m``). Returns plain
+    floats and counts.
     """
-    dist = mesh_distances(est_mesh, gt_mesh, n_samples, seed, gt_visible)
+    dist = mesh_distances(est_mesh, gt_mesh, n_samples, seed, gt_visible, max_distance)
     out = fscore_from_distances(dist, threshold_m)
     vis = dist["gt_visible"]
     out.update(n_samples=int(n_samples), est_area_m2=dist["est_area_m2"], gt_area_m2=dist["gt_area_m2"],

@@ -57,8 +57,8 @@ class MeshingParams:
     face_budget: int = field(default=200_000, metadata={"help": "max faces after decimation, 0 = off"})
     # Fewer input points than this (after outlier removal) is an error.
     min_points: int = field(default=100, metadata={"help": "minimum number of input points"})
-    # Threads of the Poisson solver.
-    poisson_threads: int = field(default=2, metadata={"help": "Poisson solver threads"})
+    # Threads of the Poisson solver (OpenMP). 1 by default: on a shared 2-core machine 2 threads ran 9x slower.
+    poisson_threads: int = field(default=1, metadata={"help": "Poisson solver threads"})
 
 
 @dataclass
@@ -170,10 +170,7 @@ def _poisson(points: np.ndarray, normals: np.ndarray, params: MeshingParams):
         pointweight=float(params.point_weight), threads=int(params.poisson_threads), preclean=True)
     m = ms.current_mesh()
     v, f = m.vertex_matrix(), m.face_matrix().astype(np.int32)
-    try:
-        density = m.vertex_scalar_array()
-    except Exception:  # no quality attribute in this build
-        density = np.zeros(len(v))
+    density = m.vertex_scalar_array() if m.has_vertex_scalar() else np.zeros(len(v))
     return v, f, np.asarray(density, np.float64)
 
 
@@ -219,7 +216,7 @@ def mesh_from_points(points: np.ndarray, normals: np.ndarray, params: MeshingPar
                             f"{params.min_points}) to mesh", source)
     keep = remove_outliers(points, params.outlier_neighbors, params.outlier_std_ratio)
     points, normals = points[keep], normals[keep]
-    stats["points_after_outlier_filter"] = int(len(points))
+    stats["points_after_outlier_filter"] = len(points)
     if len(points) < params.min_points:
         raise PipelineError(f"too few points after outlier removal ({len(points)} < {params.min_points})", source)
     spacing = point_spacing(points)
@@ -228,7 +225,7 @@ def mesh_from_points(points: np.ndarray, normals: np.ndarray, params: MeshingPar
     t = time.perf_counter()
     v, f, density = _poisson(points, normals, params)
     stats["time_poisson_s"] = time.perf_counter() - t
-    stats["poisson_faces"] = int(len(f))
+    stats["poisson_faces"] = len(f)
     log.info("screened Poisson depth %d: %d vertices, %d faces (%.1f s)", params.depth, len(v), len(f),
              stats["time_poisson_s"])
     if len(f) == 0:
@@ -248,14 +245,14 @@ def mesh_from_points(points: np.ndarray, normals: np.ndarray, params: MeshingPar
         keep_v &= ~low
         log.info("trim: %d vertices below the %.3f density quantile (%.3g)", int(low.sum()), params.density_quantile, thr)
     v, f, _ = _compact(v, f, keep_v)
-    stats["faces_after_trim"] = int(len(f))
+    stats["faces_after_trim"] = len(f)
     if len(f) == 0:
         raise PipelineError("empty mesh after trimming (trim_distance_factor / density_quantile too strict?)",
                             source)
 
     v, f, n_small = remove_small_components(v, f, params.min_component_fraction)
     stats["components_removed"] = n_small
-    stats["faces_after_components"] = int(len(f))
+    stats["faces_after_components"] = len(f)
     log.info("removed %d components smaller than %.3g x the largest; %d faces left", n_small,
              params.min_component_fraction, len(f))
     if len(f) == 0:
@@ -270,8 +267,8 @@ def mesh_from_points(points: np.ndarray, normals: np.ndarray, params: MeshingPar
     if params.face_budget > 0 and len(f) > params.face_budget:
         # Quadric collapse can stop a few faces short of the target; drop nothing silently, say so.
         log.warning("decimation left %d faces, above the budget %d", len(f), params.face_budget)
-    stats["faces_out"] = int(len(f))
-    stats["vertices_out"] = int(len(v))
+    stats["faces_out"] = len(f)
+    stats["vertices_out"] = len(v)
     stats["time_total_s"] = time.perf_counter() - t0
     log.info("final mesh: %d vertices, %d faces (%.1f s total)", len(v), len(f), stats["time_total_s"])
     mesh = Mesh(np.asarray(v, np.float32), np.asarray(f, np.int32), vertex_normals(v, f))
