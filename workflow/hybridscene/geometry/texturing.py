@@ -391,10 +391,14 @@ def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callab
     for k, cam in enumerate(cameras):
         image = load_image(cam.name)
         gbuf = render_gbuffer(scene, cam)
-        idx, colour, weight = view_samples(pos, nrm, cam, gbuf, image, params)
-        buf.add(idx, colour, weight)
-        contributions[cam.name] = len(idx)
-        log.info("view %s (%d/%d): %d texels sampled (%.1f s)", cam.name, k + 1, len(cameras), len(idx),
+        bad = unreliable_pixels(gbuf, cam, params)
+        n_view = 0
+        for a in range(0, len(pos), chunk):  # bounded temporaries: chunk_texels at a time
+            idx, colour, weight = view_samples(pos[a:a + chunk], nrm[a:a + chunk], cam, gbuf, image, params, bad)
+            buf.add(idx + a, colour, weight)
+            n_view += len(idx)
+        contributions[cam.name] = n_view
+        log.info("view %s (%d/%d): %d texels sampled (%.1f s)", cam.name, k + 1, len(cameras), n_view,
                  time.perf_counter() - t0)
     seen_cov = buf.seen
     med = buf.weighted_median(params.chunk_texels)
@@ -450,9 +454,14 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
     return 100.0 if mse < 1e-10 else float(-10.0 * np.log10(mse))
 
 
-def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """(3,) least-squares per-channel gain g minimizing |g * rendered - target|^2 over ``mask``; 1 if undefined."""
-    x = rendered[mask].astype(np.float64)
-    y = target[mask].astype(np.float64)
+def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray, saturation: float = 0.99) -> np.ndarray:
+    """(3,) least-squares per-channel gain g minimizing |g * rendered - target|^2 over ``mask``.
+
+    Fitted on the pixels where both images are below ``saturation`` in every channel: clipped highlights, light
+    sources and light baked into the texture would bias it. 1 where undefined.
+    """
+    use = mask & np.all(target < saturation, axis=-1) & np.all(rendered < saturation, axis=-1)
+    x = rendered[use].astype(np.float64)
+    y = target[use].astype(np.float64)
     den = (x * x).sum(axis=0)
     return np.where(den > 1e-12, (x * y).sum(axis=0) / np.maximum(den, 1e-12), 1.0)
