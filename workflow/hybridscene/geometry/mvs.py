@@ -14,15 +14,23 @@ float32 images. The depth estimator is a vectorized torch plane sweep:
   the number of neighbours;
 * winner-take-all per pixel, then a parabola through the costs of the neighbouring planes (sub-plane
   refinement in inverse depth);
+* coarse to fine: the sweep over all planes runs at ``1 / (downscale * coarse_factor)`` of the image size;
+  its inverse depth is upsampled to ``1 / downscale`` and refined there with ``2 * refine_steps + 1``
+  per-pixel hypotheses over +-``refine_range`` coarse plane steps, then a parabola again;
 * invalid: cost above ``max_cost``, low relative local contrast (textureless), winner at a bound of the range.
 
-The sweep runs at ``1 / downscale`` of the image size; depth is brought back to the camera size
-(bilinear inside smooth regions, nearest across depth edges). Memory per view is about
-``num_planes * (h * w)`` floats for one plane family's cost volume plus ``(top_k + 4) * plane_chunk * h * w``
-floats of work buffers (h, w = working size); it does not grow with the number of views.
+Depth is brought back to the camera size (bilinear inside smooth regions, nearest across depth edges).
+Memory per view is about ``num_planes * h * w`` floats for one plane family's cost volume plus
+``(top_k + 5) * plane_chunk * h * w`` floats of work buffers (h, w = working size), the images and a few
+(h, w, 3) maps, plus per neighbour its luminance and a (3, h * w) warp term; the cost volumes do not grow
+with the number of neighbours (a running top-k) and nothing grows with the number of views.
 
-``pycolmap.patch_match_stereo`` (COLMAP's PatchMatch) needs CUDA; :func:`patch_match_available` says whether
-this pycolmap build has it. The pipeline uses the plane sweep here, which runs everywhere.
+``pycolmap.patch_match_stereo`` (COLMAP's PatchMatch) needs a CUDA build of pycolmap (the PyPI wheels are
+CPU-only; :func:`patch_match_available` says whether this one has it) and processes all views of a workspace
+in one call, so it does not fit the one-job-per-view stages; with CUDA, :mod:`.colmap_dense` writes the
+workspace it expects (``images/``, ``sparse/``, ``stereo/patch-match.cfg``) and the ``.geometric.bin`` maps it
+leaves are read by :func:`~.colmap_dense.read_colmap_array`. The pipeline uses the plane sweep here, which
+runs everywhere (torch on CUDA when available, else CPU).
 """
 
 from __future__ import annotations
@@ -151,7 +159,7 @@ class DepthParams:
     """Parameters of :func:`estimate_depth` (the ``estimate_depth`` stage)."""
 
     downscale: int = 2  # the sweep runs at 1/downscale of the image size (1 = full resolution)
-    num_planes: int = 128  # depth hypotheses per plane family, uniform in inverse depth
+    num_planes: int = 64  # depth hypotheses per plane family, uniform in inverse depth (coarse sweep)
     window: int = 7  # ZNCC window side (pixels at the working resolution, odd)
     top_k: int = 3  # per pixel and plane, the mean of the best top_k neighbour costs is the cost
     max_neighbours: int = 8  # at most this many of the selected neighbours are used
