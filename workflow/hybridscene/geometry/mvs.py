@@ -160,7 +160,7 @@ class DepthParams:
 
     downscale: int = 2  # the sweep runs at 1/downscale of the image size (1 = full resolution)
     num_planes: int = 64  # depth hypotheses per plane family, uniform in inverse depth (coarse sweep)
-    window: int = 7  # ZNCC window side (pixels at the working resolution, odd)
+    window: int = 5  # ZNCC window side (pixels at the working resolution, odd; larger fattens depth edges)
     top_k: int = 3  # per pixel and plane, the mean of the best top_k neighbour costs is the cost
     max_neighbours: int = 8  # at most this many of the selected neighbours are used
     slant_deg: float = 0.0  # > 0: also sweep 4 plane families tilted by this angle about camera x and y
