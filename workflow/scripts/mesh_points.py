@@ -33,4 +33,4 @@ def main(fused: str, mesh: str, params: MeshingParams, stats: str | None = None)
 if "snakemake" in globals():
     stage.run_snakemake(main, MeshingParams, snakemake)  # noqa: F821
 elif __name__ == "__main__":
-    stage.run_cli(main, MeshingParams, inputs=("fused",), outputs=("mesh",))
+    stage.run_cli(main, MeshingParams, inputs=("fused",), outputs=("mesh", "stats"))

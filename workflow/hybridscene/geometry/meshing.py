@@ -7,9 +7,9 @@ Steps of :func:`mesh_from_points` (all vectorized; pymeshlab for Poisson and dec
    deviations (1.4826 x MAD) is dropped.
 2. Screened Poisson reconstruction (pymeshlab ``generate_surface_reconstruction_screened_poisson``) with the
    oriented normals of the points. Poisson closes every hole (a closed room has no boundary), so:
-3. Trimming: vertices farther than ``trim_distance_factor`` x the point spacing from the nearest input
-   point are removed with their faces (the point spacing is the median nearest-neighbour distance of the
-   inputs). Optionally also vertices whose Poisson density (the vertex quality MeshLab writes) is below
+3. Trimming: vertices farther than ``trim_distance_factor`` x the local point spacing from the nearest
+   input point are removed with their faces (local spacing of a point: mean distance to its
+   ``trim_spacing_neighbors`` nearest neighbours, at least the median nearest-neighbour distance of all). Optionally also vertices whose Poisson density (the vertex quality MeshLab writes) is below
    the ``density_quantile`` quantile.
 4. Connected components (sharing a vertex) with fewer faces than ``min_component_fraction`` x the faces of
    the largest are removed.
@@ -37,8 +37,9 @@ log = logging.getLogger(__name__)
 class MeshingParams:
     """Parameters of :func:`mesh_from_points` (config section ``meshing``)."""
 
-    # Octree depth of screened Poisson: cell size ~ 1.1 x bounding-box size / 2**depth (toy room, depth 10: ~7 mm).
-    depth: int = field(default=10, metadata={"help": "Poisson octree depth"})
+    # Octree depth of screened Poisson: cell ~ 1.1 x bounding-box size / 2**depth (toy room, depth 9: ~1.2 cm).
+    # Toy, 200k GT-derived points: depth 9 Poisson 34 s, depth 10 131 s; same F-score after decimation to 200k.
+    depth: int = field(default=9, metadata={"help": "Poisson octree depth"})
     # Poisson: minimum number of points per octree node (higher = smoother, for noisy points).
     samples_per_node: float = field(default=1.5, metadata={"help": "Poisson samples per node"})
     # Screening weight of the point interpolation (0 = classic unscreened Poisson).
@@ -47,8 +48,11 @@ class MeshingParams:
     outlier_neighbors: int = field(default=16, metadata={"help": "k of the point outlier filter, 0 = off"})
     # Points whose mean k-NN distance exceeds median + ratio x robust std of that statistic are dropped.
     outlier_std_ratio: float = field(default=3.0, metadata={"help": "outlier threshold in robust std"})
-    # Remove mesh vertices farther than this x point spacing from the nearest input point (0 disables).
+    # Remove mesh vertices farther than this x the local point spacing from the nearest input point (0 disables).
     trim_distance_factor: float = field(default=4.0, metadata={"help": "trim distance in point spacings, 0 = off"})
+    # Local point spacing = mean distance of a point to this many nearest neighbours (at least the global
+    # median nearest-neighbour distance), so sparse far surfaces are not trimmed away.
+    trim_spacing_neighbors: int = field(default=4, metadata={"help": "neighbours of the local spacing"})
     # Remove vertices whose Poisson density is below this quantile of all vertex densities (0 disables).
     density_quantile: float = field(default=0.0, metadata={"help": "Poisson density trim quantile, 0 = off"})
     # Remove connected components with fewer faces than this fraction of the largest component.
@@ -235,10 +239,14 @@ def mesh_from_points(points: np.ndarray, normals: np.ndarray, params: MeshingPar
     if params.trim_distance_factor > 0:
         from scipy.spatial import cKDTree
 
-        dist, _ = cKDTree(points).query(v, k=1)
-        keep_v &= dist <= params.trim_distance_factor * spacing
-        log.info("trim: %d of %d vertices farther than %.1f x spacing (%.4f m) from any point", int((~keep_v).sum()),
-                 len(v), params.trim_distance_factor, params.trim_distance_factor * spacing)
+        tree = cKDTree(points)
+        k = max(1, min(int(params.trim_spacing_neighbors), len(points) - 1))
+        nd, _ = tree.query(points, k=k + 1)
+        local = np.maximum(nd[:, 1:].reshape(len(points), k).mean(axis=1), spacing)
+        dist, nearest = tree.query(v, k=1)
+        keep_v &= dist <= params.trim_distance_factor * local[nearest]
+        log.info("trim: %d of %d vertices farther than %.1f x the local spacing (median %.4f m) from any point",
+                 int((~keep_v).sum()), len(v), params.trim_distance_factor, float(np.median(local)))
     if params.density_quantile > 0 and np.ptp(density) > 0:
         thr = np.quantile(density, params.density_quantile)
         low = density < thr
