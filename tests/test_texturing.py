@@ -229,6 +229,7 @@ def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
     rep = json.loads((tmp_path / "report" / "texture.json").read_text())
     assert rep["mean"]["psnr"] > 30.0 and rep["mean"]["psnr_gain"] >= rep["mean"]["psnr"] - 1e-6
     assert 0.05 < rep["mean"]["coverage"] < 0.9
+    assert 0.8 < rep["mean"]["observed"] <= 1.0
     assert sorted(p.name for p in (tmp_path / "previews").iterdir()) == ["held_000.png", "held_001.png"]
 
 

@@ -9,7 +9,7 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.core.image_io import RGB, read_exr, write_preview
+from hybridscene.core.image_io import RGB, exr_channel_names, read_exr, write_preview
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
 from hybridscene.geometry.texturing import psnr, render_textured, rgb_gain
@@ -29,7 +29,8 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
 
     ``report`` (JSON): per view and mean PSNR (dB, linear RGB clipped to [0, 1], over the pixels the mesh
     covers) raw and after a per-view least-squares RGB gain (exposure / white balance of the capture), the
-    gain and the coverage fraction. ``previews`` (folder): ``<view>.png`` sRGB, rendered | captured | |diff|.
+    gain, the coverage fraction and ``observed`` (fraction of the covered pixels whose texels a train view
+    saw, from the texture's ``seen`` channel when it has one). ``previews`` (folder): ``<view>.png`` sRGB, rendered | captured | |diff|.
     """
     from hybridscene.render.scene import mesh_to_mitsuba
     from hybridscene.render.variant import use_mitsuba
@@ -37,7 +38,9 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     mesh = read_ply(textured)
     if mesh.uv is None or mesh.faces is None or len(mesh.faces) == 0:
         raise PipelineError("textured mesh needs faces and s t texture coordinates", textured)
-    tex = read_exr(texture, RGB)
+    # The bake's `seen` channel (1 = observed, 0 = filled), when present, tells how much of a view is observed.
+    has_seen = "seen" in exr_channel_names(texture)
+    tex = read_exr(texture, RGB + (("seen",) if has_seen else ()))
     cams = {c.name: c for c in load_cameras(cameras)}
     heldout = read_views(views)["heldout"]
     missing = [v for v in heldout if v not in cams]
@@ -54,18 +57,22 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         if img.shape[:2] != (cam.height, cam.width):
             raise PipelineError(f"image is {img.shape[1]}x{img.shape[0]}, camera {cam.width}x{cam.height}", path)
         rendered, mask = render_textured(scene, cam, tex)
+        rendered, observed = rendered[..., :3], rendered[..., 3:]
         gain = rgb_gain(rendered, img, mask)
         comp = rendered * gain.astype(np.float32)
         per_view[name] = {"psnr": psnr(rendered, img, mask), "psnr_gain": psnr(comp, img, mask),
                           "gain": gain.tolist(), "coverage": float(mask.mean())}
+        if has_seen:
+            per_view[name]["observed"] = float(np.mean(observed[mask, 0] >= 0.5)) if mask.any() else 0.0
         log.info("%s: PSNR %.2f dB raw, %.2f dB with gain %s, coverage %.3f", name, per_view[name]["psnr"],
                  per_view[name]["psnr_gain"], np.round(gain, 3).tolist(), per_view[name]["coverage"])
         diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
         write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
     summary = {}
     if per_view:
-        for key in ("psnr", "psnr_gain", "coverage"):
-            summary[key] = float(np.mean([v[key] for v in per_view.values()]))
+        for key in ("psnr", "psnr_gain", "coverage", "observed"):
+            if all(key in v for v in per_view.values()):
+                summary[key] = float(np.mean([v[key] for v in per_view.values()]))
     else:
         log.info("no held-out views in %s: empty report", views)
     write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,

@@ -433,14 +433,14 @@ def bake_texture(mesh: Mesh, cameras: list[Camera], load_image: Callable[[str], 
 
 def render_textured(scene, camera: Camera, texture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Emission-free render of a textured mesh: G-buffer uv lookup (:func:`sample_atlas`) of ``texture``
-    (H_t, W_t, 3) linear RGB. ``scene`` holds the mesh with uv (:func:`mesh_to_mitsuba`). Returns
-    ((H, W, 3) float32 linear RGB, 0 off the mesh; (H, W) bool mesh coverage)."""
+    (H_t, W_t, C) (e.g. linear RGB, optionally more channels). ``scene`` holds the mesh with uv
+    (:func:`mesh_to_mitsuba`). Returns ((H, W, C) float32, 0 off the mesh; (H, W) bool mesh coverage)."""
     from ..render.gbuffer import render_gbuffer
     from ..render.scene import sample_atlas
 
     g = render_gbuffer(scene, camera)
     mask = g["valid"]
-    out = np.zeros((camera.height, camera.width, 3), np.float32)
+    out = np.zeros((camera.height, camera.width, texture.shape[-1]), np.float32)
     out[mask] = sample_atlas(texture, g["uv"][mask])
     return out, mask
 
