@@ -463,7 +463,7 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         del vol
         inv_d = (inv_d + (fidx - r_n) * spacing).clamp_min(1e-9)
         best_cost = cmin
-        best_inner = best_inner & inner if fine is not coarse else best_inner
+        best_inner = best_inner & inner  # no minimum inside the refinement span: unreliable
     best_depth = 1.0 / inv_d
 
     cost = best_cost.cpu().numpy()
