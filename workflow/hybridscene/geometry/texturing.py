@@ -13,7 +13,7 @@ Pipeline (all vectorized; the only Python loops run over views and over fixed-si
    depth edges); the colour is the bilinear sample of the view's linear RGB image, the weight
    ``cos^angle_power / z^distance_power``.
    Per texel a bounded buffer keeps the ``max_samples`` highest-weight samples seen so far (memory
-   ``N_texels * max_samples * 16`` bytes, independent of the number of views); the texel colour is their
+   ``N_texels * max_samples * 10`` bytes, independent of the number of views); the texel colour is their
    weighted median, per channel.
 4. :func:`fill_unseen` - texels that no view saw (inside charts or in the gutter between charts) take the
    colour of the nearest observed texel (Euclidean distance transform) and get ``seen = 0``.
@@ -53,9 +53,10 @@ class TextureParams:
     normal_agreement: float = 0.0  # visible only if dot(texel normal, G-buffer normal) > this (thin walls)
     angle_power: float = 1.0  # sample weight cos^angle_power ...
     distance_power: float = 2.0  # ... / depth^distance_power (cos / z^2 ~ texel footprint in pixels)
-    max_samples: int = 8  # per texel, the highest-weight samples kept for the weighted median
+    max_samples: int = 16  # per texel, the highest-weight samples kept for the weighted median (toy: 3 / 8 / 16 / 32
+    # samples -> 25.3 / 26.5 / 27.6 / 27.8 dB held-out PSNR after gain; memory N_texels * this * 10 bytes)
     border_px: float = 1.0  # samples whose projection is within this many pixels of the image border are dropped
-    chunk_texels: int = 1 << 20  # texels per ray-casting / median chunk (bounds peak memory)
+    chunk_texels: int = 1 << 20  # texels per ray-casting / projection chunk, samples per median chunk (peak memory)
 
 
 @dataclass
@@ -307,12 +308,16 @@ def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, g
 
 
 class SampleBuffer:
-    """Per texel, the ``k`` highest-weight (colour, weight) samples seen so far; memory N * k * 16 bytes."""
+    """Per texel, the ``k`` highest-weight (colour, weight) samples seen so far.
+
+    Colours are stored as float16 (relative precision 5e-4, ample for linear radiance up to 65504), weights as
+    float32: memory N * k * 10 bytes.
+    """
 
     def __init__(self, n: int, k: int):
         if k < 1:
             raise ValueError("max_samples must be >= 1")
-        self.colour = np.zeros((n, k, 3), np.float32)
+        self.colour = np.zeros((n, k, 3), np.float16)
         self.weight = np.zeros((n, k), np.float32)
 
     def add(self, idx: np.ndarray, colour: np.ndarray, weight: np.ndarray) -> None:
@@ -320,7 +325,7 @@ class SampleBuffer:
         slot = np.argmin(self.weight[idx], axis=1)
         better = weight > self.weight[idx, slot]
         i, s = idx[better], slot[better]
-        self.colour[i, s] = colour[better]
+        self.colour[i, s] = np.clip(colour[better], -65000.0, 65000.0)
         self.weight[i, s] = weight[better]
 
     @property
@@ -333,18 +338,21 @@ class SampleBuffer:
         return (self.weight > 0).sum(axis=1).astype(np.int32)
 
     def weighted_median(self, chunk: int = 1 << 20) -> np.ndarray:
-        """(N, 3) float32 per-channel weighted median (the lower one); 0 where no sample."""
-        n = len(self.weight)
+        """(N, 3) float32 per-channel weighted median (the lower one); 0 where no sample.
+
+        Works on ``chunk`` samples (texels x k) at a time."""
+        n, k_max = self.weight.shape
+        chunk = max(1, int(chunk) // k_max)
         out = np.zeros((n, 3), np.float32)
         for a in range(0, n, chunk):
             wts = self.weight[a:a + chunk]
             total = wts.sum(axis=1, keepdims=True)
             for c in range(3):
-                col = self.colour[a:a + chunk, :, c]
+                col = self.colour[a:a + chunk, :, c].astype(np.float32)
                 order = np.argsort(col, axis=1, kind="stable")
                 cw = np.cumsum(np.take_along_axis(wts, order, axis=1), axis=1)
-                k = np.argmax(cw >= 0.5 * total, axis=1)
-                out[a:a + chunk, c] = np.take_along_axis(col, np.take_along_axis(order, k[:, None], 1), 1)[:, 0]
+                sel = np.argmax(cw >= 0.5 * total, axis=1)
+                out[a:a + chunk, c] = np.take_along_axis(col, np.take_along_axis(order, sel[:, None], 1), 1)[:, 0]
         return out
 
 
