@@ -41,3 +41,85 @@ sfm:
   seed: 0
   max_unregistered_fraction: 0.1
   min_registered: 3
+
+# Dense geometry and texturing (rules/dense.smk, rules/texture.smk).
+select_views:
+  num_neighbours: 8
+  min_angle_deg: 5.0
+  max_angle_deg: 40.0
+  angle_sigma_deg: 5.0
+  max_view_angle_deg: 80.0
+  depth_percentiles:
+  - 1.0
+  - 99.0
+  depth_margin: 0.25
+  min_points: 20
+estimate_depth:
+  downscale: 2
+  num_planes: 64
+  window: 5
+  top_k: 3
+  max_neighbours: 8
+  slant_deg: 0.0
+  max_cost: 0.5
+  min_rel_std: 0.01
+  plane_chunk: 16
+  coarse_factor: 2
+  refine_steps: 4
+  refine_range: 1.5
+  edge_rel_depth: 0.02
+  normal_radius: 2
+filter_depth:
+  max_rel_depth: 0.01
+  max_reproj_px: 1.0
+  min_consistent: 2
+  max_neighbours: 8
+fuse_depth:
+  min_num_pixels: 3
+  max_reproj_error: 2.0
+  max_depth_error: 0.01
+  max_normal_error: 10.0
+  overlap_samples: 300
+  num_threads: 2
+  seed: 0
+mesh_points:
+  depth: 9
+  samples_per_node: 1.5
+  point_weight: 4.0
+  outlier_neighbors: 16
+  outlier_std_ratio: 3.0
+  trim_distance_factor: 4.0
+  trim_spacing_neighbors: 4
+  density_quantile: 0.0
+  min_component_fraction: 0.01
+  face_budget: 200000
+  min_points: 100
+  poisson_threads: 1
+evaluate_mvs:
+  fscore_threshold_fraction: 0.01
+  extra_threshold_fractions:
+  - 0.0025
+  - 0.005
+  - 0.02
+  - 0.05
+  n_samples: 300000
+  max_distance_fraction: 0.1
+  seed: 0
+  visibility_rel_tol: 0.02
+  recall_visible_only: true
+texture_mesh:
+  resolution: 2048
+  texels_per_unit: 0.0
+  padding: 2
+  max_chart_cost: 2.0
+  depth_tolerance: 0.01
+  edge_margin_px: 1
+  min_cos: 0.1
+  normal_agreement: 0.0
+  angle_power: 1.0
+  distance_power: 2.0
+  max_samples: 16
+  border_px: 1.0
+  chunk_texels: 1048576
+evaluate_texture:
+  diff_gain: 4.0

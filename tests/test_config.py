@@ -13,6 +13,14 @@ from hybridscene.geometry.colmap_utils import SfmParams
 
 SECTIONS = {
     "sfm": SfmParams,
+    "select_views": lambda: load_stage_module("select_views").Params,
+    "estimate_depth": lambda: load_stage_module("estimate_depth").Params,
+    "filter_depth": lambda: load_stage_module("filter_depth").Params,
+    "fuse_depth": lambda: load_stage_module("fuse_depth").Params,
+    "mesh_points": lambda: load_stage_module("mesh_points").MeshingParams,
+    "evaluate_mvs": lambda: load_stage_module("evaluate_mvs").EvaluateMvsParams,
+    "texture_mesh": lambda: load_stage_module("texture_mesh").Params,
+    "evaluate_texture": lambda: load_stage_module("evaluate_texture").Params,
     "colour": lambda: load_stage_module("decode_image").Params,
     "photos": lambda: {f.name: f for f in dataclasses.fields(load_stage_module("plan_photos").Params)
                        if f.name != "heldout"},
@@ -54,7 +62,8 @@ def test_schema_defaults_match_parameter_classes(schema, section):
     assert set(props) == set(fields), f"{section}: schema {sorted(props)} vs parameters {sorted(fields)}"
     for name, f in fields.items():
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        assert props[name]["default"] == pytest.approx(default), f"{section}.{name}"
+        expected = list(default) if isinstance(default, tuple) else default
+        assert props[name]["default"] == pytest.approx(expected), f"{section}.{name}"
 
 
 def test_unknown_keys_are_rejected(schema):

@@ -25,5 +25,5 @@ capture:
 render:
   spp: 16
   denoise: true
-  denoise_below_spp: 256
+  denoise_below_spp: 64           # measured: OIDN helps below 64 spp, its bias costs PSNR above (benchmark_capture)
   max_depth: auto                # auto: the integrator of the scene file
