@@ -22,5 +22,7 @@ include: "rules/texture.smk"
 rule all:
     default_target: True
     input:
-        "results/toy/sfm/cameras.json",
+        "results/toy/mesh/textured.obj",
         "results/toy/report/sfm.json",
+        "results/toy/report/mvs.json",
+        "results/toy/report/texture.json",
