@@ -82,8 +82,9 @@ def bench_capture(scene_dir: Path, report: Path, quick: bool) -> None:
             for spp in spps:
                 for den in ("off", "on"):
                     img, meta = render(view, spp=spp, denoise=den)
+                    seconds = meta["render_seconds"] + meta["denoise_seconds"]
                     rows.append({"part": "spp", "view": view, "spp": spp, "denoise": den, "max_depth": auto_depth,
-                                 "psnr_db": psnr(img, ref), "seconds": meta["render_seconds"] + meta["denoise_seconds"]})
+                                 "psnr_db": psnr(img, ref), "seconds": seconds})
             full, full_meta = render(view, spp=ref_spp, denoise="off", max_depth=16)
             rows.append({"part": "full_transport", "view": view, "spp": ref_spp, "denoise": "off", "max_depth": 16,
                          "psnr_db": psnr(ref, full), "seconds": full_meta["render_seconds"]})

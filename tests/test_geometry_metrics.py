@@ -244,7 +244,8 @@ def test_evaluate_mvs_stage(tmp_path, load_stage):
     assert s["n_views"] == 2 and s["within_1pct"] == 0.0 and s["within_5pct"] == pytest.approx(1.0, abs=1e-3)
     assert s["completeness"] == pytest.approx(1.0, abs=1e-3)
     m = rep["mesh"]
-    assert m["fscore"] == pytest.approx(1.0, abs=1e-3) and m["threshold"] == pytest.approx(0.01 * np.sqrt(3.0), rel=1e-5)
+    assert m["fscore"] == pytest.approx(1.0, abs=1e-3)
+    assert m["threshold"] == pytest.approx(0.01 * np.sqrt(3.0), rel=1e-5)
     # Two cameras see 3 faces each, together 5 of the 6 faces of the cube (the bottom, y = 0, is hidden).
     # (a band about one pixel wide along the silhouettes of these tiny images may count as seen).
     assert 0.78 < m["gt_visible_fraction"] < 0.9

@@ -30,7 +30,8 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     ``report`` (JSON): per view and mean PSNR (dB, linear RGB clipped to [0, 1], over the pixels the mesh
     covers) raw and after a per-view least-squares RGB gain (exposure / white balance of the capture), the
     gain, the coverage fraction and ``observed`` (fraction of the covered pixels whose texels a train view
-    saw, from the texture's ``seen`` channel when it has one). ``previews`` (folder): ``<view>.png`` sRGB, rendered | captured | |diff|.
+    saw, from the texture's ``seen`` channel when it has one). ``previews`` (folder): ``<view>.png`` sRGB,
+    rendered | captured | |diff|.
     """
     from hybridscene.render.scene import mesh_to_mitsuba
     from hybridscene.render.variant import use_mitsuba

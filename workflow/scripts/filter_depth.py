@@ -37,8 +37,9 @@ def main(cameras: str, neighbours: str, depths: str, view: str, filtered: str, p
     normal = read_exr(ref_path, NORMAL)
     cost = read_exr(ref_path, ("cost",))[..., 0]
     names = [n for n in nb[view]["neighbours"] if n in cams][: params.max_neighbours]
-    count = geometric_consistency(ref, z, [cams[n] for n in names], [_depth(folder / f"{n}.exr", cams[n]) for n in names],
-                                  params.max_rel_depth, params.max_reproj_px)
+    src_depths = [_depth(folder / f"{n}.exr", cams[n]) for n in names]
+    count = geometric_consistency(ref, z, [cams[n] for n in names], src_depths, params.max_rel_depth,
+                                  params.max_reproj_px)
     keep = (z > 0) & (count >= params.min_consistent)
     log.info("%s: %d of %d valid pixels consistent with >= %d of %d neighbours", view, int(keep.sum()),
              int((z > 0).sum()), params.min_consistent, len(names))

@@ -9,8 +9,9 @@ Steps of :func:`mesh_from_points` (all vectorized; pymeshlab for Poisson and dec
    oriented normals of the points. Poisson closes every hole (a closed room has no boundary), so:
 3. Trimming: vertices farther than ``trim_distance_factor`` x the local point spacing from the nearest
    input point are removed with their faces (local spacing of a point: mean distance to its
-   ``trim_spacing_neighbors`` nearest neighbours, at least the median nearest-neighbour distance of all). Optionally also vertices whose Poisson density (the vertex quality MeshLab writes) is below
-   the ``density_quantile`` quantile.
+   ``trim_spacing_neighbors`` nearest neighbours, at least the median nearest-neighbour distance of all).
+   Optionally also vertices whose Poisson density (the vertex quality MeshLab writes) is below the
+   ``density_quantile`` quantile.
 4. Connected components (sharing a vertex) with fewer faces than ``min_component_fraction`` x the faces of
    the largest are removed.
 5. Quadric edge collapse decimation to at most ``face_budget`` faces, then removal of duplicate and
@@ -251,7 +252,8 @@ def mesh_from_points(points: np.ndarray, normals: np.ndarray, params: MeshingPar
         thr = np.quantile(density, params.density_quantile)
         low = density < thr
         keep_v &= ~low
-        log.info("trim: %d vertices below the %.3f density quantile (%.3g)", int(low.sum()), params.density_quantile, thr)
+        log.info("trim: %d vertices below the %.3f density quantile (%.3g)", int(low.sum()),
+                 params.density_quantile, thr)
     v, f, _ = _compact(v, f, keep_v)
     stats["faces_after_trim"] = len(f)
     if len(f) == 0:
