@@ -15,6 +15,17 @@ from conftest import REPO
 
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile")]
 TARGET = "results/toy_tiny/report/sfm.json"
+TARGETS = [TARGET, "results/toy_tiny/report/mvs.json", "results/toy_tiny/report/texture.json"]
+
+
+# Thresholds of the tiny configuration (14 train views 320x240, 8 spp, depth at 160x120), measured with
+# margin: within 1% 0.60, within 5% 0.96, completeness 0.23, F-score 0.54 (precision 0.99, recall 0.37),
+# held-out PSNR 22.1 dB raw / 23.8 dB with gain. The default toy scene does much better (closing notes).
+MVS_WITHIN_1PCT = 0.5
+MVS_WITHIN_5PCT = 0.9
+MVS_COMPLETENESS = 0.15
+MESH_FSCORE = 0.45
+TEXTURE_PSNR_GAIN_DB = 21.0
 
 
 def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -60,9 +71,9 @@ def test_dry_run_plans_one_job_per_view(tmp_path):
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
-    """Run the tiny toy configuration from capture to the SfM report once per session."""
+    """Run the tiny toy configuration from capture to the textured mesh and its reports, once per session."""
     workdir = tmp_path_factory.mktemp("tiny")
-    snakemake(workdir, "--cores", "2", TARGET)
+    snakemake(workdir, "--cores", "2", *TARGETS)
     return workdir
 
 
@@ -83,10 +94,31 @@ def test_tiny_toy_end_to_end(tiny_run):
 
 
 @pytest.mark.slow
+def test_tiny_toy_dense_geometry_and_texture(tiny_run):
+    mvs = json.loads((tiny_run / "results/toy_tiny/report/mvs.json").read_text())
+    depth = mvs["depth"]["summary"]
+    assert depth["n_views"] == 14
+    # Measured on this configuration (see the closing notes), with margin.
+    assert depth["within_1pct"] > MVS_WITHIN_1PCT
+    assert depth["within_5pct"] > MVS_WITHIN_5PCT
+    assert depth["completeness"] > MVS_COMPLETENESS
+    assert mvs["mesh"]["fscore"] > MESH_FSCORE
+    texture = json.loads((tiny_run / "results/toy_tiny/report/texture.json").read_text())
+    assert len(texture["views"]) == 2
+    assert texture["mean"]["psnr_gain"] > TEXTURE_PSNR_GAIN_DB
+    mesh = tiny_run / "results/toy_tiny/mesh"
+    assert (mesh / "textured.obj").read_text().count("\nvt ") > 100
+    assert (mesh / "textured.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
 def test_parameter_change_reruns_only_dependents(tiny_run, tmp_path):
-    res = snakemake(tiny_run, "-n", TARGET)
+    res = snakemake(tiny_run, "-n", *TARGETS)
     assert planned_jobs(res) == {}, "a finished run should plan nothing"
     changed = tmp_path / "changed.yaml"
     changed.write_text(yaml.safe_dump({"sfm": {"max_num_features": 4096}}))
-    res = snakemake(tiny_run, "-n", "--configfile", str(REPO / "config/config.yaml"), str(changed), TARGET)
+    res = snakemake(tiny_run, "-n", TARGET, "--configfile", str(REPO / "config/config.yaml"), str(changed))
     assert planned_jobs(res) == {"run_sfm": 1, "evaluate_sfm": 1}
+    changed.write_text(yaml.safe_dump({"texture_mesh": {"max_samples": 8}}))
+    res = snakemake(tiny_run, "-n", *TARGETS, "--configfile", str(REPO / "config/config.yaml"), str(changed))
+    assert planned_jobs(res) == {"texture_mesh": 1, "evaluate_texture": 1}
