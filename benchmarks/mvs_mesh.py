@@ -107,7 +107,7 @@ def bench_mesh(scene_dir: Path, report: Path, quick: bool) -> None:
     def visible(p):
         return visible_from_cameras(p, cams, [d for d, _ in depths], [v for _, v in depths], 0.02)
 
-    budgets = [25_000, 200_000] if quick else [12_500, 25_000, 50_000, 100_000, 200_000]
+    budgets = [25_000, 200_000] if quick else [12_500, 50_000, 200_000]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
