@@ -92,7 +92,7 @@ mesh_points:
   trim_spacing_neighbors: 4
   density_quantile: 0.0
   min_component_fraction: 0.01
-  face_budget: 200000
+  face_budget: 50000
   min_points: 100
   poisson_threads: 1
 evaluate_mvs:

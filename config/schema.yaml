@@ -333,7 +333,7 @@ properties:
       face_budget:
         description: max faces after decimation, 0 = off
         type: integer
-        default: 200000
+        default: 50000
       min_points:
         description: minimum number of input points
         type: integer

@@ -58,8 +58,10 @@ class MeshingParams:
     density_quantile: float = field(default=0.0, metadata={"help": "Poisson density trim quantile, 0 = off"})
     # Remove connected components with fewer faces than this fraction of the largest component.
     min_component_fraction: float = field(default=0.01, metadata={"help": "min component size / largest"})
-    # Target maximum number of faces after quadric decimation (0 = no decimation).
-    face_budget: int = field(default=200_000, metadata={"help": "max faces after decimation, 0 = off"})
+    # Target maximum number of faces after quadric decimation (0 = no decimation). Measured on the toy scene
+    # (benchmarks/mvs_mesh.py): F-score 0.960 at 12.5k, 50k and 200k faces, held-out PSNR 28.39 / 28.75 /
+    # 28.81 dB, texturing 57 / 87 / 242 s: 50k keeps the accuracy at a third of the texturing time.
+    face_budget: int = field(default=50_000, metadata={"help": "max faces after decimation, 0 = off"})
     # Fewer input points than this (after outlier removal) is an error.
     min_points: int = field(default=100, metadata={"help": "minimum number of input points"})
     # Threads of the Poisson solver (OpenMP). 1 by default: on a shared 2-core machine 2 threads ran 9x slower.
