@@ -122,3 +122,25 @@ def test_parameter_change_reruns_only_dependents(tiny_run, tmp_path):
     changed.write_text(yaml.safe_dump({"texture_mesh": {"max_samples": 8}}))
     res = snakemake(tiny_run, "-n", *TARGETS, "--configfile", str(REPO / "config/config.yaml"), str(changed))
     assert planned_jobs(res) == {"texture_mesh": 1, "evaluate_texture": 1}
+
+
+@pytest.mark.slow
+def test_photo_folder_through_sfm(tiny_run, tmp_path):
+    """A `photos` scene (here: the tiny capture's PNGs as if they were photos) runs import -> SfM -> metres."""
+    import shutil
+
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    images = sorted((tiny_run / "results/toy_tiny/capture/images").glob("*.png"))[:10]
+    for img in images:
+        shutil.copy(img, photos / f"photo_{img.stem}.png")
+    cfg = tmp_path / "photos.yaml"
+    cfg.write_text(yaml.safe_dump({"scenes": {"room": {"kind": "photos", "path": str(photos),
+                                                        "heldout": [f"photo_{images[-1].stem}"],
+                                                        "metres_per_unit": 2.0}}}))
+    snakemake(tmp_path, "--cores", "2", "results/room/mvs/cameras.json", "--configfile",
+              str(REPO / "config/config.yaml"), str(cfg))
+    cameras = json.loads((tmp_path / "results/room/sfm/cameras.json").read_text())["views"]
+    assert len(cameras) == 9 and all(v["name"].startswith("photo_") for v in cameras)
+    transform = json.loads((tmp_path / "results/room/mvs/transform.json").read_text())
+    assert transform["scale"] == 2.0 and "configured" in transform["source"]
