@@ -1,8 +1,7 @@
 #!/usr/bin/env bash
 # One entry point for the quick start (README): set up (idempotent), then run.
 #   bash bootstrap.sh toy    -> set up, then run the pipeline on the default toy scene
-#   bash bootstrap.sh test   -> set up, then run the test suite
-#   bash bootstrap.sh setup  -> set up only
+#   bash bootstrap.sh setup  -> set up only (the tests: bash bootstrap.sh setup && .venv/bin/python -m pytest)
 set -euo pipefail
 cd "$(dirname "$0")"
 VENV=.venv
@@ -26,6 +25,5 @@ setup() {
 case "${1:-}" in
     setup) setup ;;
     toy) setup; shift; exec "$VENV/bin/snakemake" --cores "${CORES:-2}" "$@" ;;
-    test) setup; shift; exec "$VENV/bin/python" -m pytest "$@" ;;
-    *) echo "usage: bash bootstrap.sh {toy|test|setup} [extra args]" >&2; exit 2 ;;
+    *) echo "usage: bash bootstrap.sh {toy|setup} [extra args]" >&2; exit 2 ;;
 esac
