@@ -33,6 +33,7 @@ def test_project_and_unproject_round_trip():
     pix2, z = cam.project(pts)
     np.testing.assert_allclose(pix2, pix, atol=1e-9)
     np.testing.assert_allclose(z, depth, atol=1e-9)
+    np.testing.assert_allclose(cam.unproject(pix, depth), pts, atol=1e-9)
 
 
 def test_pixel_centre_convention():

@@ -65,6 +65,15 @@ class Camera:
         uvw = np.einsum("ij,nj->ni", self.K, cam)
         return uvw[:, :2] / safe[:, None], z
 
+    def unproject(self, pixels: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """(N, 2) pixel coordinates (x, y) and (N,) depth z (m, along the camera axis) -> (N, 3) world points.
+
+        The inverse of :meth:`project` for points in front of the camera."""
+        pixels = np.asarray(pixels, dtype=np.float64)
+        homog = np.concatenate([pixels, np.ones((len(pixels), 1))], axis=1)
+        cam = np.einsum("ij,nj->ni", np.linalg.inv(self.K), homog) * np.asarray(depth, dtype=np.float64)[:, None]
+        return np.einsum("ji,nj->ni", self.R, cam - self.t)
+
     def pixel_rays(self, pixels: np.ndarray) -> np.ndarray:
         """(N, 2) pixel coordinates (x, y) -> (N, 3) unit ray directions in world coordinates."""
         pixels = np.asarray(pixels, dtype=np.float64)

@@ -104,8 +104,7 @@ def overlap_tracks(cameras: list[Camera], depths: list[np.ndarray], samples: int
         pick = rng.choice(len(ys), size=min(samples, len(ys)), replace=False)
         px = np.stack([xs[pick] + 0.5, ys[pick] + 0.5], axis=1)
         z = d[ys[pick], xs[pick]].astype(np.float64)
-        cam_pts = np.concatenate([px, np.ones((len(px), 1))], axis=1) @ np.linalg.inv(cam.K).T * z[:, None]
-        world = (cam_pts - cam.t) @ cam.R  # R^T (x - t)
+        world = cam.unproject(px, z)
         obs = [[(i, float(a), float(b))] for a, b in px]
         for j, (cj, dj) in enumerate(zip(cameras, depths)):
             if j == i:

@@ -517,8 +517,7 @@ def geometric_consistency(ref_cam: Camera, ref_depth: np.ndarray, src_cams: list
         return count
     px = np.stack([xs + 0.5, ys + 0.5], axis=1).astype(np.float64)
     z = ref_depth[ys, xs].astype(np.float64)
-    Kinv = np.linalg.inv(ref_cam.K)
-    world = ((np.concatenate([px, np.ones((len(px), 1))], axis=1) @ Kinv.T) * z[:, None] - ref_cam.t) @ ref_cam.R
+    world = ref_cam.unproject(px, z)
     for sc, sd in zip(src_cams, src_depths):
         uv, zs = sc.project(world)
         col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
@@ -526,9 +525,7 @@ def geometric_consistency(ref_cam: Camera, ref_depth: np.ndarray, src_cams: list
         ds = np.zeros(len(z))
         ds[inside] = sd[row[inside], col[inside]]
         has = inside & (ds > 0)
-        cam_pts = np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ np.linalg.inv(sc.K).T * ds[:, None]
-        back = (cam_pts - sc.t) @ sc.R
-        uv2, z2 = ref_cam.project(back)
+        uv2, z2 = ref_cam.project(sc.unproject(uv, ds))
         err = np.linalg.norm(uv2 - px, axis=1)
         ok = has & (err < max_reproj_px) & (np.abs(z2 - z) < max_rel_depth * z)
         count[ys[ok], xs[ok]] += 1

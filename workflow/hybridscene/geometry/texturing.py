@@ -272,13 +272,8 @@ def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, g
     h, w = gbuf["depth"].shape
     if image.shape[:2] != (h, w):
         raise ValueError(f"view {camera.name}: image {image.shape[:2]} != camera {(h, w)}")
-    # einsum, not BLAS matmul: (N, 3) x (3, 3) products are much slower through a busy multi-threaded BLAS.
-    cam = np.einsum("ij,kj->ik", texels_pos, camera.R) + camera.t
-    z = cam[:, 2]
-    zs = np.where(np.abs(z) > 1e-12, z, 1e-12)
-    K = camera.K
-    x = (K[0, 0] * cam[:, 0] + K[0, 1] * cam[:, 1]) / zs + K[0, 2]
-    y = K[1, 1] * cam[:, 1] / zs + K[1, 2]
+    uv, z = camera.project(texels_pos)
+    x, y = uv[:, 0], uv[:, 1]
     m = params.border_px
     ok = (z > 1e-6) & (x >= m) & (x <= w - m) & (y >= m) & (y <= h - m)
     to_cam = camera.center[None] - texels_pos
