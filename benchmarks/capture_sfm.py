@@ -26,23 +26,17 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
 from conftest import load_stage_module  # noqa: E402
-from hybridscene.core.cameras import Camera, load_cameras, save_cameras  # noqa: E402
+from hybridscene.core.cameras import load_cameras, save_cameras  # noqa: E402
 from hybridscene.core.image_io import RGB, read_exr  # noqa: E402
 from hybridscene.data.scenes import read_views  # noqa: E402
 from hybridscene.geometry.align import align_cameras, camera_errors, transform_cameras  # noqa: E402
 from hybridscene.geometry.colmap_utils import SfmParams, run_sfm  # noqa: E402
+from hybridscene.geometry.mvs import scaled_camera  # noqa: E402
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
     mse = float(np.mean((np.clip(a, 0, 1) - np.clip(b, 0, 1)) ** 2))
     return 10 * np.log10(1.0 / max(mse, 1e-12))
-
-
-def scaled_camera(cam: Camera, factor: float) -> Camera:
-    """The same camera with an image ``factor`` times smaller."""
-    K = cam.K.copy()
-    K[:2] /= factor
-    return Camera(cam.name, int(round(cam.width / factor)), int(round(cam.height / factor)), K, cam.R, cam.t)
 
 
 def write_table(path: Path, rows: list[dict], columns: list[str], title: str) -> None:
@@ -57,7 +51,7 @@ def bench_capture(scene_dir: Path, report: Path, quick: bool) -> None:
     render_view = load_stage_module("render_view")
     gt = scene_dir / "capture" / "gt"
     cams = load_cameras(gt / "cameras.json")
-    factor = 2.0  # 320x240: the sweep renders every setting and a 512 spp reference per view
+    factor = 2  # 320x240: the sweep renders every setting and a 512 spp reference per view
     views = ["view_000", "view_024"][: 1 if quick else 2]
     spps = [4, 16, 64] if quick else [4, 8, 16, 32, 64, 128]
     ref_spp = 128 if quick else 512
