@@ -7,7 +7,7 @@ from hybridscene.core import stage
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.data.photos import dominant_size, oriented_size
-from hybridscene.data.scenes import photo_files
+from hybridscene.data.scenes import photo_files, split_heldout
 
 log = logging.getLogger(__name__)
 
@@ -26,13 +26,9 @@ def main(folder: str, plan: str, views: str, params: Params) -> None:
     sizes = [oriented_size(p) for p in files]
     width, height = dominant_size(sizes, params.long_edge)
     log.info("%d photos; dominant resolution %dx%d (long edge %d)", len(files), width, height, params.long_edge)
-    names = [p.stem for p in files]
-    missing = sorted(set(params.heldout) - set(names))
-    if missing:
-        raise PipelineError(f"held-out photos {missing} are not in the folder", folder)
+    train, heldout = split_heldout([p.stem for p in files], params.heldout, folder)
     write_json(plan, {"width": width, "height": height, "sources": {p.stem: str(p) for p in files}})
-    write_json(views, {"train": [n for n in names if n not in params.heldout],
-                       "heldout": [n for n in names if n in params.heldout]})
+    write_json(views, {"train": train, "heldout": heldout})
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import collections
 import logging
-import math
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +55,4 @@ def fit_to_size(image_u8: np.ndarray, width: int, height: int) -> np.ndarray:
     src = oiio.ImageBuf(oiio.ImageSpec(w, h, 3, oiio.UINT8))
     src.set_pixels(oiio.ROI(), np.ascontiguousarray(image_u8))
     dst = oiio.ImageBufAlgo.resize(src, roi=oiio.ROI(0, width, 0, height, 0, 1, 0, 3))
-    out = np.asarray(dst.get_pixels(oiio.UINT8)).reshape(height, width, 3)
-    assert math.isfinite(float(out.mean()))
-    return out
+    return np.asarray(dst.get_pixels(oiio.UINT8)).reshape(height, width, 3)

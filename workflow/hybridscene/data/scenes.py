@@ -52,6 +52,14 @@ def photo_files(folder: str | Path) -> list[Path]:
     return files
 
 
+def split_heldout(names: list[str], heldout: list[str], folder: str | Path) -> tuple[list[str], list[str]]:
+    """(train, held-out) photo stems in the order of ``names``; held-out stems not among them are an error."""
+    missing = sorted(set(heldout) - set(names))
+    if missing:
+        raise PipelineError(f"held-out photos {missing} are not in the folder", folder)
+    return [n for n in names if n not in heldout], [n for n in names if n in heldout]
+
+
 def scene_views(scene_cfg: dict, repo: str | Path = ".") -> tuple[list[str], list[str]]:
     """(train views, held-out views) of a scene from its config entry; names are image stems."""
     kind = scene_cfg["kind"]
@@ -62,11 +70,7 @@ def scene_views(scene_cfg: dict, repo: str | Path = ".") -> tuple[list[str], lis
         return view_names(description)
     if kind == "photos":
         names = [p.stem for p in photo_files(scene_cfg["path"])]
-        heldout = [n for n in scene_cfg.get("heldout", []) if n in names]
-        missing = sorted(set(scene_cfg.get("heldout", [])) - set(names))
-        if missing:
-            raise PipelineError(f"held-out photos {missing} are not in the folder", scene_cfg["path"])
-        return [n for n in names if n not in heldout], heldout
+        return split_heldout(names, scene_cfg.get("heldout", []), scene_cfg["path"])
     raise PipelineError(f"unknown scene kind {kind!r}")
 
 
