@@ -60,13 +60,14 @@ def split_heldout(names: list[str], heldout: list[str], folder: str | Path) -> t
     return [n for n in names if n not in heldout], [n for n in names if n in heldout]
 
 
-def scene_views(scene_cfg: dict, repo: str | Path = ".") -> tuple[list[str], list[str]]:
-    """(train views, held-out views) of a scene from its config entry; names are image stems."""
+def scene_views(scene_cfg: dict) -> tuple[list[str], list[str]]:
+    """(train views, held-out views) of a scene from its config entry (paths absolute or relative to the
+    working directory); names are image stems."""
     kind = scene_cfg["kind"]
     if kind in ("toy", "mitsuba"):  # both use the camera rig of their description
         from .toy_scene import view_names
 
-        description = resolve_description(Path(repo) / scene_cfg["description"], scene_cfg.get("overrides"))
+        description = resolve_description(scene_cfg["description"], scene_cfg.get("overrides"))
         return view_names(description)
     if kind == "photos":
         names = [p.stem for p in photo_files(scene_cfg["path"])]
