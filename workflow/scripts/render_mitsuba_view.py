@@ -13,7 +13,7 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.data.capture import write_capture
+from hybridscene.data.capture import render_seed, sampling_settings, view_camera, write_capture
 from hybridscene.data.scenes import resolve_description
 from hybridscene.data.toy_scene import capture_variation
 
@@ -33,14 +33,9 @@ def main(description: str, cameras: str, image: str, gt: str, meta: str, view: s
     from hybridscene.render.variant import use_mitsuba
 
     desc = resolve_description(description, None)
-    cams = load_cameras(cameras)
-    names = [c.name for c in cams]
-    if view not in names:
-        raise PipelineError(f"view {view!r} is not in the cameras file", cameras)
-    index, cam = names.index(view), cams[names.index(view)]
+    index, cam = view_camera(load_cameras(cameras), view, cameras)
     r = desc.get("render", {})
-    spp = int(r.get("spp", 16))
-    do_denoise = bool(r.get("denoise", True)) and spp < int(r.get("denoise_below_spp", 256))
+    spp, do_denoise, denoise_why = sampling_settings(r, default_spp=16)
     if not desc.get("mitsuba_xml"):
         raise PipelineError("scene description has no 'mitsuba_xml'", description)
     scene = load_scene_file(desc["mitsuba_xml"])
@@ -53,8 +48,8 @@ def main(description: str, cameras: str, image: str, gt: str, meta: str, view: s
         integrator = mi.load_dict({"type": "path", "max_depth": int(max_depth)})
         log.info("max_depth %d from the description", int(max_depth))
     rfilter = "box" if do_denoise else "gaussian"
-    log.info("spp %d, denoise %s, reconstruction filter %s", spp, do_denoise, rfilter)
-    seed_view = int(np.random.SeedSequence([params.seed, index]).generate_state(1)[0] & 0x7FFFFFFF)
+    log.info("spp %d, denoise %s (%s), reconstruction filter %s", spp, do_denoise, denoise_why, rfilter)
+    seed_view = render_seed(params.seed, index)
     t0 = time.perf_counter()
     rgb = np.array(mi.render(scene, sensor=mi.load_dict(sensor_dict(cam, spp, rfilter)), integrator=integrator,
                              seed=seed_view), dtype=np.float32)[..., :3]

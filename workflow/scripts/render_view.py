@@ -18,7 +18,7 @@ from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, read_exr
 from hybridscene.core.mesh_io import read_ply
-from hybridscene.data.capture import write_capture
+from hybridscene.data.capture import render_seed, sampling_settings, view_camera, write_capture
 from hybridscene.data.scenes import resolve_description
 from hybridscene.data.toy_scene import capture_variation
 
@@ -38,24 +38,6 @@ class Params:
     rr_depth: int = 0  # Russian roulette from this depth; 0 = never (rr_depth = max_depth: fixed cost, less noise)
 
 
-def _render_settings(desc: dict, params: Params) -> tuple[int, bool, str, object]:
-    r = desc.get("render", {})
-    spp = params.spp or int(r.get("spp", 64))
-    if spp < 1:
-        raise PipelineError(f"spp must be >= 1, got {spp}")
-    below = int(r.get("denoise_below_spp", 256))
-    if params.denoise == "auto":
-        do = bool(r.get("denoise", True)) and spp < below
-        why = (f"auto: render.denoise={r.get('denoise', True)}, spp {spp} "
-               f"{'<' if spp < below else '>='} denoise_below_spp {below}")
-    elif params.denoise in ("on", "off"):
-        do, why = params.denoise == "on", f"forced {params.denoise} by the stage parameters"
-    else:
-        raise PipelineError(f"denoise must be auto, on or off, got {params.denoise!r}")
-    max_depth = params.max_depth or r.get("max_depth", "auto")
-    return spp, do, why, max_depth
-
-
 def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: str, meta: str, view: str,
          params: Params) -> None:
     """Render ``view``: photo (PNG), ground truth (EXR) and metadata (JSON)."""
@@ -66,12 +48,9 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
 
     desc = resolve_description(description, None)
     cams = load_cameras(cameras)
-    names = [c.name for c in cams]
-    if view not in names:
-        raise PipelineError(f"view {view!r} is not in the cameras file ({len(names)} views)", cameras)
-    index = names.index(view)
-    cam = cams[index]
-    spp, do_denoise, denoise_why, max_depth = _render_settings(desc, params)
+    index, cam = view_camera(cams, view, cameras)
+    spp, do_denoise, denoise_why = sampling_settings(desc.get("render", {}), params.spp, params.denoise)
+    max_depth = params.max_depth or desc.get("render", {}).get("max_depth", "auto")
     a_min = float(desc.get("render", {}).get("a_min", 1e-3))
 
     m = read_ply(mesh)
@@ -81,7 +60,7 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     atl = {"diffuse": a[..., 0:3], "specular": a[..., 3:6], "roughness": a[..., 6]}
 
     mi = use_mitsuba()
-    seed_view = int(np.random.SeedSequence([params.seed, index]).generate_state(1)[0] & 0x7FFFFFFF)
+    seed_view = render_seed(params.seed, index)
     base = scene_dict(m, atl, a_min, light=desc.get("light"), ambient=desc.get("ambient"))
     scene = mi.load_dict(base)  # geometry, materials, lights; sensor and integrator are passed to render
     mesh_idx = mesh_shape_index(scene)

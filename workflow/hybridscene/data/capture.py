@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.cameras import Camera
 from ..core.colour import encode_8bit
+from ..core.errors import PipelineError
 from ..core.image_io import DEPTH, DIFFUSE, NORMAL, RGB, ROUGHNESS, SPECULAR, write_exr, write_photo
 
 
@@ -30,3 +32,38 @@ def write_capture(image: str, gt: str, radiance: np.ndarray, exposure_ev: float,
             ch[n] = np.where(valid, m[..., i], 0.0)
     ch.update(extra or {})
     write_exr(gt, ch)
+
+
+def view_camera(cameras: list[Camera], view: str, where: str) -> tuple[int, Camera]:
+    """(index, camera) of ``view`` among ``cameras`` (sorted by name); the index seeds the view's randomness."""
+    names = [c.name for c in cameras]
+    if view not in names:
+        raise PipelineError(f"view {view!r} is not in the cameras file ({len(names)} views)", where)
+    return names.index(view), cameras[names.index(view)]
+
+
+def render_seed(seed: int, view_index: int) -> int:
+    """Renderer seed of one view, from (seed, view index) only: results do not depend on job order."""
+    return int(np.random.SeedSequence([int(seed), int(view_index)]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def sampling_settings(render: dict, spp: int = 0, denoise: str = "auto", default_spp: int = 64
+                      ) -> tuple[int, bool, str]:
+    """(spp, denoise?, why) from a description's ``render`` section and stage overrides.
+
+    ``spp`` 0 takes ``render.spp`` (else ``default_spp``); ``denoise`` "auto" denoises when ``render.denoise``
+    and spp < ``render.denoise_below_spp``, "on" / "off" force it.
+    """
+    spp = spp or int(render.get("spp", default_spp))
+    if spp < 1:
+        raise PipelineError(f"spp must be >= 1, got {spp}")
+    below = int(render.get("denoise_below_spp", 256))
+    if denoise == "auto":
+        do = bool(render.get("denoise", True)) and spp < below
+        why = (f"auto: render.denoise={render.get('denoise', True)}, spp {spp} "
+               f"{'<' if spp < below else '>='} denoise_below_spp {below}")
+    elif denoise in ("on", "off"):
+        do, why = denoise == "on", f"forced {denoise} by the stage parameters"
+    else:
+        raise PipelineError(f"denoise must be auto, on or off, got {denoise!r}")
+    return spp, do, why
