@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 from hybridscene.core import stage
-from hybridscene.core.cameras import load_cameras
+from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json
 from hybridscene.core.image_io import RGB, read_exr, write_exr
@@ -14,13 +14,6 @@ from hybridscene.geometry.mvs import DepthParams as Params
 from hybridscene.geometry.mvs import estimate_depth, torch_device
 
 log = logging.getLogger(__name__)
-
-
-def camera_by_name(cams, name: str, path: str):
-    for c in cams:
-        if c.name == name:
-            return c
-    raise PipelineError(f"no view {name!r} in the cameras", path)
 
 
 def main(cameras: str, images: str, neighbours: str, depth: str, view: str, params: Params) -> None:
@@ -32,17 +25,19 @@ def main(cameras: str, images: str, neighbours: str, depth: str, view: str, para
     if view not in nb:
         raise PipelineError(f"no entry for view {view!r}", neighbours)
     entry = nb[view]
-    ref = camera_by_name(cams, view, cameras)
+    ref = find_camera(cams, view, cameras)[1]
     names = entry["neighbours"][: params.max_neighbours]
     if not names:
         raise PipelineError(f"view {view!r} has no neighbours", neighbours)
     folder = Path(images)
-    src_cams = [camera_by_name(cams, n, cameras) for n in names]
+    src_cams = [find_camera(cams, n, cameras)[1] for n in names]
     log.info("%s: sources %s, depth [%.3f, %.3f] m, device %s", view, ", ".join(names), entry["depth_min"],
              entry["depth_max"], torch_device())
     start = time.perf_counter()
-    r = estimate_depth(read_exr(folder / f"{view}.exr", RGB), ref, [read_exr(folder / f"{n}.exr", RGB) for n in names],
-                       src_cams, float(entry["depth_min"]), float(entry["depth_max"]), params)
+    ref_image = read_exr(folder / f"{view}.exr", RGB, ref)
+    src_images = [read_exr(folder / f"{c.name}.exr", RGB, c) for c in src_cams]
+    r = estimate_depth(ref_image, ref, src_images, src_cams,
+                       float(entry["depth_min"]), float(entry["depth_max"]), params)
     st = r["stats"]
     log.info("%s: sweep %.1f s at %dx%d; %d of %d working pixels valid (%d textureless, %d high cost, "
              "%d at a range bound)", view, time.perf_counter() - start, *st["working_size"], st["valid"],

@@ -83,10 +83,7 @@ def main(cameras: str, depths: str, gt_mesh: str, mesh: str, report: str, params
     per_view, gt_depths, gt_valids = {}, [], []
     for cam in cams:
         path = Path(depths) / f"{cam.name}.exr"
-        d = read_exr(path, DEPTH)
-        if d.shape[:2] != (cam.height, cam.width):
-            raise PipelineError(f"depth map is {d.shape[1]}x{d.shape[0]}, camera {cam.name} is "
-                                f"{cam.width}x{cam.height}", path)
+        d = read_exr(path, DEPTH, cam)
         gd, gv = gt_depth_for_camera(scene, cam)
         gt_depths.append(gd)
         gt_valids.append(gv)

@@ -54,9 +54,7 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     for name in heldout:
         cam = cams[name]
         path = Path(images) / f"{name}.exr"
-        img = read_exr(path, RGB)
-        if img.shape[:2] != (cam.height, cam.width):
-            raise PipelineError(f"image is {img.shape[1]}x{img.shape[0]}, camera {cam.width}x{cam.height}", path)
+        img = read_exr(path, RGB, cam)
         rendered, mask = render_textured(scene, cam, tex)
         rendered, observed = rendered[..., :3], rendered[..., 3:]
         gain = rgb_gain(rendered, img, mask)

@@ -16,9 +16,7 @@ log = logging.getLogger(__name__)
 
 
 def _depth(path: Path, cam) -> np.ndarray:
-    zv = read_exr(path, DEPTH)
-    if zv.shape[:2] != (cam.height, cam.width):
-        raise PipelineError(f"depth map is {zv.shape[1]}x{zv.shape[0]}, camera {cam.width}x{cam.height}", path)
+    zv = read_exr(path, DEPTH, cam)
     return np.where(zv[..., 1] > 0.5, zv[..., 0], 0.0)
 
 

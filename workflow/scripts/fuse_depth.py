@@ -21,10 +21,12 @@ log = logging.getLogger(__name__)
 def _colours(folder: Path, cam) -> np.ndarray:
     """(H, W, 3) uint8 sRGB of ``cam`` from ``<folder>/<view>.exr`` (linear) or ``.png`` (8-bit sRGB)."""
     exr, png = folder / f"{cam.name}.exr", folder / f"{cam.name}.png"
-    img = encode_8bit(read_exr(exr, RGB)) if exr.exists() else read_photo(png)
+    if exr.exists():
+        return encode_8bit(read_exr(exr, RGB, cam))
+    img = read_photo(png)
     if img.shape[:2] != (cam.height, cam.width):
         raise PipelineError(f"image is {img.shape[1]}x{img.shape[0]}, camera {cam.width}x{cam.height}",
-                            exr if exr.exists() else png)
+                            png)
     return img
 
 

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from hybridscene.core import stage
-from hybridscene.core.cameras import load_cameras
+from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.data.capture import render_seed, sampling_settings, view_camera, write_capture
+from hybridscene.data.capture import render_seed, sampling_settings, write_capture
 from hybridscene.data.scenes import resolve_description
 from hybridscene.data.toy_scene import capture_variation
 
@@ -33,7 +33,7 @@ def main(description: str, cameras: str, image: str, gt: str, meta: str, view: s
     from hybridscene.render.variant import use_mitsuba
 
     desc = resolve_description(description, None)
-    index, cam = view_camera(load_cameras(cameras), view, cameras)
+    index, cam = find_camera(load_cameras(cameras), view, cameras)
     r = desc.get("render", {})
     spp, do_denoise, denoise_why = sampling_settings(r, default_spp=16)
     if not desc.get("mitsuba_xml"):

@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from hybridscene.core import stage
-from hybridscene.core.cameras import load_cameras
+from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, read_exr
 from hybridscene.core.mesh_io import read_ply
-from hybridscene.data.capture import render_seed, sampling_settings, view_camera, write_capture
+from hybridscene.data.capture import render_seed, sampling_settings, write_capture
 from hybridscene.data.scenes import resolve_description
 from hybridscene.data.toy_scene import capture_variation
 
@@ -48,7 +48,7 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
 
     desc = resolve_description(description, None)
     cams = load_cameras(cameras)
-    index, cam = view_camera(cams, view, cameras)
+    index, cam = find_camera(cams, view, cameras)
     spp, do_denoise, denoise_why = sampling_settings(desc.get("render", {}), params.spp, params.denoise)
     max_depth = params.max_depth or desc.get("render", {}).get("max_depth", "auto")
     a_min = float(desc.get("render", {}).get("a_min", 1e-3))

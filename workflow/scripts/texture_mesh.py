@@ -38,13 +38,7 @@ def main(mesh: str, cameras: str, images: str, textured: str, texture: str, obj:
     by_name = {c.name: c for c in cams}
 
     def load(name: str) -> np.ndarray:
-        path = folder / f"{name}.exr"
-        img = read_exr(path, RGB)
-        cam = by_name[name]
-        if img.shape[:2] != (cam.height, cam.width):
-            raise PipelineError(f"image is {img.shape[1]}x{img.shape[0]} but camera {name} is "
-                                f"{cam.width}x{cam.height}", path)
-        return img
+        return read_exr(folder / f"{name}.exr", RGB, by_name[name])
 
     out_mesh, result = bake_texture(m, cams, load, params)
     unused = [n for n, c in result.contributions.items() if c == 0]

@@ -147,6 +147,14 @@ def camera_from_mitsuba(name: str, width: int, height: int, to_world: np.ndarray
     return Camera(name, width, height, K, R, -R @ to_world[:3, 3])
 
 
+def find_camera(cameras: list[Camera], name: str, where: str | Path) -> tuple[int, Camera]:
+    """(index, camera) of view ``name`` in ``cameras`` (as loaded from the cameras.json ``where``)."""
+    names = [c.name for c in cameras]
+    if name not in names:
+        raise PipelineError(f"view {name!r} is not in the cameras file ({len(names)} views)", where)
+    return names.index(name), cameras[names.index(name)]
+
+
 def load_cameras(path: str | Path) -> list[Camera]:
     """Read ``cameras.json`` ({"views": [...]}, CONVENTIONS.md) -> cameras sorted by name."""
     path = Path(path)

@@ -60,11 +60,11 @@ def exr_channel_names(path: str | Path) -> list[str]:
     return names
 
 
-def read_exr(path: str | Path, channels: tuple[str, ...] | list[str]) -> np.ndarray:
+def read_exr(path: str | Path, channels: tuple[str, ...] | list[str], camera=None) -> np.ndarray:
     """Read the named channels of an EXR -> (H, W, len(channels)) float32, in the order asked.
 
     Raises ``PipelineError`` naming the file when it is missing, unreadable, lacks a channel or holds
-    NaN/Inf.
+    NaN/Inf, or, when a ``camera`` (core.cameras.Camera) is given, is not that camera's size.
     """
     path = Path(path)
     if not path.exists():
@@ -86,6 +86,9 @@ def read_exr(path: str | Path, channels: tuple[str, ...] | list[str]) -> np.ndar
     out = np.stack([data[..., names.index(c)] for c in channels], axis=-1)
     if not np.all(np.isfinite(out)):
         raise PipelineError("contains NaN or Inf values", path)
+    if camera is not None and out.shape[:2] != (camera.height, camera.width):
+        raise PipelineError(f"image is {out.shape[1]}x{out.shape[0]}, camera {camera.name} is "
+                            f"{camera.width}x{camera.height}", path)
     return out
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.cameras import Camera
 from ..core.colour import encode_8bit
 from ..core.errors import PipelineError
 from ..core.image_io import DEPTH, DIFFUSE, NORMAL, RGB, ROUGHNESS, SPECULAR, write_exr, write_photo
@@ -32,14 +31,6 @@ def write_capture(image: str, gt: str, radiance: np.ndarray, exposure_ev: float,
             ch[n] = np.where(valid, m[..., i], 0.0)
     ch.update(extra or {})
     write_exr(gt, ch)
-
-
-def view_camera(cameras: list[Camera], view: str, where: str) -> tuple[int, Camera]:
-    """(index, camera) of ``view`` among ``cameras`` (sorted by name); the index seeds the view's randomness."""
-    names = [c.name for c in cameras]
-    if view not in names:
-        raise PipelineError(f"view {view!r} is not in the cameras file ({len(names)} views)", where)
-    return names.index(view), cameras[names.index(view)]
 
 
 def render_seed(seed: int, view_index: int) -> int:
