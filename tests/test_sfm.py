@@ -46,7 +46,7 @@ def render_room(cam: Camera, seed: int, supersample: int = 2) -> np.ndarray:
     """(H, W, 3) uint8 view of the inside of ROOM with multi-scale coloured noise on each of its 6 walls.
 
     Rays go through the pixel positions (j + o, i + o) with o in (0, 1): the centre of pixel [0, 0] is
-    (0.5, 0.5), as in CONVENTIONS.md.
+    (0.5, 0.5), as in docs/conventions.md.
     """
     rng = np.random.default_rng(seed)
     freqs, weights = (1.5, 4.0, 10.0, 24.0), (0.35, 0.3, 0.22, 0.13)

@@ -169,4 +169,4 @@ render:
   denoise: true                  # OIDN (albedo + normal guided) when spp < denoise_below_spp
   denoise_below_spp: 64           # measured: OIDN helps below 64 spp, its bias costs PSNR above (benchmark_capture)
   max_depth: auto                # "auto": from albedo and light (render_view.py logs why), or an integer
-  a_min: 0.001                   # minimum Beckmann a (CONVENTIONS.md)
+  a_min: 0.001                   # minimum Beckmann a (docs/conventions.md)

@@ -1,4 +1,4 @@
-"""NumPy reference of the project's BRDF (CONVENTIONS.md, "Materials").
+"""NumPy reference of the project's BRDF (docs/conventions.md, "Materials").
 
 Cook-Torrance with a Beckmann microfacet distribution::
 

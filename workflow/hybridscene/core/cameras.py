@@ -156,7 +156,7 @@ def find_camera(cameras: list[Camera], name: str, where: str | Path) -> tuple[in
 
 
 def load_cameras(path: str | Path) -> list[Camera]:
-    """Read ``cameras.json`` ({"views": [...]}, CONVENTIONS.md) -> cameras sorted by name."""
+    """Read ``cameras.json`` ({"views": [...]}, docs/conventions.md) -> cameras sorted by name."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())

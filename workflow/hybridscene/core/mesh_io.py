@@ -1,4 +1,4 @@
-"""Binary little-endian PLY meshes and point clouds (CONVENTIONS.md), through plyfile."""
+"""Binary little-endian PLY meshes and point clouds (docs/conventions.md), through plyfile."""
 
 from __future__ import annotations
 

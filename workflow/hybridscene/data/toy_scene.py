@@ -1,7 +1,7 @@
 """The toy scene: a closed, textured room with a few objects, generated in NumPy from a YAML description.
 
 :func:`build_toy_scene` returns ONE triangle mesh of every surface (room + objects) with per-vertex
-normals and UVs, and the true material atlas (CONVENTIONS.md, "Materials"):
+normals and UVs, and the true material atlas (docs/conventions.md, "Materials"):
 
 * ``diffuse`` (H, W, 3) and ``specular`` (H, W, 3) linear RGB in [0, 1], ``roughness`` (H, W), float32.
 
@@ -61,7 +61,7 @@ def view_names(description: dict) -> tuple[list[str], list[str]]:
 
 
 def toy_cameras(description: dict) -> list[Camera]:
-    """True cameras of all views, sorted by name (CONVENTIONS.md).
+    """True cameras of all views, sorted by name (docs/conventions.md).
 
     Camera centres lie on an ellipse (``radii`` [rx, rz] m, around ``target``'s x, z) at heights
     ``height_mid + height_amp * sin(height_cycles * phi)``; each looks at ``target`` plus a seeded jitter

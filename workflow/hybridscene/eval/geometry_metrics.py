@@ -10,7 +10,7 @@
   sees, which no reconstruction can recover.
 * :func:`scene_extent`: the length the thresholds are relative to.
 
-Units: metres; depth is z along the camera axis (CONVENTIONS.md).
+Units: metres; depth is z along the camera axis (docs/conventions.md).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ Normal maps: 3 channels, unit normals in the *camera* frame (fusion rotates them
 
 Pixel convention: COLMAP's fusion back-projects pixel ``(row, col)`` as the image point ``(col, row)``,
 i.e. it puts pixel centres at integer coordinates, whereas the project puts them at +0.5
-(CONVENTIONS.md). :func:`write_workspace` therefore writes ``cx - 0.5, cy - 0.5`` into the sparse model so
+(docs/conventions.md). :func:`write_workspace` therefore writes ``cx - 0.5, cy - 0.5`` into the sparse model so
 that fused points land where the project's cameras put them.
 
 Fusion also needs to know which views overlap: COLMAP derives that from shared sparse points

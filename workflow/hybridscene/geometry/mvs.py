@@ -1,7 +1,7 @@
 """Multi-view stereo on the CPU (or CUDA when torch sees one): view selection, plane-sweep depth, geometric
 consistency filtering.
 
-Everything here works in the metric frame of a ``cameras.json`` (metres, CONVENTIONS.md cameras) on linear
+Everything here works in the metric frame of a ``cameras.json`` (metres, docs/conventions.md cameras) on linear
 float32 images. The depth estimator is a vectorized torch plane sweep:
 
 * hypotheses: planes sampled uniformly in inverse depth between the view's ``depth_min`` and

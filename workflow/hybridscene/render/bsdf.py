@@ -1,6 +1,6 @@
 """The project's Cook-Torrance / Beckmann BRDF as a Mitsuba 3 Python plugin ``"cook_torrance"``.
 
-Same formula as the NumPy reference :mod:`hybridscene.core.brdf` (CONVENTIONS.md, "Materials")::
+Same formula as the NumPy reference :mod:`hybridscene.core.brdf` (docs/conventions.md, "Materials")::
 
     f = diffuse / pi + D(h; a) * G1(wi) * G1(wo) * F(wo . h) / (4 cos_i cos_o),   a = max(roughness**2, a_min)
 
