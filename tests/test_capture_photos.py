@@ -87,3 +87,78 @@ def test_cli_failure_is_one_line_and_nonzero(repo, tmp_path):
     res = subprocess.run([sys.executable, str(repo / "workflow/scripts/decode_image.py"), "--help"],
                          capture_output=True, text=True)
     assert res.returncode == 0 and "--transfer" in res.stdout
+
+
+def _textured(rng, h=300, w=400):
+    """A photo-like 8-bit image: smooth gradients plus noise, so JPEG and PNG files have real content."""
+    y, x = np.mgrid[0:h, 0:w]
+    base = np.stack([x / w, y / h, (x + y) / (w + h)], axis=-1) * 200
+    return np.clip(base + rng.normal(0, 25, (h, w, 3)), 0, 255).astype(np.uint8)
+
+
+def _damaged_copies(good, out_dir):
+    """Damaged copies of the photo file ``good``: cut to a fraction of its bytes, and, for PNG, a flipped
+    byte inside IDAT (CRC error) and a file missing only its IEND chunk; for JPEG, a cut file given back
+    its end marker (only the decoder notices)."""
+    data = good.read_bytes()
+    copies = {f"cut{int(f * 100)}": data[:int(len(data) * f)] for f in (0.02, 0.3, 0.9)}
+    if good.suffix == ".png":
+        flipped = bytearray(data)
+        flipped[data.index(b"IDAT") + 100] ^= 0xFF
+        copies["flipped"] = bytes(flipped)
+        copies["no_iend"] = data[:-12]
+    else:
+        copies["cut_then_end_marker"] = data[:len(data) // 2] + b"\xff\xd9"
+        copies["no_end_marker"] = data[:-2]
+    paths = []
+    for name, content in copies.items():
+        paths.append(out_dir / f"{good.stem}_{name}{good.suffix}")
+        paths[-1].write_bytes(content)
+    return paths
+
+
+@pytest.mark.parametrize("suffix", [".jpg", ".png"])
+def test_truncated_or_corrupt_photos_are_refused(tmp_path, suffix):
+    img = _textured(np.random.default_rng(1))
+    good = tmp_path / f"good{suffix}"
+    write_photo(good, img)
+    assert good.stat().st_size > 50_000
+    decoded = read_photo(good)
+    assert decoded.shape == img.shape
+    if suffix == ".png":
+        assert np.array_equal(decoded, img)
+    for bad in _damaged_copies(good, tmp_path):
+        with pytest.raises(PipelineError) as err:
+            read_photo(bad)
+        message = str(err.value)
+        assert bad.name in message and "\n" not in message, message
+        assert any(w in message for w in ("truncated", "corrupt", "Corrupt")), message
+
+
+def test_import_refuses_a_truncated_photo(load_stage, tmp_path, photo_dir):
+    plan_photos, import_photo = load_stage("plan_photos"), load_stage("import_photo")
+    plan, views = tmp_path / "plan.json", tmp_path / "views.json"
+    plan_photos.main(str(photo_dir), str(plan), str(views), plan_photos.Params(long_edge=200))
+    data = (photo_dir / "img1.jpg").read_bytes()
+    (photo_dir / "img1.jpg").write_bytes(data[:len(data) // 5])  # damaged after planning
+    out = tmp_path / "images" / "img1.png"
+    with pytest.raises(PipelineError, match=r"img1\.jpg: truncated JPEG"):
+        import_photo.main(str(plan), str(out), "img1", import_photo.Params())
+    assert not out.exists()
+
+
+def test_plan_stops_at_damaged_photos_naming_each(load_stage, tmp_path, photo_dir):
+    plan_photos = load_stage("plan_photos")
+    data = (photo_dir / "img1.jpg").read_bytes()
+    (photo_dir / "img1.jpg").write_bytes(data[:len(data) // 5])
+    png = bytearray((photo_dir / "wide.png").read_bytes())
+    png[png.index(b"IDAT") + 100] ^= 0xFF
+    (photo_dir / "wide.png").write_bytes(bytes(png))
+    plan, views = tmp_path / "plan.json", tmp_path / "views.json"
+    with pytest.raises(PipelineError) as err:
+        plan_photos.main(str(photo_dir), str(plan), str(views), plan_photos.Params())
+    message = str(err.value)
+    assert "2 of 5 photos are damaged" in message and "\n" not in message
+    assert "img1.jpg: truncated JPEG" in message and "wide.png: corrupt PNG: CRC error" in message
+    assert "img0.jpg" not in message and "rotated.jpg" not in message
+    assert not plan.exists() and not views.exists()

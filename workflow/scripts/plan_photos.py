@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from hybridscene.core import stage
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.data.photos import dominant_size, oriented_size
+from hybridscene.data.photos import check_photos, dominant_size, oriented_size
 from hybridscene.data.scenes import photo_files, split_heldout
 
 log = logging.getLogger(__name__)
@@ -23,6 +23,7 @@ def main(folder: str, plan: str, views: str, params: Params) -> None:
     files = photo_files(folder)
     if len(files) < 3:
         raise PipelineError(f"need at least 3 photos, found {len(files)}", folder)
+    check_photos(files, folder)
     sizes = [oriented_size(p) for p in files]
     width, height = dominant_size(sizes, params.long_edge)
     log.info("%d photos; dominant resolution %dx%d (long edge %d)", len(files), width, height, params.long_edge)

@@ -5,6 +5,8 @@ All through OpenImageIO. Arrays are (H, W, C) with rows top to bottom.
 
 from __future__ import annotations
 
+import re
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -95,26 +97,113 @@ def read_exr(path: str | Path, channels: tuple[str, ...] | list[str], camera=Non
 def read_photo(path: str | Path) -> np.ndarray:
     """Read an 8-bit RGB photograph (JPEG/PNG/...) -> (H, W, 3) uint8, EXIF orientation applied.
 
-    Grayscale, alpha-only, 16-bit or float images and unreadable files raise ``PipelineError``.
+    Grayscale, alpha-only, 16-bit or float images, unreadable files and truncated or corrupt files
+    (:func:`photo_file_problem`, or any error the decoder reports) raise ``PipelineError``.
     An alpha channel on an RGB image is dropped.
     """
     path = Path(path)
     if not path.is_file():
         raise PipelineError("file not found", path)
-    buf = oiio.ImageBuf(str(path))
-    if buf.has_error:
-        raise PipelineError(f"cannot read image: {buf.geterror().strip()}", path)
-    spec = buf.spec()
-    if spec.format != oiio.UINT8:
-        raise PipelineError(f"expected an 8-bit image, got pixel format {spec.format}", path)
-    if spec.nchannels < 3:
-        raise PipelineError(f"expected an RGB image, got {spec.nchannels} channel(s) (grayscale?)", path)
-    if spec.get_int_attribute("Orientation", 1) != 1:
-        buf = oiio.ImageBufAlgo.reorient(buf)
-    pixels = buf.get_pixels(oiio.UINT8)
-    if pixels is None or buf.has_error:
-        raise PipelineError(f"cannot decode pixels: {buf.geterror().strip()}", path)
-    return np.ascontiguousarray(np.asarray(pixels)[..., :3])
+    problem = photo_file_problem(path)
+    if problem is not None:
+        raise PipelineError(problem, path)
+    # ImageInput, not ImageBuf: the ImageBuf path drops libjpeg's "Premature end of JPEG file" and returns
+    # the missing part grey; ImageInput keeps it in its error state.
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise PipelineError(f"cannot read image: {_one_line(oiio.geterror())}", path)
+    try:
+        spec = inp.spec()
+        if spec.format != oiio.UINT8:
+            raise PipelineError(f"expected an 8-bit image, got pixel format {spec.format}", path)
+        if spec.nchannels < 3:
+            raise PipelineError(f"expected an RGB image, got {spec.nchannels} channel(s) (grayscale?)", path)
+        pixels = inp.read_image(format=oiio.UINT8)
+        if pixels is None or inp.has_error:
+            raise PipelineError(f"cannot decode pixels: {_one_line(inp.geterror())}", path)
+        orientation = spec.get_int_attribute("Orientation", 1)
+    finally:
+        inp.close()
+    pixels = np.ascontiguousarray(np.asarray(pixels).reshape(spec.height, spec.width, spec.nchannels)[..., :3])
+    if orientation != 1:
+        oriented = oiio.ImageSpec(spec.width, spec.height, 3, oiio.UINT8)
+        oriented.attribute("Orientation", orientation)
+        buf = oiio.ImageBuf(oriented)
+        buf.set_pixels(oiio.ROI(), pixels)
+        pixels = np.ascontiguousarray(oiio.ImageBufAlgo.reorient(buf).get_pixels(oiio.UINT8))
+    return pixels
+
+
+def photo_file_problem(path: str | Path) -> str | None:
+    """What is structurally wrong with a JPEG or PNG file, without decoding it, or None.
+
+    JPEG: the markers are walked to the end-of-image marker (FFD9) after the last scan; a file that ends
+    before it is truncated. PNG: every chunk's CRC is checked up to the IEND chunk. Other formats -> None.
+    """
+    data = Path(path).read_bytes()
+    if data[:2] == b"\xff\xd8":
+        return _jpeg_problem(data)
+    if data[:8] == _PNG_SIGNATURE:
+        return _png_problem(data)
+    return None
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# The first marker after entropy-coded data: FF followed by neither 00 (stuffing), FF (fill) nor RST0-7.
+_JPEG_MARKER_AFTER_SCAN = re.compile(rb"\xff[^\x00\xff\xd0-\xd7]")
+
+
+def _jpeg_problem(data: bytes) -> str | None:
+    n, pos = len(data), 2
+    truncated = f"truncated JPEG ({n} bytes): it ends before the end-of-image marker (file cut short?)"
+    while True:
+        while pos + 1 < n and data[pos] == 0xFF and data[pos + 1] == 0xFF:  # fill bytes
+            pos += 1
+        if pos + 2 > n:
+            return truncated
+        if data[pos] != 0xFF:
+            return f"corrupt JPEG: no marker at byte {pos}"
+        marker = data[pos + 1]
+        if marker == 0xD9:  # end of image
+            return None
+        if marker == 0x01 or 0xD0 <= marker <= 0xD7:  # markers without a length
+            pos += 2
+            continue
+        if pos + 4 > n:
+            return truncated
+        length = int.from_bytes(data[pos + 2:pos + 4], "big")
+        if length < 2:
+            return f"corrupt JPEG: segment length {length} at byte {pos}"
+        pos += 2 + length
+        if pos > n:
+            return truncated
+        if marker == 0xDA:  # start of scan: entropy-coded data runs to the next marker
+            found = _JPEG_MARKER_AFTER_SCAN.search(data, pos)
+            if found is None:
+                return truncated
+            pos = found.start()
+
+
+def _png_problem(data: bytes) -> str | None:
+    n, pos, view = len(data), 8, memoryview(data)
+    while pos + 12 <= n:
+        length = int.from_bytes(data[pos:pos + 4], "big")
+        kind = data[pos + 4:pos + 8].decode("latin-1")
+        end = pos + 12 + length
+        if end > n:
+            break
+        if zlib.crc32(view[pos + 4:end - 4]) != int.from_bytes(data[end - 4:end], "big"):
+            return f"corrupt PNG: CRC error in the {kind} chunk at byte {pos}"
+        if kind == "IEND":
+            return None
+        pos = end
+    return f"truncated PNG ({n} bytes): it ends before the IEND chunk (file cut short?)"
+
+
+def _one_line(message: str) -> str:
+    """An OpenImageIO error message (often several repeated lines) as one line."""
+    lines = [line.strip() for line in message.splitlines() if line.strip()]
+    return "; ".join(dict.fromkeys(lines)) or "unknown error"
 
 
 def write_photo(path: str | Path, image_u8: np.ndarray, quality: int = 95) -> None:

@@ -10,6 +10,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from ..core.errors import PipelineError
+from ..core.image_io import photo_file_problem
 
 log = logging.getLogger(__name__)
 
@@ -23,6 +24,28 @@ def oriented_size(path: str | Path) -> tuple[int, int]:
     inp.close()
     w, h = spec.width, spec.height
     return (h, w) if spec.get_int_attribute("Orientation", 1) in (5, 6, 7, 8) else (w, h)
+
+
+def check_photos(files: list[Path], folder: str | Path) -> None:
+    """Stop with one line naming every photo in ``files`` that is truncated, corrupt or unreadable.
+
+    Only the file structure and the header are read (:func:`hybridscene.core.image_io.photo_file_problem`),
+    not the pixels, so a whole folder is checked in a moment; the import decodes each photo fully.
+    """
+    bad = []
+    for p in files:
+        problem = photo_file_problem(p)
+        if problem is None:
+            inp = oiio.ImageInput.open(str(p))
+            if inp is None:
+                problem = f"cannot read image: {' '.join(oiio.geterror().split())}"
+            else:
+                inp.close()
+        if problem is not None:
+            bad.append(f"{p.name}: {problem}")
+    if bad:
+        raise PipelineError(f"{len(bad)} of {len(files)} photos are damaged; replace or remove them: "
+                            + "; ".join(bad), folder)
 
 
 def dominant_size(sizes: list[tuple[int, int]], long_edge: int) -> tuple[int, int]:
