@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -47,3 +48,42 @@ def _mitsuba_variant():
     except ImportError:
         pass
     yield
+
+
+VECTORIZED = ("cuda_ad_rgb", "llvm_ad_rgb")
+_vectorized: dict[str, str | None] = {}
+
+
+def vectorized_mitsuba_unusable() -> str | None:
+    """None when this process renders with Mitsuba's llvm or cuda variant (the pipeline's choice, by
+    :func:`hybridscene.render.variant.choose_variant` and its child-process probe), else why not. Cached."""
+    if "why" not in _vectorized:
+        why = None
+        try:
+            from hybridscene.core.errors import PipelineError
+            from hybridscene.render import variant
+
+            try:
+                name = variant.choose_variant()
+            except PipelineError as e:
+                name, why = None, str(e)
+            if name is not None and not name.startswith(("llvm_", "cuda_")):
+                forced = os.environ.get(variant.FORCE_ENV, "").strip()
+                why = (f"{variant.FORCE_ENV}={forced} forces it" if forced else
+                       "; ".join(f"{v}: {variant.probe_variant(v)[1]}" for v in VECTORIZED))
+                why = f"the variant here is {name} ({why})"
+        except ImportError as e:
+            why = f"Mitsuba cannot be imported ({e})"
+        _vectorized["why"] = why
+    return _vectorized["why"]
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """``@pytest.mark.requires_vectorized`` (ray casting, G-buffers): skip, with the reason, before the
+    test's fixtures run, when Mitsuba's llvm_ad_rgb / cuda_ad_rgb variant is not usable here."""
+    if item.get_closest_marker("requires_vectorized"):
+        why = vectorized_mitsuba_unusable()
+        if why:
+            pytest.skip(f"needs Mitsuba's llvm_ad_rgb or cuda_ad_rgb variant (install LLVM >= 16, e.g. "
+                        f"apt-get install libllvm19): {why}")

@@ -35,6 +35,7 @@ def test_prepare_lists_bsdfs_and_cameras(tiny_cbox):
                                                                             "view_003"]
 
 
+@pytest.mark.requires_vectorized
 def test_render_view_maps(tiny_cbox, load_stage, caplog):
     render = load_stage("render_mitsuba_view")
     out = tiny_cbox / "out"

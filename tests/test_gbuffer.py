@@ -8,6 +8,8 @@ import pytest
 from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at
 from hybridscene.core.mesh_io import Mesh
 
+pytestmark = pytest.mark.requires_vectorized  # every test here ray casts
+
 
 @pytest.fixture(scope="module")
 def mi():

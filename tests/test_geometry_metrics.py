@@ -108,6 +108,7 @@ def test_depth_accuracy_empty_and_nonfinite():
 
 # ---- GT depth by ray casting, visibility --------------------------------------------------------------------
 
+@pytest.mark.requires_vectorized
 def test_gt_depth_plane_any_camera_size():
     plane = _plane(size=20.0, z=0.0, n=2)
     scene = gt_scene(plane)
@@ -128,6 +129,7 @@ def test_gt_depth_plane_any_camera_size():
     assert valid2.all()
 
 
+@pytest.mark.requires_vectorized
 def test_visibility_of_cube_faces():
     cube = _cube(1.0)
     cam = _camera([3.0, 0.5, 0.5], [0.5, 0.5, 0.5], w=64, h=48, fov=40.0)
@@ -234,6 +236,7 @@ def _write_case(tmp_path, est_mesh, depth_scale=1.0, size=(48, 36)):
             "report": str(tmp_path / "report" / "mvs.json")}
 
 
+@pytest.mark.requires_vectorized
 def test_evaluate_mvs_stage(tmp_path, load_stage):
     mod = load_stage("evaluate_mvs")
     paths = _write_case(tmp_path, _cube(1.0), depth_scale=1.03)
@@ -252,6 +255,7 @@ def test_evaluate_mvs_stage(tmp_path, load_stage):
     assert [c["fraction"] for c in m["curve"]] == sorted(c["fraction"] for c in m["curve"])
 
 
+@pytest.mark.requires_vectorized
 def test_evaluate_mvs_size_mismatch(tmp_path, load_stage):
     mod = load_stage("evaluate_mvs")
     paths = _write_case(tmp_path, _cube(1.0))

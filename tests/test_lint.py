@@ -19,9 +19,5 @@ def test_ruff_is_clean():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def test_package_does_not_import_stage_scripts_or_snakemake():
-    pkg = REPO / "workflow" / "hybridscene"
-    for path in pkg.rglob("*.py"):
-        text = path.read_text()
-        assert "import snakemake" not in text and "from snakemake" not in text, path
-        assert "workflow.scripts" not in text and "load_stage" not in text, path
+# The package's imports (layering, no stage scripts or Snakemake, torch / Mitsuba only where used) are
+# checked on its syntax trees in test_layering.py.

@@ -59,9 +59,7 @@ def synth():
     from hybridscene.render.scene import mesh_to_mitsuba, sample_atlas
     from hybridscene.render.variant import use_mitsuba
 
-    mi = use_mitsuba()
-    if not mi.variant().startswith(("llvm_", "cuda_")):
-        pytest.skip("ray casting needs llvm_ad_rgb or cuda_ad_rgb")
+    mi = use_mitsuba()  # ray casting: the tests using this fixture are marked requires_vectorized
     mesh = _scene_mesh()
     scene = mi.load_dict({"type": "scene", "m": mesh_to_mitsuba(mesh)})
     rng = np.random.default_rng(0)
@@ -99,6 +97,7 @@ def depth1(synth):
     return estimate_depth(im[1], c[1], [im[0], im[2], im[3]], [c[0], c[2], c[3]], 1.5, 5.0, _params(top_k=2))
 
 
+@pytest.mark.requires_vectorized
 def test_depth_accuracy_textured(synth, depth1):
     g = synth["gbufs"][1]
     gt, uv = g["depth"], g["uv"]
@@ -121,6 +120,7 @@ def test_depth_accuracy_textured(synth, depth1):
     assert (r["normal"][floor][:, 2] > np.cos(np.radians(15))).mean() > 0.8
 
 
+@pytest.mark.requires_vectorized
 def test_textureless_invalid_and_glossy_handled(synth, depth1):
     g = synth["gbufs"][1]
     gt, uv = g["depth"], g["uv"]
@@ -135,6 +135,7 @@ def test_textureless_invalid_and_glossy_handled(synth, depth1):
     assert ok[glossy].mean() > 0.9
 
 
+@pytest.mark.requires_vectorized
 def test_geometric_filter_removes_outlier(synth):
     from hybridscene.geometry.mvs import geometric_consistency
 
@@ -184,6 +185,7 @@ def test_select_neighbours_prefers_good_angles():
     assert 2.0 < out["a"]["depth_min"] < 2.8 and 3.2 < out["a"]["depth_max"] < 4.5
 
 
+@pytest.mark.requires_vectorized
 def test_stages_end_to_end(synth, tmp_path, load_stage):
     """select_views -> estimate_depth (all views) -> filter_depth -> fuse_depth; fused points near the mesh."""
     from scipy.spatial import cKDTree
@@ -231,6 +233,7 @@ def test_stages_end_to_end(synth, tmp_path, load_stage):
     assert np.median(dist) < 0.01 and (dist < 0.03).mean() > 0.9
 
 
+@pytest.mark.requires_vectorized
 def test_bad_inputs(tmp_path, load_stage, synth):
     est = load_stage("estimate_depth")
     save_cameras(tmp_path / "cameras.json", synth["cams"])

@@ -122,6 +122,7 @@ def test_sample_buffer_weighted_median():
     np.testing.assert_allclose(med[2], 0.0)
 
 
+@pytest.mark.requires_vectorized
 def test_rasterize_plane_positions(mi):
     """A plane whose uv is its xy: each texel's world position is its (s, t) centre."""
     from hybridscene.geometry.texturing import rasterize_atlas, texel_centres
@@ -135,6 +136,7 @@ def test_rasterize_plane_positions(mi):
     np.testing.assert_allclose(tm.normal[..., 2], 1.0)
 
 
+@pytest.mark.requires_vectorized
 def test_bake_matches_known_texture(baked):
     from hybridscene.geometry.texturing import rasterize_atlas
 
@@ -154,6 +156,7 @@ def test_bake_matches_known_texture(baked):
     assert all(c > 0 for c in result.contributions.values())
 
 
+@pytest.mark.requires_vectorized
 def test_background_view_and_outlier_view(baked):
     """A view that sees only background adds nothing; one badly exposed view does not move the median."""
     from hybridscene.geometry.texturing import TextureParams, bake, rasterize_atlas
@@ -196,6 +199,7 @@ def run_texture_stage(load_stage, tmp_path, **params):
     return out
 
 
+@pytest.mark.requires_vectorized
 def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
     mesh = cube()
     cams = ring_cameras()
@@ -245,6 +249,7 @@ def test_gain_compensation(mi):
     assert psnr(a * g.astype(np.float32), b, mask) > 80 and psnr(a, b, mask) < 25
 
 
+@pytest.mark.requires_vectorized
 def test_holes_degenerate_faces_finite(mi, tmp_path, load_stage):
     mesh = cube(4)
     keep = np.ones(len(mesh.faces), bool)
@@ -264,6 +269,7 @@ def test_holes_degenerate_faces_finite(mi, tmp_path, load_stage):
     assert np.all(np.isfinite(tm.uv)) and np.all(np.isfinite(tm.normals)) and len(tm.faces) == len(faces)
 
 
+@pytest.mark.requires_vectorized
 def test_bad_inputs(mi, tmp_path, load_stage):
     mesh = cube(1)
     cams = ring_cameras(2)

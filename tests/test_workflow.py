@@ -78,6 +78,7 @@ def tiny_run(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.requires_vectorized
 def test_tiny_toy_end_to_end(tiny_run):
     report = json.loads((tiny_run / TARGET).read_text())
     views = json.loads((tiny_run / "results/toy_tiny/capture/views.json").read_text())
@@ -94,6 +95,7 @@ def test_tiny_toy_end_to_end(tiny_run):
 
 
 @pytest.mark.slow
+@pytest.mark.requires_vectorized
 def test_tiny_toy_dense_geometry_and_texture(tiny_run):
     mvs = json.loads((tiny_run / "results/toy_tiny/report/mvs.json").read_text())
     depth = mvs["depth"]["summary"]
@@ -112,6 +114,7 @@ def test_tiny_toy_dense_geometry_and_texture(tiny_run):
 
 
 @pytest.mark.slow
+@pytest.mark.requires_vectorized
 def test_parameter_change_reruns_only_dependents(tiny_run, tmp_path):
     res = snakemake(tiny_run, "-n", *TARGETS)
     assert planned_jobs(res) == {}, "a finished run should plan nothing"
@@ -125,6 +128,7 @@ def test_parameter_change_reruns_only_dependents(tiny_run, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.requires_vectorized
 def test_photo_folder_through_sfm(tiny_run, tmp_path):
     """A `photos` scene (here: the tiny capture's PNGs as if they were photos) runs import -> SfM -> metres."""
     import shutil
