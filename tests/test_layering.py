@@ -1,4 +1,4 @@
-"""Shape of the code (CONVENTIONS.md, "Shape of the code"), checked on the syntax trees of the package.
+"""Shape of the code (docs/conventions.md, "Shape of the code"), checked on the syntax trees of the package.
 
 * Imports go downward only: ``core`` -> ``render`` | ``data`` -> ``geometry`` | ``eval`` (| ``appearance``,
   ``ibr``, ``materials``, ``neural``) -> stage scripts. Packages on one level ("side by side") do not import
@@ -26,12 +26,12 @@ PKG_ROOT = REPO / "workflow"
 PKG = PKG_ROOT / "hybridscene"
 SCRIPTS = REPO / "workflow" / "scripts"
 
-# Level of each subpackage of hybridscene (CONVENTIONS.md): a module may import only subpackages of a lower
+# Level of each subpackage of hybridscene (docs/conventions.md): a module may import only subpackages of a lower
 # level, plus its own subpackage. ``neural`` is "above data" and so at geometry's level.
 LEVEL = {"core": 0, "render": 1, "data": 1,
          "geometry": 2, "eval": 2, "appearance": 2, "ibr": 2, "materials": 2, "neural": 2}
 # Deliberate exceptions to "side by side packages do not import each other", as (importer, imported).
-# Empty today; add a pair here (and a line in CONVENTIONS.md) rather than work around the check.
+# Empty today; add a pair here (and a line in docs/conventions.md) rather than work around the check.
 SIDEWAYS_OK: set[tuple[str, str]] = set()
 
 # Modules too slow to import (or with global side effects) to be imported at module level anywhere in the
@@ -118,7 +118,7 @@ def _all_imports():
 def test_every_subpackage_has_a_level():
     subs = {p.relative_to(PKG).parts[0] for p in PACKAGE_FILES if len(p.relative_to(PKG).parts) > 1}
     missing = sorted(subs - set(LEVEL))
-    assert not missing, f"subpackages without a level in LEVEL (CONVENTIONS.md 'Shape of the code'): {missing}"
+    assert not missing, f"subpackages without a level in LEVEL (docs/conventions.md 'Shape of the code'): {missing}"
 
 
 def test_imports_go_downward_only():
