@@ -90,7 +90,8 @@ rule estimate_depth:
     resources:
         mem_mb=4000,
         runtime=10,
-        gpu=0,
+        # gpu: the plane sweep runs on CUDA through torch when torch sees a GPU, else on the CPU.
+        gpu=1,
     conda:
         "../envs/dense.yaml"
     script:
@@ -159,7 +160,9 @@ rule mesh_points:
         "results/{scene}/logs/mesh_points.log",
     benchmark:
         "results/{scene}/benchmarks/mesh_points.tsv"
-    threads: 2
+    # 1 thread: the Poisson solver (OpenMP) gets the job's threads, and on a shared 2-core machine 2
+    # threads ran 9x slower than 1 (geometry/meshing.py); raise it with --set-threads mesh_points=N.
+    threads: 1
     resources:
         mem_mb=8000,
         runtime=20,
@@ -190,6 +193,8 @@ rule evaluate_mvs:
     resources:
         mem_mb=4000,
         runtime=10,
+        # gpu: true depth maps are ray cast with Mitsuba, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
     conda:
         "../envs/dense.yaml"
     script:

@@ -23,6 +23,8 @@ rule texture_mesh:
     resources:
         mem_mb=8000,
         runtime=30,
+        # gpu: visibility is ray cast with Mitsuba, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
     conda:
         "../envs/dense.yaml"
     script:
@@ -54,6 +56,8 @@ rule evaluate_texture:
     resources:
         mem_mb=4000,
         runtime=10,
+        # gpu: the textured mesh is ray cast with Mitsuba at the held-out views, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
     conda:
         "../envs/dense.yaml"
     script:

@@ -8,8 +8,10 @@ A stage script defines a parameter dataclass, ``main(<named inputs/outputs>, par
         stage.run_snakemake(main, Params, snakemake)
 
 Inputs and outputs are passed to ``main`` by name (the Snakemake rule names them the same way);
-``params`` is built from the rule's ``params.stage`` dict (the stage's config section). A
-:class:`PipelineError` becomes one ``error:`` line on stderr (and the log) and exit status 1.
+``params`` is built from the rule's ``params.stage`` dict (the stage's config section). The job's thread
+count (the rule's ``threads:``, or ``--threads N`` on the command line, default 1) is handed once, before
+``main`` runs, to :func:`hybridscene.core.threads.set_threads`, which torch, Dr.Jit, pycolmap and pymeshlab
+read. A :class:`PipelineError` becomes one ``error:`` line on stderr (and the log) and exit status 1.
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ import dataclasses
 import logging
 import sys
 import time
+import types
 import typing
 from pathlib import Path
 from typing import Callable
 
 from .errors import PipelineError
+from .threads import set_threads
 
 log = logging.getLogger("hybridscene")
 
@@ -62,6 +66,7 @@ def _guard(fn: Callable[[], None], name: str) -> None:
 def run_snakemake(main: Callable, params_cls, smk) -> None:
     """Call ``main`` with the named inputs/outputs of a Snakemake job and its ``params.stage``."""
     setup_logging(smk.log[0] if len(smk.log) else None)
+    set_threads(smk.threads)
     kwargs = {k: v for k, v in smk.input.items()}
     kwargs.update({k: v for k, v in smk.output.items()})
     for k, v in smk.params.items():
@@ -75,6 +80,8 @@ def run_snakemake(main: Callable, params_cls, smk) -> None:
 
 
 def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls) -> None:
+    # default=SUPPRESS: only the flags given on the command line appear in the parsed namespace, so an
+    # explicit value overrides the --params file even when it equals the dataclass default.
     hints = typing.get_type_hints(params_cls)
     for f in dataclasses.fields(params_cls):
         tp = hints[f.name]
@@ -83,34 +90,37 @@ def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls) -> None:
         help_text = (f.metadata.get("help", "") + f" (default: {default})").strip()
         origin = typing.get_origin(tp)
         if tp is bool:
-            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default,
-                                help=help_text)
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
+                                default=argparse.SUPPRESS, help=help_text)
         elif origin in (list, tuple):
             (inner, *_) = typing.get_args(tp) or (str,)
-            parser.add_argument(flag, dest=f.name, nargs="+", type=inner, default=default, help=help_text)
-        elif origin is typing.Union or str(origin) == "types.UnionType":
+            parser.add_argument(flag, dest=f.name, nargs="+", type=inner, default=argparse.SUPPRESS,
+                                help=help_text)
+        elif origin is typing.Union or origin is types.UnionType:  # Optional[X], X | None
             inner = next(a for a in typing.get_args(tp) if a is not type(None))
-            parser.add_argument(flag, dest=f.name, type=inner, default=default, help=help_text)
+            parser.add_argument(flag, dest=f.name, type=inner, default=argparse.SUPPRESS, help=help_text)
         else:
-            parser.add_argument(flag, dest=f.name, type=tp, default=default, help=help_text)
+            parser.add_argument(flag, dest=f.name, type=tp, default=argparse.SUPPRESS, help=help_text)
 
 
 def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[str, ...],
             extra: tuple[str, ...] = (), description: str | None = None, argv: list[str] | None = None) -> None:
     """Command-line entry: ``--<input> PATH`` and ``--<output> PATH`` per name, plus one flag per
-    parameter field (booleans as ``--flag/--no-flag``), ``--params FILE.yaml`` for a config section and
-    ``--log FILE``."""
+    parameter field (booleans as ``--flag/--no-flag``), ``--params FILE.yaml`` for a config section,
+    ``--threads N`` (default 1) and ``--log FILE``. Precedence: a flag given on the command line, else the
+    ``--params`` file, else the dataclass default."""
     parser = argparse.ArgumentParser(description=description or (main.__doc__ or "").strip().split("\n")[0])
     for name in inputs + outputs + extra:
         parser.add_argument("--" + name.replace("_", "-"), dest=name, required=True)
     parser.add_argument("--params", dest="_params_file", help="YAML file with parameter values")
     parser.add_argument("--log", dest="_log", help="also log to this file")
-    if "threads" in typing.get_type_hints(main):
-        parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", dest="_threads", type=int, default=1,
+                        help="threads of this job (torch, Dr.Jit, pycolmap, pymeshlab, OpenMP) (default: 1)")
     _add_dataclass_args(parser, params_cls)
     args = vars(parser.parse_args(argv))
     setup_logging(args.pop("_log"))
     params_file = args.pop("_params_file")
+    n_threads = args.pop("_threads")
 
     def go():
         values = {}
@@ -118,15 +128,13 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
             import yaml
 
             values = yaml.safe_load(Path(params_file).read_text()) or {}
-        # Explicit command-line values override the file.
-        defaults = params_cls()
-        for f in dataclasses.fields(params_cls):
-            if args[f.name] != getattr(defaults, f.name) or f.name not in values:
-                values[f.name] = args[f.name]
+        # Flags given on the command line (the only fields in ``args``) override the file.
+        values.update({f.name: args[f.name] for f in dataclasses.fields(params_cls) if f.name in args})
         params = params_from_dict(params_cls, values)
         kwargs = {k: args[k] for k in inputs + outputs + extra}
-        if "threads" in args:
-            kwargs["threads"] = args["threads"]
+        if "threads" in typing.get_type_hints(main):
+            kwargs["threads"] = n_threads
+        set_threads(n_threads)
         main(**kwargs, params=params)
 
     _guard(go, main.__module__)

@@ -13,14 +13,28 @@ Order of decisions (each one logged with its reason):
 
 Probe results are cached per process and mirrored in the environment variable
 ``HYBRIDSCENE_MITSUBA_PROBED`` (``"name=1;name=0"``), so child processes inherit them and do not probe again.
+Sibling jobs of one Snakemake run (separate processes, not children of each other) share them through a
+JSON file, ``results/.cache/mitsuba_variants.json`` under the working directory (``HYBRIDSCENE_MITSUBA_CACHE``
+names another file; ``off`` disables it). Its entries are keyed by what decides a probe's outcome: the
+Mitsuba and Dr.Jit versions, the libLLVM Dr.Jit would load (``DRJIT_LIBLLVM_PATH`` and its target, else the
+``libLLVM*.so*`` files of the library folders) and whether an NVIDIA device is present (with the driver's
+version). It is read before
+probing and written atomically (temporary file, then rename); an unreadable or corrupt file is ignored with
+a warning (and replaced by the next write).
+
+The variant set, Dr.Jit's thread pool gets the job's thread count (:mod:`hybridscene.core.threads`).
 """
 
 from __future__ import annotations
 
+import glob
+import json
 import logging
 import os
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 from ..core.errors import PipelineError
 
@@ -28,6 +42,8 @@ log = logging.getLogger(__name__)
 
 FORCE_ENV = "HYBRIDSCENE_MITSUBA_VARIANT"
 PROBED_ENV = "HYBRIDSCENE_MITSUBA_PROBED"
+CACHE_ENV = "HYBRIDSCENE_MITSUBA_CACHE"
+DEFAULT_CACHE = Path("results/.cache/mitsuba_variants.json")  # relative to the working directory
 DEFAULT_PREFERENCE = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
 PROBE_TIMEOUT_S = 120.0
 
@@ -69,8 +85,92 @@ def _nvidia_device_present() -> bool:
     return os.path.exists("/dev/nvidiactl") or os.path.exists("/proc/driver/nvidia")
 
 
+def cache_path() -> Path | None:
+    """The probe cache file (``HYBRIDSCENE_MITSUBA_CACHE``, else :data:`DEFAULT_CACHE`); None when ``off``."""
+    value = os.environ.get(CACHE_ENV, "").strip()
+    if value.lower() == "off":
+        return None
+    return Path(value) if value else DEFAULT_CACHE
+
+
+def _libllvm() -> dict:
+    """The libLLVM Dr.Jit would load: ``DRJIT_LIBLLVM_PATH`` (and the file it resolves to), else the
+    ``libLLVM*.so*`` files of ``LD_LIBRARY_PATH`` and the usual library folders (their names carry the
+    version)."""
+    env = os.environ.get("DRJIT_LIBLLVM_PATH", "")
+    if env:
+        return {"DRJIT_LIBLLVM_PATH": env, "resolved": os.path.realpath(env)}
+    dirs = [d for d in os.environ.get("LD_LIBRARY_PATH", "").split(os.pathsep) if d]
+    dirs += ["/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib",
+             "/usr/local/lib", *sorted(glob.glob("/usr/lib/llvm-*/lib")), "/opt/homebrew/opt/llvm/lib"]
+    found = sorted({f for d in dirs for f in glob.glob(os.path.join(d, "libLLVM*.so*"))
+                    + glob.glob(os.path.join(d, "libLLVM*.dylib"))})
+    return {"DRJIT_LIBLLVM_PATH": "", "found": found}
+
+
+def cache_key() -> str:
+    """What decides a probe's outcome on this machine, as one string (the cache entry's key)."""
+    import drjit
+    import mitsuba
+
+    key = {"mitsuba": getattr(mitsuba, "__version__", "?"), "drjit": getattr(drjit, "__version__", "?"),
+           "libllvm": _libllvm(), "nvidia": _nvidia_device_present()}
+    try:  # the driver's version line, where there is one: a driver update re-probes
+        key["nvidia_driver"] = Path("/proc/driver/nvidia/version").read_text().splitlines()[0].strip()
+    except (OSError, IndexError):
+        pass
+    return json.dumps(key, sort_keys=True)
+
+
+def _read_cache(path: Path) -> dict:
+    """The cache file's entries ({key: {variant: [ok, reason]}}); {} when absent, unreadable or corrupt."""
+    try:
+        data = json.loads(path.read_text())
+        entries = data["entries"]
+        if not isinstance(entries, dict) or not all(isinstance(v, dict) for v in entries.values()):
+            raise ValueError("'entries' is not a mapping of mappings")
+        return entries
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        log.warning("Mitsuba variant cache %s ignored (unreadable or corrupt: %s); probing again", path, e)
+        return {}
+
+
+def _cached(variant: str) -> tuple[bool, str] | None:
+    path = cache_path()
+    if path is None:
+        return None
+    hit = _read_cache(path).get(cache_key(), {}).get(variant)
+    if (isinstance(hit, list) and len(hit) == 2 and isinstance(hit[0], bool) and isinstance(hit[1], str)):
+        return hit[0], f"{hit[1]} (cached in {path})"
+    return None
+
+
+def _store(variant: str, result: tuple[bool, str]) -> None:
+    """Add ``result`` to the cache file (read, update, write to a temporary file, rename)."""
+    path = cache_path()
+    if path is None:
+        return
+    try:
+        entries = _read_cache(path)
+        entries.setdefault(cache_key(), {})[variant] = [bool(result[0]), result[1]]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump({"entries": entries}, f, indent=1, sort_keys=True)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as e:
+        log.warning("cannot write the Mitsuba variant cache %s: %s", path, e)
+
+
 def probe_variant(variant: str, timeout_s: float = PROBE_TIMEOUT_S) -> tuple[bool, str]:
-    """Try ``variant`` in a child process (set it, render 8x8). Returns (works, reason); cached per process."""
+    """Try ``variant`` in a child process (set it, render 8x8). Returns (works, reason); cached per process,
+    in the environment (child processes) and in :func:`cache_path` (sibling processes)."""
     _load_probed_env()
     if variant in _probed:
         return _probed[variant]
@@ -78,6 +178,11 @@ def probe_variant(variant: str, timeout_s: float = PROBE_TIMEOUT_S) -> tuple[boo
         _probed[variant] = (False, "no NVIDIA device (/dev/nvidiactl, /proc/driver/nvidia absent)")
         _save_probed_env()
         return _probed[variant]
+    cached = _cached(variant)
+    if cached is not None:
+        _probed[variant] = cached
+        _save_probed_env()
+        return cached
     try:
         proc = subprocess.run([sys.executable, "-c", _PROBE_CODE, variant], capture_output=True, text=True,
                               timeout=timeout_s)
@@ -87,7 +192,8 @@ def probe_variant(variant: str, timeout_s: float = PROBE_TIMEOUT_S) -> tuple[boo
             lines = (proc.stderr or proc.stdout).strip().splitlines()
             how = f"killed by signal {-proc.returncode}" if proc.returncode < 0 else f"exit {proc.returncode}"
             result = (False, f"probe failed ({how}): {lines[-1] if lines else 'no output'}")
-    except subprocess.TimeoutExpired:
+        _store(variant, result)
+    except subprocess.TimeoutExpired:  # perhaps a busy machine: not written to the file for sibling jobs
         result = (False, f"probe timed out after {timeout_s:.0f} s")
     _probed[variant] = result
     _save_probed_env()
@@ -131,8 +237,13 @@ def choose_variant(preference: tuple[str, ...] = DEFAULT_PREFERENCE) -> str:
 
 
 def use_mitsuba(preference: tuple[str, ...] = DEFAULT_PREFERENCE):
-    """Set the chosen variant (once; an already-set variant is kept) and return the ``mitsuba`` module."""
+    """Set the chosen variant (once; an already-set variant is kept), give Dr.Jit the job's thread count
+    and return the ``mitsuba`` module."""
     import mitsuba as mi
+
+    from ..core.threads import configure_drjit
+
+    configure_drjit()
 
     current = mi.variant()
     if current is not None:

@@ -1,0 +1,112 @@
+"""The stage runner's command line (core/stage.py run_cli): flag > --params file > dataclass default."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import pytest
+import yaml
+
+from hybridscene.core import stage, threads
+
+
+@dataclass
+class P:
+    x: int = 3
+    scale: float = 1.0
+    flag: bool = False
+    on: bool = True
+    names: list[str] = field(default_factory=lambda: ["a"])
+    label: str | None = None
+
+
+def _run(tmp_path, argv, file_values=None) -> P:
+    got = {}
+
+    def main(out: str, params: P) -> None:
+        got["params"] = params
+
+    args = ["--out", str(tmp_path / "o")]
+    if file_values is not None:
+        path = tmp_path / "params.yaml"
+        path.write_text(yaml.safe_dump(file_values))
+        args += ["--params", str(path)]
+    stage.run_cli(main, P, inputs=(), outputs=("out",), argv=args + argv)
+    return got["params"]
+
+
+@pytest.fixture(autouse=True)
+def _threads_state(monkeypatch):
+    """run_cli sets the process's thread count: restore it (environment, torch, Dr.Jit) afterwards."""
+    import sys
+
+    for var in threads.ENV_VARS:
+        if var in os.environ:
+            monkeypatch.setenv(var, os.environ[var])
+        else:
+            monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr(threads, "_threads", None)
+    monkeypatch.setattr(threads, "_applied", {})
+    torch, drjit = sys.modules.get("torch"), sys.modules.get("drjit")
+    before = (torch.get_num_threads() if torch else None, drjit.thread_count() if drjit else None)
+    yield
+    if torch:
+        torch.set_num_threads(before[0])
+    if drjit:
+        drjit.set_thread_count(before[1])
+
+
+def test_explicit_flag_equal_to_default_overrides_file(tmp_path):
+    p = _run(tmp_path, ["--x", "3", "--scale", "1.0", "--names", "a", "--label", "z"],
+             {"x": 5, "scale": 2.5, "names": ["b", "c"], "label": "y"})
+    assert (p.x, p.scale, p.names, p.label) == (3, 1.0, ["a"], "z")
+
+
+def test_file_only_and_neither(tmp_path):
+    p = _run(tmp_path, [], {"x": 5, "names": ["b"]})
+    assert (p.x, p.names, p.scale) == (5, ["b"], 1.0)  # unset in the file: default
+    assert _run(tmp_path, []) == P()
+    assert _run(tmp_path, ["--x", "7"]) == P(x=7)
+
+
+@pytest.mark.parametrize("file_flag, argv, expected", [
+    (True, ["--no-flag"], False),  # explicit --no-flag equals the default, still beats the file
+    (True, [], True),
+    (False, ["--flag"], True),
+    (None, [], False),
+])
+def test_boolean_flags(tmp_path, file_flag, argv, expected):
+    values = None if file_flag is None else {"flag": file_flag}
+    assert _run(tmp_path, argv, values).flag is expected
+
+
+def test_boolean_default_true_turned_on_explicitly(tmp_path):
+    assert _run(tmp_path, ["--on"], {"on": False}).on is True
+    assert _run(tmp_path, [], {"on": False}).on is False
+
+
+def test_unknown_key_in_file_is_an_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        _run(tmp_path, [], {"bogus": 1})
+    assert e.value.code == 1
+    assert "bogus" in capsys.readouterr().err
+
+
+def test_threads_flag_default_and_value(tmp_path):
+    _run(tmp_path, [])
+    assert threads.get_threads() == 1  # --threads defaults to 1
+    _run(tmp_path, ["--threads", "2"])
+    assert threads.get_threads() == 2
+    help_text = _help()
+    assert "--threads" in help_text and "(default: 3)" in help_text
+
+
+def _help() -> str:
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit):
+        stage.run_cli(lambda out, params: None, P, inputs=(), outputs=("out",), argv=["--help"])
+    return buf.getvalue()
