@@ -82,6 +82,17 @@ class Camera:
         d_world = np.einsum("ji,nj->ni", self.R, d_cam)
         return d_world / np.linalg.norm(d_world, axis=1, keepdims=True)
 
+    def scaled(self, downscale: int) -> "Camera":
+        """The camera of the image resized by 1/``downscale`` (size rounded; pixel-centre convention kept:
+        K rows 0 and 1 scaled by the actual width and height ratios). ``downscale`` 1 returns ``self``."""
+        if downscale == 1:
+            return self
+        w, h = max(1, round(self.width / downscale)), max(1, round(self.height / downscale))
+        K = self.K.copy()
+        K[0] *= w / self.width
+        K[1] *= h / self.height
+        return Camera(self.name, w, h, K, self.R, self.t)
+
     def to_dict(self) -> dict:
         return {"name": self.name, "width": int(self.width), "height": int(self.height),
                 "K": self.K.tolist(), "R": self.R.tolist(), "t": self.t.tolist()}

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import re
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -234,3 +235,245 @@ def resize_linear(image: np.ndarray, width: int, height: int) -> np.ndarray:
     src.set_pixels(oiio.ROI(), np.ascontiguousarray(image, dtype=np.float32))
     dst = oiio.ImageBufAlgo.resize(src, roi=oiio.ROI(0, width, 0, height, 0, 1, 0, c))
     return np.asarray(dst.get_pixels(oiio.FLOAT), dtype=np.float32).reshape(height, width, c)
+
+
+# ------------------------------------------------------------------------------------------ EXR kinds
+# One reader and one writer per kind of EXR the pipeline stores; stages use these, never channel lists.
+# Writers store float32 with the channel names below (docs/conventions.md, "Files"); readers check the names
+# and the camera's size (when given) and raise ``PipelineError`` naming the file and the missing channel.
+
+COST = "cost"
+CONSISTENT = "consistent"
+SEEN = "seen"
+KNOWN = "known"
+STAT_NAMES = ("min", "median", "max")
+
+
+def _read_planes(path: str | Path, required: tuple[str, ...], optional: tuple[str, ...] = (),
+                 camera=None) -> dict[str, np.ndarray]:
+    """{name: (H, W) float32} of the ``required`` channels and of the ``optional`` ones the file has."""
+    present = exr_channel_names(path) if optional else []
+    names = tuple(required) + tuple(c for c in optional if c in present)
+    data = read_exr(path, names, camera)
+    return {n: data[..., i] for i, n in enumerate(names)}
+
+
+def _has(planes: dict, names: tuple[str, ...]) -> bool:
+    return all(n in planes for n in names)
+
+
+def _stack(planes: dict, names: tuple[str, ...]) -> np.ndarray:
+    return np.stack([planes[n] for n in names], axis=-1)
+
+
+def _split(names: tuple[str, ...], image: np.ndarray, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """(H, W, len(names)) or (H, W) for one name -> {name: (H, W)}, zero where ``mask`` is False."""
+    image = np.asarray(image)
+    if image.ndim == 2:
+        image = image[..., None]
+    if image.shape[-1] != len(names):
+        raise ValueError(f"expected {len(names)} channels {names}, got an array of shape {image.shape}")
+    out = {}
+    for i, n in enumerate(names):
+        out[n] = image[..., i] if mask is None else np.where(mask, image[..., i], 0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class DepthMap:
+    """A depth map of one view (``mvs/depth_raw``, ``mvs/depth``).
+
+    ``z`` (H, W) float32 metres along the camera axis (not ray length), 0 where invalid (channel ``Z``);
+    ``valid`` (H, W) bool (``valid``, 1/0); ``normals`` (H, W, 3) float32 world-space unit normals facing the
+    camera, 0 where unknown (``N.X N.Y N.Z``), or None; ``cost`` (H, W) float32 matching cost 1 - ZNCC in
+    [0, 2] (``cost``) or None; ``consistent`` (H, W) int32 number of agreeing neighbours (``consistent``,
+    after the geometric filter) or None.
+    """
+
+    z: np.ndarray
+    valid: np.ndarray
+    normals: np.ndarray | None = None
+    cost: np.ndarray | None = None
+    consistent: np.ndarray | None = None
+
+
+def write_depth(path: str | Path, depth: DepthMap) -> None:
+    """Write a :class:`DepthMap`: ``Z`` and ``N.*`` are zeroed where not ``valid``; ``cost`` as given."""
+    valid = np.asarray(depth.valid, bool)
+    ch = {DEPTH[0]: np.where(valid, depth.z, 0.0), DEPTH[1]: valid.astype(np.float32)}
+    if depth.normals is not None:
+        ch.update(_split(NORMAL, depth.normals, valid))
+    if depth.cost is not None:
+        ch[COST] = depth.cost
+    if depth.consistent is not None:
+        ch[CONSISTENT] = np.asarray(depth.consistent, np.float32)
+    write_exr(path, ch)
+
+
+def read_depth(path: str | Path, camera=None, normals: bool = False, cost: bool = False,
+               consistent: bool = False) -> DepthMap:
+    """Read a :class:`DepthMap`; ``normals`` / ``cost`` / ``consistent``: require and return those channels
+    (else the fields are None). ``z`` is 0 wherever ``valid`` is 0."""
+    want = (NORMAL if normals else ()) + ((COST,) if cost else ()) + ((CONSISTENT,) if consistent else ())
+    p = _read_planes(path, DEPTH + want, camera=camera)
+    valid = p[DEPTH[1]] > 0.5
+    return DepthMap(np.where(valid, p[DEPTH[0]], 0.0).astype(np.float32), valid,
+                    _stack(p, NORMAL) if normals else None, p[COST] if cost else None,
+                    np.rint(p[CONSISTENT]).astype(np.int32) if consistent else None)
+
+
+@dataclass(frozen=True)
+class GroundTruthView:
+    """Ground truth of one captured view (``capture/gt/{view}.exr``), all linear float32.
+
+    ``radiance`` (H, W, 3) linear RGB before exposure and white balance (``R G B``); ``depth`` (H, W) z in
+    metres (``Z``); ``valid`` (H, W) bool (``valid``: the pixel sees the material surface); ``normals``
+    (H, W, 3) world shading normals (``N.X N.Y N.Z``); ``diffuse`` and ``specular`` (H, W, 3) albedos in
+    [0, 1] (``diffuse.R/G/B``, ``specular.R/G/B``); ``roughness`` (H, W) in [0, 1] (``roughness.Y``);
+    ``known`` (H, W) bool (``known``: the material maps are defined, Mitsuba scenes) or None.
+    """
+
+    radiance: np.ndarray
+    depth: np.ndarray
+    valid: np.ndarray
+    normals: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+    known: np.ndarray | None = None
+
+
+def write_ground_truth(path: str | Path, gt: GroundTruthView) -> None:
+    """Write a :class:`GroundTruthView`; everything but the radiance is zeroed where not ``valid``."""
+    valid = np.asarray(gt.valid, bool)
+    ch = _split(RGB, gt.radiance)
+    ch[DEPTH[0]] = np.where(valid, gt.depth, 0.0)
+    ch[DEPTH[1]] = valid.astype(np.float32)
+    for names, image in ((NORMAL, gt.normals), (DIFFUSE, gt.diffuse), (SPECULAR, gt.specular),
+                         (ROUGHNESS, gt.roughness)):
+        ch.update(_split(names, np.asarray(image).reshape(valid.shape + (len(names),)), valid))
+    if gt.known is not None:
+        ch[KNOWN] = (np.asarray(gt.known, bool) & valid).astype(np.float32)
+    write_exr(path, ch)
+
+
+def read_ground_truth(path: str | Path, camera=None, known: bool = False) -> GroundTruthView:
+    """Read a :class:`GroundTruthView`; ``known``: require the ``known`` channel (else None)."""
+    p = _read_planes(path, RGB + DEPTH + NORMAL + DIFFUSE + SPECULAR + ROUGHNESS + ((KNOWN,) if known else ()),
+                     camera=camera)
+    return GroundTruthView(_stack(p, RGB), p[DEPTH[0]], p[DEPTH[1]] > 0.5, _stack(p, NORMAL), _stack(p, DIFFUSE),
+                           _stack(p, SPECULAR), p[ROUGHNESS[0]], p[KNOWN] > 0.5 if known else None)
+
+
+@dataclass(frozen=True)
+class MaterialAtlas:
+    """Material maps in texture space (``capture/gt/atlas.exr``; later the estimated atlas), linear float32.
+
+    ``diffuse`` (H, W, 3) and ``specular`` (H, W, 3) albedos in [0, 1] (``diffuse.R/G/B``,
+    ``specular.R/G/B``); ``roughness`` (H, W) in [0, 1] (``roughness.Y``). Texel (row i, column j) has its
+    centre at uv ``((j + 0.5) / W, 1 - (i + 0.5) / H)`` (:func:`hybridscene.render.scene.sample_atlas`).
+    """
+
+    diffuse: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """{"diffuse", "specular", "roughness"}, the form the renderer takes."""
+        return {"diffuse": self.diffuse, "specular": self.specular, "roughness": self.roughness}
+
+
+def write_atlas(path: str | Path, atlas: MaterialAtlas) -> None:
+    write_exr(path, {**_split(DIFFUSE, atlas.diffuse), **_split(SPECULAR, atlas.specular),
+                     **_split(ROUGHNESS, atlas.roughness)})
+
+
+def read_atlas(path: str | Path) -> MaterialAtlas:
+    p = _read_planes(path, DIFFUSE + SPECULAR + ROUGHNESS)
+    return MaterialAtlas(_stack(p, DIFFUSE), _stack(p, SPECULAR), p[ROUGHNESS[0]])
+
+
+@dataclass(frozen=True)
+class Texture:
+    """A baked colour texture (``mesh/texture.exr``): ``rgb`` (H, W, 3) linear float32 (``R G B``) and
+    ``seen`` (H, W) bool (``seen``: observed by at least one view, else filled from the nearest observed
+    texel) or None."""
+
+    rgb: np.ndarray
+    seen: np.ndarray | None = None
+
+    def channels(self) -> np.ndarray:
+        """(H, W, 3) linear RGB, plus a fourth channel ``seen`` (1/0) when there is one."""
+        if self.seen is None:
+            return self.rgb
+        return np.concatenate([self.rgb, self.seen[..., None].astype(np.float32)], axis=-1)
+
+
+def write_texture(path: str | Path, texture: Texture) -> None:
+    ch = _split(RGB, texture.rgb)
+    if texture.seen is not None:
+        ch[SEEN] = np.asarray(texture.seen, bool).astype(np.float32)
+    write_exr(path, ch)
+
+
+def read_texture(path: str | Path, seen: bool | None = None) -> Texture:
+    """``seen``: True requires the channel, None reads it when present, False ignores it."""
+    if seen:
+        p = _read_planes(path, RGB + (SEEN,))
+    else:
+        p = _read_planes(path, RGB, (SEEN,) if seen is None else ())
+    return Texture(_stack(p, RGB), p[SEEN] > 0.5 if SEEN in p else None)
+
+
+def write_rgb(path: str | Path, rgb: np.ndarray) -> None:
+    """Write an (H, W, 3) linear RGB image (channels ``R G B``): decoded photos (``capture/linear``,
+    ``mvs/images``) and harmonized images."""
+    write_exr(path, _split(RGB, rgb))
+
+
+def read_rgb(path: str | Path, camera=None) -> np.ndarray:
+    """(H, W, 3) linear float32 RGB (channels ``R G B``) of a :func:`write_rgb` image."""
+    return read_exr(path, RGB, camera)
+
+
+# Harmonized images are linear RGB images: one kind, one reader and writer.
+HarmonizedImage = np.ndarray
+read_harmonized, write_harmonized = read_rgb, write_rgb
+
+
+def write_mask(path: str | Path, mask: np.ndarray, name: str = "mask") -> None:
+    """Write an (H, W) bool mask as a single channel ``name`` (1/0)."""
+    write_exr(path, {name: np.asarray(mask, bool).astype(np.float32)})
+
+
+def read_mask(path: str | Path, name: str = "mask", camera=None) -> np.ndarray:
+    """(H, W) bool of the channel ``name`` (> 0.5) of a :func:`write_mask` file."""
+    return read_exr(path, (name,), camera)[..., 0] > 0.5
+
+
+@dataclass(frozen=True)
+class ViewStatistics:
+    """Per-pixel statistics of a view's colour over several observations (e.g. reprojected from other
+    views): ``min``, ``median``, ``max`` (H, W, 3) linear RGB float32 (channels ``min.R min.G min.B
+    median.R ... max.B``)."""
+
+    min: np.ndarray
+    median: np.ndarray
+    max: np.ndarray
+
+
+def _stat_channels(stat: str) -> tuple[str, ...]:
+    return tuple(f"{stat}.{c}" for c in RGB)
+
+
+def write_statistics(path: str | Path, stats: ViewStatistics) -> None:
+    ch = {}
+    for s in STAT_NAMES:
+        ch.update(_split(_stat_channels(s), getattr(stats, s)))
+    write_exr(path, ch)
+
+
+def read_statistics(path: str | Path, camera=None) -> ViewStatistics:
+    names = sum((_stat_channels(s) for s in STAT_NAMES), ())
+    p = _read_planes(path, names, camera=camera)
+    return ViewStatistics(*(_stack(p, _stat_channels(s)) for s in STAT_NAMES))

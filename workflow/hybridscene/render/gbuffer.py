@@ -10,13 +10,8 @@ import numpy as np
 
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
+from ..core.pixels import pixel_grid
 from .variant import use_mitsuba
-
-
-def pixel_grid(width: int, height: int, offset=(0.5, 0.5)) -> np.ndarray:
-    """(H * W, 2) pixel coordinates (x, y), row-major; ``offset`` (0.5, 0.5) gives pixel centres."""
-    ys, xs = np.mgrid[0:height, 0:width]
-    return np.stack([xs.ravel() + offset[0], ys.ravel() + offset[1]], axis=1).astype(np.float64)
 
 
 def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:

@@ -22,6 +22,7 @@ import re
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.pixels import pixel_grid
 from .variant import use_mitsuba
 
 log = logging.getLogger(__name__)
@@ -94,8 +95,7 @@ def material_maps(scene, camera: Camera, shape_index: np.ndarray) -> dict:
     h, w = shape_index.shape
     out = {"diffuse": np.zeros((h, w, 3), np.float32), "specular": np.zeros((h, w, 3), np.float32),
            "roughness": np.zeros((h, w), np.float32), "known": np.zeros((h, w), bool)}
-    ys, xs = np.mgrid[0:h, 0:w]
-    pixels = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], axis=1)
+    pixels = pixel_grid(w, h)
     unknown = set()
     for k, shape in enumerate(scene.shapes()):
         mask = shape_index.ravel() == k

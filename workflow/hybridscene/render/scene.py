@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from ..core.cameras import Camera, camera_to_mitsuba
+from ..core.colour import luminance
 from ..core.mesh_io import Mesh
+from ..core.pixels import bilinear
 from .variant import use_mitsuba
 
 ATLAS_KEYS = ("diffuse", "specular", "roughness")
@@ -75,6 +77,15 @@ def mesh_to_mitsuba(mesh: Mesh, name: str = "mesh", bsdf: dict | None = None):
         params["vertex_texcoords"] = Float(uv.ravel())
     params.update()
     return m
+
+
+def mesh_scene(mesh: Mesh, name: str = "mesh", uv: bool = False):
+    """Loaded Mitsuba scene of ``mesh`` alone (Mitsuba's default diffuse, no emitter, no vertex normals: G-buffer
+    normals are face normals), for ray casting: visibility, ground-truth depth, atlas rasterization, uv
+    lookups. ``uv``: keep the mesh's texture coordinates (for G-buffer uv). The shape's id is ``name``."""
+    mi = use_mitsuba()
+    bare = Mesh(mesh.vertices, mesh.faces, uv=mesh.uv if uv else None)
+    return mi.load_dict({"type": "scene", name: mesh_to_mitsuba(bare, name)})
 
 
 def area_light(center, size, radiance) -> dict:
@@ -137,18 +148,7 @@ def sample_atlas(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     img = np.asarray(image, dtype=np.float32)
     h, w = img.shape[:2]
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-    x = uv[:, 0] * w - 0.5
-    y = (1.0 - uv[:, 1]) * h - 0.5
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = x - x0, y - y0
-    x0i, y0i = x0.astype(np.int64), y0.astype(np.int64)
-    xa, xb = np.clip(x0i, 0, w - 1), np.clip(x0i + 1, 0, w - 1)
-    ya, yb = np.clip(y0i, 0, h - 1), np.clip(y0i + 1, 0, h - 1)
-    if img.ndim == 3:
-        fx, fy = fx[:, None], fy[:, None]
-    out = (img[ya, xa] * (1 - fx) * (1 - fy) + img[ya, xb] * fx * (1 - fy)
-           + img[yb, xa] * (1 - fx) * fy + img[yb, xb] * fx * fy)
-    return out.astype(np.float32)
+    return bilinear(img, uv[:, 0] * w, (1.0 - uv[:, 1]) * h).astype(np.float32)
 
 
 def mesh_shape_index(scene, name: str = "mesh") -> int:
@@ -180,12 +180,11 @@ def auto_max_depth(scene, origins: np.ndarray, atlas: dict[str, np.ndarray], tol
     hits = cast_rays(scene, o[np.arange(n_rays) % len(o)], d)
     mesh_hit = hits["valid"] & (hits["shape"] == mesh_shape_index(scene, mesh_name))
     escape = 1.0 - float(hits["valid"].mean())
-    lum = np.array([0.2126, 0.7152, 0.0722], np.float32)
     if mesh_hit.any():
         uv = hits["uv"][mesh_hit]
         alb = sample_atlas(atlas["diffuse"], uv) + sample_atlas(atlas["specular"], uv)
-        rho = float(np.clip(np.mean(np.clip(alb, 0, 1) @ lum), 1e-3, 0.99))
-        spec_l = sample_atlas(atlas["specular"], uv) @ lum
+        rho = float(np.clip(np.mean(luminance(np.clip(alb, 0, 1))), 1e-3, 0.99))
+        spec_l = luminance(sample_atlas(atlas["specular"], uv))
         mirror = bool(np.any((spec_l > 0.5) & (sample_atlas(atlas["roughness"], uv) < 0.3)))
     else:
         rho, mirror = 1e-3, False

@@ -1,0 +1,75 @@
+"""Image metrics and renders for evaluation: PSNR, the exposure / white-balance gain, textured-mesh renders.
+
+Images are linear RGB float32 (H, W, 3); metrics clip them to [0, 1] (peak 1) over a (H, W) bool mask.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.cameras import Camera
+
+
+def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """PSNR (dB, peak 1) between images clipped to [0, 1], over the (H, W) ``mask`` (None: all pixels);
+    100 if identical, 0 for an empty mask."""
+    if mask is None:
+        mask = np.ones(np.shape(a)[:2], bool)
+    if not mask.any():
+        return 0.0
+    d = np.clip(a[mask], 0, 1).astype(np.float64) - np.clip(b[mask], 0, 1).astype(np.float64)
+    mse = float(np.mean(d * d))
+    return 100.0 if mse < 1e-10 else float(-10.0 * np.log10(mse))
+
+
+def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray, saturation: float = 0.99) -> np.ndarray:
+    """(3,) least-squares per-channel gain g minimizing |g * rendered - target|^2 over ``mask``.
+
+    Fitted on the pixels where both images are below ``saturation`` in every channel: clipped highlights, light
+    sources and light baked into the texture would bias it. 1 where undefined.
+    """
+    use = mask & np.all(target < saturation, axis=-1) & np.all(rendered < saturation, axis=-1)
+    x = rendered[use].astype(np.float64)
+    y = target[use].astype(np.float64)
+    den = (x * x).sum(axis=0)
+    return np.where(den > 1e-12, (x * y).sum(axis=0) / np.maximum(den, 1e-12), 1.0)
+
+
+def render_textured(scene, camera: Camera, texture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Emission-free render of a textured mesh: G-buffer uv lookup (:func:`sample_atlas`) of ``texture``
+    (H_t, W_t, C) (e.g. linear RGB, optionally more channels). ``scene`` holds the mesh with uv
+    (:func:`hybridscene.render.scene.mesh_scene` with ``uv=True``). Returns ((H, W, C) float32, 0 off the
+    mesh; (H, W) bool mesh coverage)."""
+    from ..render.gbuffer import render_gbuffer
+    from ..render.scene import sample_atlas
+
+    g = render_gbuffer(scene, camera)
+    mask = g["valid"]
+    out = np.zeros((camera.height, camera.width, texture.shape[-1]), np.float32)
+    out[mask] = sample_atlas(texture, g["uv"][mask])
+    return out, mask
+
+
+def heldout_view_scores(rendered: np.ndarray, image: np.ndarray, mask: np.ndarray,
+                        observed: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
+    """Scores of one held-out view: ``rendered`` and ``image`` (H, W, 3) linear RGB, ``mask`` (H, W) bool
+    (pixels the mesh covers), ``observed`` (H, W) rendered ``seen`` channel of the texture or None.
+
+    Returns ({"psnr" raw, "psnr_gain" after :func:`rgb_gain`, "gain" (3 floats), "coverage" fraction of the
+    image covered, "observed" (with ``observed``) fraction of the covered pixels whose texels a view saw},
+    the gain-compensated render (H, W, 3))."""
+    gain = rgb_gain(rendered, image, mask)
+    comp = rendered * gain.astype(np.float32)
+    scores = {"psnr": psnr(rendered, image, mask), "psnr_gain": psnr(comp, image, mask),
+              "gain": gain.tolist(), "coverage": float(mask.mean())}
+    if observed is not None:
+        scores["observed"] = float(np.mean(observed[mask] >= 0.5)) if mask.any() else 0.0
+    return scores, comp
+
+
+def mean_scores(per_view: dict[str, dict], keys=("psnr", "psnr_gain", "coverage", "observed")) -> dict:
+    """Mean over views of each of ``keys`` that every view has ({} for no views)."""
+    if not per_view:
+        return {}
+    return {k: float(np.mean([v[k] for v in per_view.values()])) for k in keys
+            if all(k in v for v in per_view.values())}
