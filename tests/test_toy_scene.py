@@ -9,8 +9,18 @@ import numpy as np
 import pytest
 import yaml
 
+from hybridscene.core.errors import PipelineError
+from hybridscene.data.camera_rig import CameraRig, camera_rig, toy_cameras, view_names
+from hybridscene.data.capture import (
+    CaptureSettings,
+    RenderSettings,
+    capture_settings,
+    capture_variation,
+    render_settings,
+    sampling_settings,
+)
 from hybridscene.data.scenes import resolve_description
-from hybridscene.data.toy_scene import build_toy_scene, capture_variation, toy_cameras, view_names
+from hybridscene.data.toy_scene import build_toy_scene
 
 REPO = Path(__file__).resolve().parents[1]
 GOLD = (1.0, 0.78, 0.34)
@@ -107,12 +117,46 @@ def test_seeded(default_desc):
     a, b, c = (build_toy_scene(desc, s).atlas["diffuse"] for s in (0, 0, 1))
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - c).mean() > 0.01
-    ev, wb = capture_variation(desc, 0, 3)
-    ev2, wb2 = capture_variation(desc, 0, 3)
+    capture = capture_settings(desc)
+    ev, wb = capture_variation(capture, 3)
+    ev2, wb2 = capture_variation(capture_settings(desc), 3)
     assert ev == ev2 and np.array_equal(wb, wb2) and abs(ev) <= 0.5 and np.all(np.abs(wb - 1) <= 0.04)
-    assert capture_variation(desc, 0, 4)[0] != ev
+    assert capture_variation(capture, 4)[0] != ev
+    reseeded = capture_settings(resolve_description_from(desc, {"capture": {"seed": 5}}))
+    assert reseeded.seed == 5 and capture_variation(reseeded, 3)[0] != ev
 
 
+def test_description_sections_parsed_once_with_defaults(default_desc):
+    """camera_rig / capture / render: values from the description, defaults from the dataclasses only."""
+    rig = camera_rig(default_desc)
+    assert rig.n_views == 48 and rig.target == (0.0, 0.45, 0.0) and isinstance(rig.height_cycles, float)
+    assert camera_rig({"camera_rig": {}}) == CameraRig()
+    assert capture_settings({}) == CaptureSettings() and render_settings({}) == RenderSettings()
+    assert render_settings(default_desc).a_min == RenderSettings().a_min == 1e-3
+    assert sampling_settings(RenderSettings())[:2] == (16, True)  # one spp default for toy and Mitsuba scenes
+    assert sampling_settings(RenderSettings(), spp=64)[1] is False
+    assert sampling_settings(RenderSettings(), 4, "off")[1] is False
+
+
+@pytest.mark.parametrize("section, values, message", [
+    ("camera_rig", {"n_view": 3}, "camera_rig.n_view"),
+    ("camera_rig", {"n_views": 0}, "camera_rig.n_views must be >= 1"),
+    ("camera_rig", {"radii": [1.0]}, "camera_rig.radii must have 2 elements"),
+    ("camera_rig", {"width": "wide"}, "camera_rig.width must be int"),
+    ("capture", {"sed": 1}, "capture.sed"),
+    ("render", {"spp": 8, "a_mn": 0.01}, "render.a_mn"),
+    ("render", {"max_depth": "deep"}, "render.max_depth"),
+])
+def test_description_section_errors_name_the_key(section, values, message):
+    desc = {"camera_rig": {}, section: values}
+    parse = {"camera_rig": camera_rig, "capture": capture_settings, "render": render_settings}[section]
+    with pytest.raises(PipelineError, match=message.replace(".", r"\.").replace("[", r"\[")):
+        parse(desc)
+    with pytest.raises(PipelineError, match="camera_rig"):
+        view_names({})
+
+
+@pytest.mark.requires_vectorized
 def test_atlas_at_hit_uv_reproduces_materials(small_scene):
     """Ray-cast the mesh; the atlas at each hit uv gives the material of the hit triangle's part."""
     from hybridscene.core.cameras import Camera
@@ -149,26 +193,29 @@ def test_atlas_at_hit_uv_reproduces_materials(small_scene):
 
 @pytest.fixture(scope="module")
 def tiny_capture(tmp_path_factory, default_desc):
-    """build_toy_scene + render_view (64x48, 4 spp) of view_001, twice with seed 0 and once with seed 5."""
+    """build_toy_scene + render_view (64x48, 4 spp) of view_001, twice with capture.seed 0 and once with 5."""
     from conftest import load_stage_module
 
     build, render = load_stage_module("build_toy_scene"), load_stage_module("render_view")
     root = tmp_path_factory.mktemp("tiny")
     desc_path = root / "description.yaml"
     desc_path.write_text(yaml.safe_dump(resolve_description_from(default_desc, TINY)))
+    reseeded = root / "description_seed5.yaml"
+    reseeded.write_text(yaml.safe_dump(resolve_description_from(default_desc, {**TINY, "capture": {"seed": 5}})))
     gt = {k: str(root / "gt" / f) for k, f in (("mesh", "mesh.ply"), ("atlas", "atlas.exr"),
                                                  ("cameras", "cameras.json"))}
     build.main(description=str(desc_path), views=str(root / "views.json"), params=build.Params(), **gt)
     runs = {}
-    for tag, seed in (("a", 0), ("b", 0), ("c", 5)):
+    for tag, path in (("a", desc_path), ("b", desc_path), ("c", reseeded)):
         out = {"image": root / tag / "view_001.png", "gt": root / tag / "view_001.exr",
                "meta": root / tag / "view_001.json"}
-        render.main(description=str(desc_path), view="view_001", params=render.Params(seed=seed), **gt,
+        render.main(description=str(path), view="view_001", params=render.Params(), **gt,
                     **{k: str(v) for k, v in out.items()})
         runs[tag] = out
     return root, runs
 
 
+@pytest.mark.requires_vectorized
 def test_render_view_tiny(tiny_capture):
     from hybridscene.core.colour import encode_8bit
     from hybridscene.core.image_io import DEPTH, DIFFUSE, NORMAL, RGB, ROUGHNESS, SPECULAR, read_exr, read_photo
@@ -198,6 +245,7 @@ def test_render_view_tiny(tiny_capture):
     np.testing.assert_allclose(gt[gold][:, 14], 0.25, atol=1e-5)
 
 
+@pytest.mark.requires_vectorized
 def test_render_view_seeded(tiny_capture):
     from hybridscene.core.image_io import RGB, read_exr, read_photo
 
@@ -207,8 +255,10 @@ def test_render_view_seeded(tiny_capture):
     np.testing.assert_array_equal(read_exr(a["gt"], RGB), read_exr(b["gt"], RGB))
     ma, mc = (json.loads(r["meta"].read_text()) for r in (a, c))
     assert ma["exposure_ev"] != mc["exposure_ev"] and ma["render_seed"] != mc["render_seed"]
+    assert (ma["capture_seed"], mc["capture_seed"]) == (0, 5)
 
 
+@pytest.mark.requires_vectorized
 def test_auto_max_depth(small_scene):
     """Closed room, albedo ~0.5, a gold mirror-like sphere: 6 + 1; the same content without walls: open, 3."""
     from hybridscene.core.mesh_io import Mesh

@@ -2,27 +2,20 @@
 
 import logging
 import time
-from dataclasses import dataclass
 
 import numpy as np
-
 from hybridscene.core import stage
 from hybridscene.core.cameras import save_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, write_exr
 from hybridscene.core.mesh_io import write_ply
+from hybridscene.data.camera_rig import toy_cameras, view_names
 from hybridscene.data.scenes import resolve_description
-from hybridscene.data.toy_scene import build_toy_scene, toy_cameras, view_names
+from hybridscene.data.toy_scene import ToyBuildParams as Params
+from hybridscene.data.toy_scene import build_toy_scene
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    seed: int = 0  # seeds every texture of the scene
-    n_views: int = 0  # number of views; 0 = camera_rig.n_views of the description
-    atlas_resolution: int = 0  # atlas texels per side; 0 = atlas.resolution of the description
 
 
 def main(description: str, mesh: str, atlas: str, cameras: str, views: str, params: Params) -> None:

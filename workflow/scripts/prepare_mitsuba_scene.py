@@ -4,21 +4,16 @@ The camera rig comes from the description's ``camera_rig`` section (the same rig
 """
 
 import logging
-from dataclasses import dataclass
 
 from hybridscene.core import stage
 from hybridscene.core.cameras import save_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
+from hybridscene.core.params import NoParams as Params
+from hybridscene.data.camera_rig import toy_cameras, view_names
 from hybridscene.data.scenes import resolve_description
-from hybridscene.data.toy_scene import toy_cameras, view_names
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    pass
 
 
 def main(description: str, cameras: str, views: str, bsdfs: str, params: Params) -> None:

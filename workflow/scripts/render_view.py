@@ -9,7 +9,6 @@ settings actually used.
 
 import logging
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from hybridscene.core import stage
@@ -18,24 +17,21 @@ from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, read_exr
 from hybridscene.core.mesh_io import read_ply
-from hybridscene.data.capture import render_seed, sampling_settings, write_capture
+from hybridscene.data.capture import ToyRenderParams as Params
+from hybridscene.data.capture import (
+    capture_settings,
+    capture_variation,
+    render_seed,
+    render_settings,
+    sampling_settings,
+    write_capture,
+)
 from hybridscene.data.scenes import resolve_description
-from hybridscene.data.toy_scene import capture_variation
 
 log = logging.getLogger(__name__)
 
 # 2 x 2 stratified sub-pixel offsets: the denoiser's albedo / normal guides are box-filtered like the image.
 AUX_OFFSETS = ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))
-
-
-@dataclass
-class Params:
-    seed: int = 0  # seeds the renderer and the exposure / white balance, with the view index
-    spp: int = 0  # samples per pixel; 0 = render.spp of the description
-    denoise: str = "auto"  # "auto": when render.denoise and spp < render.denoise_below_spp; "on"; "off"
-    max_depth: int = 0  # Mitsuba max_depth; 0 = render.max_depth of the description ("auto" = from the content)
-    depth_tolerance: float = 0.05  # auto max_depth: largest fraction of light that truncation may lose
-    rr_depth: int = 0  # Russian roulette from this depth; 0 = never (rr_depth = max_depth: fixed cost, less noise)
 
 
 def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: str, meta: str, view: str,
@@ -49,9 +45,13 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     desc = resolve_description(description, None)
     cams = load_cameras(cameras)
     index, cam = find_camera(cams, view, cameras)
-    spp, do_denoise, denoise_why = sampling_settings(desc.get("render", {}), params.spp, params.denoise)
-    max_depth = params.max_depth or desc.get("render", {}).get("max_depth", "auto")
-    a_min = float(desc.get("render", {}).get("a_min", 1e-3))
+    try:
+        render, capture = render_settings(desc), capture_settings(desc)
+    except PipelineError as e:
+        raise PipelineError(e.problem, description) from None
+    spp, do_denoise, denoise_why = sampling_settings(render, params.spp, params.denoise)
+    max_depth = params.max_depth or render.max_depth
+    a_min = render.a_min
 
     m = read_ply(mesh)
     if m.faces is None or m.uv is None:
@@ -60,15 +60,15 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     atl = {"diffuse": a[..., 0:3], "specular": a[..., 3:6], "roughness": a[..., 6]}
 
     mi = use_mitsuba()
-    seed_view = render_seed(params.seed, index)
+    seed_view = render_seed(capture.seed, index)
     base = scene_dict(m, atl, a_min, light=desc.get("light"), ambient=desc.get("ambient"))
     scene = mi.load_dict(base)  # geometry, materials, lights; sensor and integrator are passed to render
     mesh_idx = mesh_shape_index(scene)
 
     if max_depth == "auto":
-        # From all camera centres and the stage seed only: every view of the capture gets the same depth.
+        # From all camera centres and capture.seed only: every view of the capture gets the same depth.
         max_depth, why = auto_max_depth(scene, np.array([c.center for c in cams]), atl,
-                                        tol=params.depth_tolerance, seed=params.seed)
+                                        tol=params.depth_tolerance, seed=capture.seed)
         log.info("max_depth %d (auto): %s", max_depth, why)
     else:
         try:
@@ -114,7 +114,7 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
         log.info("denoised (OIDN, albedo + normal guides from %d sub-pixel G-buffers) in %.2f s",
                  len(AUX_OFFSETS), t_denoise)
 
-    ev, wb = capture_variation(desc, params.seed, index)
+    ev, wb = capture_variation(capture, index)
     log.info("capture: exposure %+.3f EV, white balance %s", ev, np.round(wb, 4).tolist())
     uv = g["uv"][valid]
     maps = {}
@@ -127,8 +127,8 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     write_json(meta, {"view": view, "view_index": index, "exposure_ev": ev, "white_balance": wb,
                       "spp": spp, "max_depth": max_depth, "max_depth_reason": why, "rr_depth": rr_depth,
                       "denoised": do_denoise, "rfilter": rfilter, "render_seconds": t_render,
-                      "denoise_seconds": t_denoise, "render_seed": seed_view, "variant": mi.variant(),
-                      "width": cam.width, "height": cam.height})
+                      "denoise_seconds": t_denoise, "capture_seed": capture.seed, "render_seed": seed_view,
+                      "variant": mi.variant(), "width": cam.width, "height": cam.height})
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

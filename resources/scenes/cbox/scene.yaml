@@ -21,6 +21,7 @@ capture:
   base_exposure_ev: 0.0
   exposure_ev: 0.5
   white_balance: 0.04
+  seed: 0                        # seeds exposure, white balance and render samples, with the view index
 
 render:
   spp: 16

@@ -1,5 +1,6 @@
 # The default toy scene: a closed room with four objects, lit by one rectangular area light.
-# Read by hybridscene.data.toy_scene (geometry, atlas, cameras) and workflow/scripts/render_view.py.
+# Read by hybridscene.data.toy_scene (geometry, atlas), hybridscene.data.camera_rig (camera_rig: cameras, views)
+# and hybridscene.data.capture (capture, render: exposure, white balance, seeds, sampling).
 # Units: metres, +Y up, right-handed. Colours: linear RGB in [0, 1] (radiance: linear RGB, W/(m^2 sr)-like).
 # Config overrides (config/config.yaml, scenes.<name>.overrides) are merged over this file.
 
@@ -23,7 +24,7 @@ room:
       specular: 0.0
       roughness: 1.0
 
-# Procedural textures (toy_scene._texture_image): 3D fractal value noise (feature size scale_m, octaves)
+# Procedural textures (hybridscene.data.textures.texture_image): 3D fractal value noise (feature size scale_m, octaves)
 # through a palette, fine grain, then random blobs and line segments (sizes in metres, counts per m^2).
 textures:
   plaster:
@@ -163,6 +164,7 @@ capture:                         # what the simulated camera does to each render
   base_exposure_ev: 0.0          # exposure every view gets
   exposure_ev: 0.5               # plus a seeded uniform offset in [-0.5, +0.5] EV per view
   white_balance: 0.04            # per-channel gain 1 + uniform(-0.04, +0.04), seeded per view
+  seed: 0                        # seeds exposure, white balance and render samples, with the view index
 
 render:
   spp: 16                        # samples per pixel (denoised: see benchmarks/capture_sfm.py)

@@ -3,14 +3,23 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from ..core.errors import PipelineError
 from ..core.files import read_json
+from ..core.params import param
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png")
+
+
+@dataclass
+class DescriptionParams:
+    """Parameters of the ``write_scene_description`` stage (the scene's config ``overrides``)."""
+
+    overrides: dict = param({}, "values merged (deeply) over the scene description")
 
 
 def deep_merge(base: dict, overrides: dict) -> dict:
@@ -65,7 +74,7 @@ def scene_views(scene_cfg: dict) -> tuple[list[str], list[str]]:
     working directory); names are image stems."""
     kind = scene_cfg["kind"]
     if kind in ("toy", "mitsuba"):  # both use the camera rig of their description
-        from .toy_scene import view_names
+        from .camera_rig import view_names
 
         description = resolve_description(scene_cfg["description"], scene_cfg.get("overrides"))
         return view_names(description)
