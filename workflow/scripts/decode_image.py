@@ -1,18 +1,12 @@
 """Decode one 8-bit sRGB image to linear float32 RGB (EXR): the colour entrance of the pipeline."""
 
 import logging
-from dataclasses import dataclass
-
 from hybridscene.core import stage
+from hybridscene.core.colour import DecodeParams as Params
 from hybridscene.core.colour import decode_8bit
 from hybridscene.core.image_io import read_photo, write_exr
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    transfer: str = "srgb"  # transfer function of the 8-bit input: srgb or gamma2.2
 
 
 def main(image: str, linear: str, params: Params) -> None:

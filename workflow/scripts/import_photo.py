@@ -1,20 +1,14 @@
 """Import one photo: decode (EXIF orientation honoured), crop/resize to the dominant resolution, write PNG."""
 
 import logging
-from dataclasses import dataclass
-
 from hybridscene.core import stage
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json
 from hybridscene.core.image_io import read_photo, write_photo
+from hybridscene.core.params import NoParams as Params
 from hybridscene.data.photos import fit_to_size
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    pass
 
 
 def main(plan: str, image: str, view: str, params: Params) -> None:

@@ -1,21 +1,14 @@
 """Plan the import of a folder of photos: view names, source files and the dominant resolution."""
 
 import logging
-from dataclasses import dataclass, field
-
 from hybridscene.core import stage
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
+from hybridscene.data.photos import PhotoPlanParams as Params
 from hybridscene.data.photos import check_photos, dominant_size, oriented_size
 from hybridscene.data.scenes import photo_files, split_heldout
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    long_edge: int = 1024  # long edge (pixels) of the dominant resolution
-    heldout: list[str] = field(default_factory=list)  # photo stems kept out of SfM
 
 
 def main(folder: str, plan: str, views: str, params: Params) -> None:

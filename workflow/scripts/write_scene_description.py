@@ -1,20 +1,15 @@
 """Merge a toy scene description with the scene's config overrides into one resolved YAML file."""
 
 import logging
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 from hybridscene.core import stage
 from hybridscene.core.files import atomic_path
+from hybridscene.data.scenes import DescriptionParams as Params
 from hybridscene.data.scenes import resolve_description
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    overrides: dict = field(default_factory=dict)  # values merged deeply over the description
 
 
 def main(description: str, resolved: str, params: Params) -> None:

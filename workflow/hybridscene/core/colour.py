@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+from .params import param
 
 REC709_WEIGHTS = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 TRANSFERS = ("srgb", "gamma2.2")
+
+
+@dataclass
+class DecodeParams:
+    """Parameters of the ``decode_image`` stage (config section ``colour``)."""
+
+    transfer: str = param("srgb", "transfer function of the 8-bit input photos", choices=TRANSFERS)
 
 
 def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:

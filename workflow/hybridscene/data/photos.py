@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,18 @@ import OpenImageIO as oiio
 
 from ..core.errors import PipelineError
 from ..core.image_io import photo_file_problem
+from ..core.params import param
 
 log = logging.getLogger(__name__)
+
+
+@dataclass
+class PhotoPlanParams:
+    """Parameters of the ``plan_photos`` stage: config section ``photos`` plus the scene's ``heldout``."""
+
+    long_edge: int = param(1024, "long edge in pixels of the dominant resolution every photo is resized to",
+                           minimum=16)
+    heldout: list[str] = param([], "photo stems kept out of SfM for evaluation (from the scene's config entry)")
 
 
 def oriented_size(path: str | Path) -> tuple[int, int]:
