@@ -47,6 +47,30 @@ def test_umeyama_without_scale_and_minimal_points():
     assert s == 1.0 and np.allclose(R, R0, atol=1e-9) and np.allclose(t, t0, atol=1e-9)
 
 
+def test_umeyama_reflection_gives_a_proper_rotation():
+    """Targets that are a mirror image of the sources: the best fit over rotations (det +1), not the
+    reflection. Corners of a [-3, 3] x [-2, 2] x [-1, 1] box mirrored in z, then moved by a known rigid
+    motion: the cross-covariance is diag(9, 4, -1), so the best rotation is the motion itself (flipping
+    the smallest axis), with scale (9 + 4 - 1) / (9 + 4 + 1)."""
+    rng = np.random.default_rng(5)
+    corners = np.array([[x, y, z] for x in (-3, 3) for y in (-2, 2) for z in (-1, 1)], np.float64)
+    Q, t0 = random_rotation(rng), rng.normal(size=3)
+    dst = (corners * [1, 1, -1]) @ Q.T + t0
+    s, R, t = umeyama(corners, dst)
+    assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R, Q, atol=1e-9)
+    assert s == pytest.approx(12 / 14, abs=1e-12)
+    np.testing.assert_allclose(t, t0, atol=1e-9)
+    s1, R1, _ = umeyama(corners, dst, with_scale=False)
+    assert s1 == 1.0 and np.linalg.det(R1) == pytest.approx(1.0) and np.allclose(R1, Q, atol=1e-9)
+    # Planar points: any reflection through their plane fits exactly; the fit is the rotation.
+    plane = np.c_[rng.normal(size=(30, 2)), np.zeros(30)]
+    s2, R2, t2 = umeyama(plane, 2.0 * plane @ Q.T + t0)
+    assert np.linalg.det(R2) == pytest.approx(1.0) and s2 == pytest.approx(2.0)
+    np.testing.assert_allclose(s2 * plane @ R2.T + t2, 2.0 * plane @ Q.T + t0, atol=1e-9)
+
+
 def test_umeyama_rejects_few_or_degenerate_points():
     with pytest.raises(ValueError, match="at least 3"):
         umeyama(np.zeros((2, 3)), np.zeros((2, 3)))

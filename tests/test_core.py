@@ -113,6 +113,87 @@ def test_mitsuba_rejects_non_square_pixels():
         C.camera_to_mitsuba(cam)
 
 
+def test_points_behind_the_camera_are_flagged_and_masked():
+    """project: a point behind the camera gets z < 0 (its pixel is the mirror image, inside the frame here),
+    a point in the camera plane z = 0, both with finite pixels; the package's visibility tests drop them."""
+    from hybridscene.eval.geometry_metrics import visible_from_cameras
+    from hybridscene.geometry.view_selection import visibility
+
+    cam = C.Camera("v", 64, 48, C.intrinsics_from_fov(64, 48, 60), np.eye(3), np.zeros(3))
+    pts = np.array([[0.2, 0.1, 2.0], [-0.2, -0.1, -2.0], [0.3, 0.2, 0.0]])
+    uv, z = cam.project(pts)
+    np.testing.assert_array_equal(z, [2.0, -2.0, 0.0])
+    assert np.all(np.isfinite(uv))
+    np.testing.assert_allclose(uv[1], uv[0])  # the mirror of the front point: same pixel, only z tells
+    back = cam.unproject(uv[:2], z[:2])  # unproject is the inverse on both sides; z carries the side
+    np.testing.assert_allclose(back, pts[:2], atol=1e-12)
+    vis, depth = visibility([cam], pts)
+    assert vis[0].tolist() == [True, False, False] and np.allclose(depth[0], z)
+    seen = visible_from_cameras(pts, [cam], [np.full((48, 64), 5.0)], [np.ones((48, 64), bool)])
+    assert seen.tolist() == [True, False, False]
+
+
+@pytest.mark.parametrize("eye, target, up, message", [
+    ([1, 2, 3], [1, 2, 3], (0, 1, 0), "coincide"),
+    ([0, 0, 0], [0, 5, 0], (0, 1, 0), "parallel to up"),
+    ([0, 0, 0], [0, -5, 0], (0, 2, 0), "parallel to up"),  # antiparallel, up not unit length
+    ([0, 0, 0], [0, 0, 1], (0, 0, 0), "zero vector"),
+    ([0, 0, np.nan], [0, 0, 1], (0, 1, 0), "non-finite"),
+])
+def test_look_at_degenerate_raises(eye, target, up, message):
+    with pytest.raises(ValueError, match=message):
+        C.look_at(eye, target, up)
+
+
+def test_look_at_up_length_does_not_matter():
+    R1, t1 = C.look_at([1, 2, 3], [0, 0, 0], (0, 1, 0))
+    R2, t2 = C.look_at([1, 2, 3], [0, 0, 0], (0, 1e-6, 0))
+    np.testing.assert_allclose(R1, R2, atol=1e-12)
+    np.testing.assert_allclose(t1, t2, atol=1e-12)
+    np.testing.assert_allclose(R1 @ R1.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R1) == pytest.approx(1.0)
+
+
+def test_scaled_camera_keeps_pose_and_to_world():
+    """A camera of the image resized by 1/2: same centre, rotation, Mitsuba to_world and fov; pixel
+    coordinates scale by the size ratio (pixel-centre convention kept)."""
+    rng = np.random.default_rng(3)
+    cam = _camera(rng, w=64, h=48)
+    small = cam.scaled(2)
+    assert (small.width, small.height) == (32, 24)
+    np.testing.assert_allclose(small.center, cam.center, atol=1e-12)
+    np.testing.assert_allclose(small.R, cam.R)
+    a, b = C.camera_to_mitsuba(cam), C.camera_to_mitsuba(small)
+    np.testing.assert_allclose(b["to_world"], a["to_world"], atol=1e-12)
+    np.testing.assert_allclose(b["to_world"][:3, 3], cam.center, atol=1e-12)
+    for k in ("fov", "principal_point_offset_x", "principal_point_offset_y"):
+        assert b[k] == pytest.approx(a[k], abs=1e-12)
+    pts = cam.unproject(rng.uniform(0, [64, 48], (50, 2)), rng.uniform(1, 4, 50))
+    (uv, z), (uv_s, z_s) = cam.project(pts), small.project(pts)
+    np.testing.assert_allclose(uv_s, uv / 2, atol=1e-9)
+    np.testing.assert_allclose(z_s, z, atol=1e-12)
+    assert cam.scaled(1) is cam
+    # An odd size cannot keep square pixels (65 x 49 -> 32 x 24): Mitsuba refuses it instead of distorting.
+    odd = C.Camera("odd", 65, 49, C.intrinsics_from_fov(65, 49, 60), cam.R, cam.t).scaled(2)
+    with pytest.raises(ValueError, match="square pixels"):
+        C.camera_to_mitsuba(odd)
+
+
+def test_camera_from_scaled_mitsuba_to_world():
+    """A to_world carrying a uniform scale (as Mitsuba scenes may) gives the same rotation, and the centre
+    is the to_world translation."""
+    rng = np.random.default_rng(4)
+    cam = _camera(rng)
+    p = C.camera_to_mitsuba(cam)
+    scaled = p["to_world"].copy()
+    scaled[:3, :3] *= 2.5
+    back = C.camera_from_mitsuba(cam.name, cam.width, cam.height, scaled, p["fov"],
+                                 p["principal_point_offset_x"], p["principal_point_offset_y"])
+    np.testing.assert_allclose(back.R, cam.R, atol=1e-12)
+    np.testing.assert_allclose(back.center, scaled[:3, 3], atol=1e-12)
+    np.testing.assert_allclose(back.center, cam.center, atol=1e-12)
+
+
 def test_srgb_round_trip_and_known_values():
     x = np.linspace(0, 1, 1001, dtype=np.float32)
     np.testing.assert_allclose(linear_to_srgb(srgb_to_linear(x)), x, atol=2e-6)
@@ -125,6 +206,26 @@ def test_srgb_round_trip_and_known_values():
     with pytest.raises(ValueError):
         decode_8bit(u8.astype(np.uint16))
     np.testing.assert_allclose(luminance(np.ones(3)), 1.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("transfer", ["srgb", "gamma2.2"])
+def test_encode_8bit_clamps_hdr_and_negative_never_wraps(transfer):
+    """Values above 1 (HDR highlights, +inf) give 255 and below 0 give 0, in any float dtype; never a wrap
+    through the uint8 cast (256 -> 0); NaN is an error, not a silent 0."""
+    lin = np.array([-1e9, -np.inf, -1.0, -1e-7, 0.0, 1.0, 1.0 + 1e-6, 1.5, 255.0 / 254, 256.0, 1e9, np.inf])
+    expected = np.array([0, 0, 0, 0, 0, 255, 255, 255, 255, 255, 255, 255], np.uint8)
+    for dtype in (np.float16, np.float32, np.float64):
+        with np.errstate(over="ignore"):  # float16: +-1e9 become +-inf, which must clamp as well
+            img = lin.astype(dtype).reshape(1, -1, 1).repeat(3, axis=2)
+        got = encode_8bit(img, transfer)
+        assert got.dtype == np.uint8
+        np.testing.assert_array_equal(got[..., 0], expected[None], err_msg=str(dtype))
+    # linear_to_srgb itself clamps too (previews go through it).
+    np.testing.assert_allclose(linear_to_srgb(np.array([-5.0, 7.0, np.inf])), [0.0, 1.0, 1.0], atol=1e-6)
+    with pytest.raises(ValueError, match="NaN"):
+        encode_8bit(np.array([[[0.5, np.nan, 0.5]]], np.float32), transfer)
+    # Just below the clamp: the largest values still round to their own codes.
+    assert encode_8bit(np.full((1, 1, 3), 0.999, np.float32), transfer)[0, 0, 0] in (254, 255)
 
 
 def test_exr_round_trip_names_and_errors(tmp_path):

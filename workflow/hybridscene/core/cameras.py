@@ -103,13 +103,22 @@ class Camera:
 
 
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """World-to-camera (R (3, 3), t (3,)) of a camera at ``eye`` looking at ``target``, image-up ~ ``up``."""
+    """World-to-camera (R (3, 3), t (3,)) of a camera at ``eye`` looking at ``target``, image-up ~ ``up``.
+
+    Raises ``ValueError`` for non-finite input, ``eye == target``, a zero ``up`` or ``up`` parallel to the
+    viewing direction (no image-up direction is defined then)."""
     eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
+    if not (np.all(np.isfinite(eye)) and np.all(np.isfinite(target)) and np.all(np.isfinite(up))):
+        raise ValueError(f"look_at: non-finite eye {eye}, target {target} or up {up}")
     z = target - eye
+    if np.linalg.norm(z) <= 1e-12 * max(1.0, np.abs(eye).max()):
+        raise ValueError(f"look_at: eye and target coincide ({eye}), no viewing direction")
+    if np.linalg.norm(up) == 0:
+        raise ValueError("look_at: up is the zero vector")
     z /= np.linalg.norm(z)
-    x = np.cross(z, up)  # camera x (right) = forward x up; then y (down) = forward x right
+    x = np.cross(z, up / np.linalg.norm(up))  # camera x (right) = forward x up; then y (down) = forward x right
     if np.linalg.norm(x) < 1e-9:
-        raise ValueError("look_at: viewing direction parallel to up")
+        raise ValueError(f"look_at: viewing direction {z} parallel to up {up}")
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R = np.stack([x, y, z])

@@ -44,7 +44,12 @@ def decode_8bit(image_u8: np.ndarray, transfer: str = "srgb") -> np.ndarray:
 
 
 def encode_8bit(linear: np.ndarray, transfer: str = "srgb") -> np.ndarray:
-    """(H, W, C) linear float -> (H, W, C) uint8, clipped, rounded to nearest."""
+    """(H, W, C) linear float -> (H, W, C) uint8, rounded to nearest. HDR values (> 1, +inf) give 255 and
+    negative values give 0 (clipped before the cast, never wrapped); NaN raises ``ValueError`` (it would
+    silently become 0)."""
+    linear = np.asarray(linear)
+    if np.isnan(linear).any():
+        raise ValueError(f"encode_8bit: {int(np.isnan(linear).sum())} NaN value(s) in the linear image")
     if transfer == "srgb":
         x = linear_to_srgb(linear)
     elif transfer == "gamma2.2":
