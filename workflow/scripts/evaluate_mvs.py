@@ -2,7 +2,6 @@
 
 import logging
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from hybridscene.core.files import write_json
 from hybridscene.core.image_io import DEPTH, read_exr
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.eval.geometry_metrics import (
+    EvaluateMvsParams,
     depth_accuracy,
     fscore_from_distances,
     gt_depth_for_camera,
@@ -23,29 +23,6 @@ from hybridscene.eval.geometry_metrics import (
 )
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class EvaluateMvsParams:
-    """Parameters of the MVS evaluation (config section ``evaluate_mvs``)."""
-
-    # Main F-score threshold as a fraction of the scene extent (GT mesh bounding-box diagonal).
-    fscore_threshold_fraction: float = field(default=0.01, metadata={"help": "F-score threshold / extent"})
-    # Further thresholds (fractions of the extent) reported in "mesh.curve".
-    extra_threshold_fractions: list[float] = field(default_factory=lambda: [0.0025, 0.005, 0.02, 0.05],
-                                                   metadata={"help": "extra F-score thresholds / extent"})
-    # Surface samples drawn on each mesh (area-weighted); distances are refined to exact point-to-triangle ones,
-    # so the spacing (toy room, 3e5: ~1.8 cm) need not be far below the threshold (7 cm).
-    n_samples: int = field(default=300_000, metadata={"help": "surface samples per mesh"})
-    # Sample-to-surface distances are searched up to this fraction of the extent (clipped beyond; keeps the
-    # search fast for unreconstructed GT surface); must exceed every threshold fraction.
-    max_distance_fraction: float = field(default=0.1, metadata={"help": "distance search bound / extent"})
-    # Seed of the surface sampling.
-    seed: int = field(default=0, metadata={"help": "sampling seed"})
-    # A GT sample counts as seen by a camera when its depth is within this relative tolerance of the GT G-buffer.
-    visibility_rel_tol: float = field(default=0.02, metadata={"help": "visibility depth tolerance (relative)"})
-    # Recall over the GT surface seen by at least one camera (True) or over the whole GT mesh (False).
-    recall_visible_only: bool = field(default=True, metadata={"help": "recall over camera-visible GT only"})
 
 
 def _summary(per_view: dict) -> dict:

@@ -1,7 +1,6 @@
 """Evaluate SfM cameras against the true cameras of a toy scene; cameras of all views in the true frame."""
 
 import logging
-from dataclasses import dataclass
 from pathlib import Path
 
 from hybridscene.core import stage
@@ -9,14 +8,9 @@ from hybridscene.core.cameras import load_cameras, save_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
 from hybridscene.data.scenes import read_views
-from hybridscene.geometry.align import align_cameras, camera_errors, transform_cameras
+from hybridscene.geometry.align import EvalSfmParams, align_cameras, camera_errors, transform_cameras
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class EvalSfmParams:
-    extent: float = 0.0  # scene extent (m) for relative position errors; 0: diagonal of the true centres' box
 
 
 def main(cameras: str, truth: str, views: str, report: str, aligned: str, params: EvalSfmParams,

@@ -1,7 +1,6 @@
 """Held-out evaluation of a textured mesh: render by G-buffer uv lookup, PSNR against the captured images."""
 
 import logging
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +11,10 @@ from hybridscene.core.files import write_json
 from hybridscene.core.image_io import RGB, exr_channel_names, read_exr, write_preview
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
+from hybridscene.geometry.texturing import EvaluateTextureParams as Params
 from hybridscene.geometry.texturing import psnr, render_textured, rgb_gain
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    diff_gain: float = 4.0  # preview: the third panel shows |rendered (gain-compensated) - captured| * this
 
 
 def main(textured: str, texture: str, cameras: str, views: str, images: str, report: str, previews: str,

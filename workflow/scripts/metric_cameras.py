@@ -6,8 +6,6 @@ scaled by a configured number of metres per SfM unit. The log says which.
 """
 
 import logging
-from dataclasses import dataclass
-
 import numpy as np
 
 from hybridscene.core import stage
@@ -15,14 +13,10 @@ from hybridscene.core.cameras import load_cameras, save_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json, write_json
 from hybridscene.core.mesh_io import Mesh, read_ply, write_ply
+from hybridscene.geometry.align import MetricParams as Params
 from hybridscene.geometry.align import Sim3, transform_cameras
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Params:
-    metres_per_unit: float = 1.0  # scale of the SfM frame when no ground-truth alignment is given (real scenes)
 
 
 def main(cameras: str, points: str, metric: str, metric_points: str, transform: str, params: Params,

@@ -15,10 +15,35 @@ Units: metres; depth is z along the camera axis (docs/conventions.md).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..core.cameras import Camera
 from ..core.mesh_io import Mesh
+from ..core.params import param
+
+
+@dataclass
+class EvaluateMvsParams:
+    """Parameters of the MVS evaluation (config section ``evaluate_mvs``)."""
+
+    # Main F-score threshold as a fraction of the scene extent (GT mesh bounding-box diagonal).
+    fscore_threshold_fraction: float = param(0.01, "F-score threshold / extent", exclusive_minimum=0)
+    # Further thresholds (fractions of the extent) reported in "mesh.curve".
+    extra_threshold_fractions: list[float] = param([0.0025, 0.005, 0.02, 0.05], "extra F-score thresholds / extent")
+    # Surface samples drawn on each mesh (area-weighted); distances are refined to exact point-to-triangle ones,
+    # so the spacing (toy room, 3e5: ~1.8 cm) need not be far below the threshold (7 cm).
+    n_samples: int = param(300_000, "surface samples per mesh", minimum=1)
+    # Sample-to-surface distances are searched up to this fraction of the extent (clipped beyond; keeps the
+    # search fast for unreconstructed GT surface); must exceed every threshold fraction.
+    max_distance_fraction: float = param(0.1, "distance search bound / extent", exclusive_minimum=0)
+    # Seed of the surface sampling.
+    seed: int = param(0, "sampling seed")
+    # A GT sample counts as seen by a camera when its depth is within this relative tolerance of the GT G-buffer.
+    visibility_rel_tol: float = param(0.02, "visibility depth tolerance (relative)", minimum=0)
+    # Recall over the GT surface seen by at least one camera (True) or over the whole GT mesh (False).
+    recall_visible_only: bool = param(True, "recall over camera-visible GT only")
 
 
 def depth_accuracy(est_depth: np.ndarray, est_valid: np.ndarray, gt_depth: np.ndarray,

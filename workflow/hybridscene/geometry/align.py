@@ -12,6 +12,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.params import param
+
+
+@dataclass
+class EvalSfmParams:
+    """Parameters of the ``evaluate_sfm`` stage."""
+
+    extent: float = param(0.0, "scene extent (m) for relative position errors; 0: diagonal of the true centres' box",
+                          minimum=0)
+
+
+@dataclass
+class MetricParams:
+    """Parameters of the ``metric_cameras`` stage (the scene's ``metres_per_unit`` for photo folders)."""
+
+    metres_per_unit: float = param(1.0, "scale of the SfM frame when no ground-truth alignment is given (real "
+                                        "scenes)", exclusive_minimum=0)
 
 
 @dataclass

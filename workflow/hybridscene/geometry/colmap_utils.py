@@ -30,6 +30,7 @@ import numpy as np
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
 from ..core.image_io import read_photo
+from ..core.params import param
 
 log = logging.getLogger(__name__)
 
@@ -38,17 +39,21 @@ log = logging.getLogger(__name__)
 class SfmParams:
     """Parameters of :func:`run_sfm` (the ``sfm`` config section)."""
 
-    camera_model: str = "SIMPLE_RADIAL"  # COLMAP camera model estimated for the photographs
-    single_camera: bool = True  # all photographs come from one camera (shared intrinsics)
-    max_image_size: int = 1600  # SIFT runs on images downscaled to this longest side (pixels)
-    max_num_features: int = 8192  # most SIFT features kept per image
-    sift_peak_threshold: float = 0.02 / 3  # SIFT contrast threshold (COLMAP's default); lower finds more features
-    exhaustive_max_images: int = 50  # match all pairs up to this many images, else sequentially
-    sequential_overlap: int = 10  # sequential matching: each image is matched with this many next ones
-    num_threads: int = 2  # CPU threads for extraction, matching and mapping
-    seed: int = 0  # seed of COLMAP's random number generators (RANSAC, mapper)
-    max_unregistered_fraction: float = 0.1  # error when more images than this fraction stay unregistered
-    min_registered: int = 3  # error when fewer images than this are registered
+    camera_model: str = param("SIMPLE_RADIAL", "COLMAP camera model estimated for the photographs",
+                              choices=("SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV"))
+    single_camera: bool = param(True, "all photographs come from one camera (shared intrinsics)")
+    max_image_size: int = param(1600, "SIFT runs on images downscaled to this longest side (pixels)", minimum=64)
+    max_num_features: int = param(8192, "most SIFT features kept per image", minimum=64)
+    sift_peak_threshold: float = param(0.02 / 3, "SIFT contrast threshold (COLMAP's default); lower finds more "
+                                       "features", exclusive_minimum=0)
+    exhaustive_max_images: int = param(50, "match all pairs up to this many images, else sequentially", minimum=2)
+    sequential_overlap: int = param(10, "sequential matching: each image is matched with this many next ones",
+                                    minimum=1)
+    num_threads: int = param(2, "CPU threads for extraction, matching and mapping", minimum=1)
+    seed: int = param(0, "seed of COLMAP's random number generators (RANSAC, mapper)")
+    max_unregistered_fraction: float = param(0.1, "error when more images than this fraction stay unregistered",
+                                             minimum=0, maximum=1)
+    min_registered: int = param(3, "error when fewer images than this are registered", minimum=2)
 
 
 @dataclass

@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.errors import PipelineError
 from ..core.mesh_io import Mesh
+from ..core.params import param
 
 log = logging.getLogger(__name__)
 
@@ -40,32 +41,32 @@ class MeshingParams:
 
     # Octree depth of screened Poisson: cell ~ 1.1 x bounding-box size / 2**depth (toy room, depth 9: ~1.2 cm).
     # Toy, 200k GT-derived points: depth 9 Poisson 34 s, depth 10 131 s; same F-score after decimation to 200k.
-    depth: int = field(default=9, metadata={"help": "Poisson octree depth"})
+    depth: int = param(9, "Poisson octree depth")
     # Poisson: minimum number of points per octree node (higher = smoother, for noisy points).
-    samples_per_node: float = field(default=1.5, metadata={"help": "Poisson samples per node"})
+    samples_per_node: float = param(1.5, "Poisson samples per node")
     # Screening weight of the point interpolation (0 = classic unscreened Poisson).
-    point_weight: float = field(default=4.0, metadata={"help": "Poisson point (screening) weight"})
+    point_weight: float = param(4.0, "Poisson point (screening) weight")
     # Neighbours of the statistical outlier filter on the input points (0 disables the filter).
-    outlier_neighbors: int = field(default=16, metadata={"help": "k of the point outlier filter, 0 = off"})
+    outlier_neighbors: int = param(16, "k of the point outlier filter, 0 = off")
     # Points whose mean k-NN distance exceeds median + ratio x robust std of that statistic are dropped.
-    outlier_std_ratio: float = field(default=3.0, metadata={"help": "outlier threshold in robust std"})
+    outlier_std_ratio: float = param(3.0, "outlier threshold in robust std")
     # Remove mesh vertices farther than this x the local point spacing from the nearest input point (0 disables).
-    trim_distance_factor: float = field(default=4.0, metadata={"help": "trim distance in point spacings, 0 = off"})
+    trim_distance_factor: float = param(4.0, "trim distance in point spacings, 0 = off")
     # Local point spacing = mean distance of a point to this many nearest neighbours (at least the global
     # median nearest-neighbour distance), so sparse far surfaces are not trimmed away.
-    trim_spacing_neighbors: int = field(default=4, metadata={"help": "neighbours of the local spacing"})
+    trim_spacing_neighbors: int = param(4, "neighbours of the local spacing")
     # Remove vertices whose Poisson density is below this quantile of all vertex densities (0 disables).
-    density_quantile: float = field(default=0.0, metadata={"help": "Poisson density trim quantile, 0 = off"})
+    density_quantile: float = param(0.0, "Poisson density trim quantile, 0 = off")
     # Remove connected components with fewer faces than this fraction of the largest component.
-    min_component_fraction: float = field(default=0.01, metadata={"help": "min component size / largest"})
+    min_component_fraction: float = param(0.01, "min component size / largest")
     # Target maximum number of faces after quadric decimation (0 = no decimation). Measured on the toy scene
     # (benchmarks/mvs_mesh.py): F-score 0.960 at 12.5k, 50k and 200k faces, held-out PSNR 28.39 / 28.75 /
     # 28.81 dB, texturing 57 / 87 / 242 s: 50k keeps the accuracy at a third of the texturing time.
-    face_budget: int = field(default=50_000, metadata={"help": "max faces after decimation, 0 = off"})
+    face_budget: int = param(50_000, "max faces after decimation, 0 = off")
     # Fewer input points than this (after outlier removal) is an error.
-    min_points: int = field(default=100, metadata={"help": "minimum number of input points"})
+    min_points: int = param(100, "minimum number of input points")
     # Threads of the Poisson solver (OpenMP). 1 by default: on a shared 2-core machine 2 threads ran 9x slower.
-    poisson_threads: int = field(default=1, metadata={"help": "Poisson solver threads"})
+    poisson_threads: int = param(1, "Poisson solver threads")
 
 
 @dataclass

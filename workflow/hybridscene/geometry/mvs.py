@@ -43,6 +43,7 @@ import numpy as np
 
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
+from ..core.params import param
 
 log = logging.getLogger(__name__)
 
@@ -70,14 +71,14 @@ def patch_match_available() -> bool:
 class SelectParams:
     """Parameters of :func:`select_neighbours` (the ``select_views`` stage)."""
 
-    num_neighbours: int = 8  # source views kept per reference view
-    min_angle_deg: float = 5.0  # triangulation angles (at shared points) below this are down-weighted
-    max_angle_deg: float = 40.0  # ... and above this
-    angle_sigma_deg: float = 5.0  # width of the Gaussian fall-off outside [min_angle_deg, max_angle_deg]
-    max_view_angle_deg: float = 80.0  # pairs whose viewing directions differ by more are never neighbours
-    depth_percentiles: tuple[float, float] = (1.0, 99.0)  # percentiles of sparse point depths -> depth range
-    depth_margin: float = 0.25  # range widened to [p_lo / (1 + m), p_hi * (1 + m)]
-    min_points: int = 20  # fewer visible sparse points: range from all points in front of the camera
+    num_neighbours: int = param(8, "source views kept per reference view", minimum=1)
+    min_angle_deg: float = param(5.0, "triangulation angles (at shared points) below this are down-weighted")
+    max_angle_deg: float = param(40.0, "triangulation angles above this are down-weighted")
+    angle_sigma_deg: float = param(5.0, "width of the Gaussian fall-off outside [min_angle_deg, max_angle_deg]")
+    max_view_angle_deg: float = param(80.0, "pairs whose viewing directions differ by more are never neighbours")
+    depth_percentiles: tuple[float, float] = param((1.0, 99.0), "percentiles of sparse point depths -> depth range")
+    depth_margin: float = param(0.25, "range widened to [p_lo / (1 + m), p_hi * (1 + m)]", minimum=0)
+    min_points: int = param(20, "fewer visible sparse points: range from all points in front of the camera", minimum=0)
 
 
 def angle_weight(theta_deg: np.ndarray, lo: float, hi: float, sigma: float) -> np.ndarray:
@@ -158,20 +159,23 @@ def select_neighbours(cameras: list[Camera], points: np.ndarray, p: SelectParams
 class DepthParams:
     """Parameters of :func:`estimate_depth` (the ``estimate_depth`` stage)."""
 
-    downscale: int = 2  # the sweep runs at 1/downscale of the image size (1 = full resolution)
-    num_planes: int = 64  # depth hypotheses per plane family, uniform in inverse depth (coarse sweep)
-    window: int = 5  # ZNCC window side (pixels at the working resolution, odd; larger fattens depth edges)
-    top_k: int = 3  # per pixel and plane, the mean of the best top_k neighbour costs is the cost
-    max_neighbours: int = 8  # at most this many of the selected neighbours are used
-    slant_deg: float = 0.0  # > 0: also sweep 4 plane families tilted by this angle about camera x and y
-    max_cost: float = 0.5  # valid only where the aggregated cost 1 - ZNCC is below this
-    min_rel_std: float = 0.01  # valid only where local std / local mean of the luminance exceeds this
-    plane_chunk: int = 16  # planes processed together (memory / speed trade-off)
-    coarse_factor: int = 2  # the full sweep runs at 1/(downscale * coarse_factor); refinement at 1/downscale
-    refine_steps: int = 4  # refinement: 2 * refine_steps + 1 per-pixel hypotheses (0 = off)
-    refine_range: float = 1.5  # ... spanning +-this many coarse plane steps in inverse depth
-    edge_rel_depth: float = 0.02  # upsampling and normals: neighbours differing by more are a depth edge
-    normal_radius: int = 2  # normals from depth differences over +-this many working pixels (box-smoothed)
+    downscale: int = param(2, "the sweep runs at 1/downscale of the image size (1 = full resolution)", minimum=1)
+    num_planes: int = param(64, "depth hypotheses per plane family, uniform in inverse depth (coarse sweep)", minimum=2)
+    window: int = param(5, "ZNCC window side (pixels at the working resolution, odd; larger fattens depth edges)",
+                        minimum=1)
+    top_k: int = param(3, "per pixel and plane, the mean of the best top_k neighbour costs is the cost", minimum=1)
+    max_neighbours: int = param(8, "at most this many of the selected neighbours are used", minimum=1)
+    slant_deg: float = param(0.0, "> 0: also sweep 4 plane families tilted by this angle about camera x and y")
+    max_cost: float = param(0.5, "valid only where the aggregated cost 1 - ZNCC is below this")
+    min_rel_std: float = param(0.01, "valid only where local std / local mean of the luminance exceeds this")
+    plane_chunk: int = param(16, "planes processed together (memory / speed trade-off)", minimum=1)
+    coarse_factor: int = param(2, "the full sweep runs at 1/(downscale * coarse_factor); refinement at 1/downscale",
+                               minimum=1)
+    refine_steps: int = param(4, "refinement: 2 * refine_steps + 1 per-pixel hypotheses (0 = off)", minimum=0)
+    refine_range: float = param(1.5, "refinement hypotheses span +-this many coarse plane steps in inverse depth")
+    edge_rel_depth: float = param(0.02, "upsampling and normals: neighbours differing by more are a depth edge")
+    normal_radius: int = param(2, "normals from depth differences over +-this many working pixels (box-smoothed)",
+                               minimum=1)
 
 
 def _box(x, k: int):
@@ -493,10 +497,10 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
 class FilterParams:
     """Parameters of :func:`geometric_consistency` (the ``filter_depth`` stage)."""
 
-    max_rel_depth: float = 0.01  # |z_back - z| / z below this (forward-backward depth agreement)
-    max_reproj_px: float = 1.0  # forward-backward reprojection error below this (pixels, reference image)
-    min_consistent: int = 2  # keep pixels consistent with at least this many neighbours
-    max_neighbours: int = 8  # at most this many of the selected neighbours are checked
+    max_rel_depth: float = param(0.01, "|z_back - z| / z below this (forward-backward depth agreement)")
+    max_reproj_px: float = param(1.0, "forward-backward reprojection error below this (pixels, reference image)")
+    min_consistent: int = param(2, "keep pixels consistent with at least this many neighbours", minimum=0)
+    max_neighbours: int = param(8, "at most this many of the selected neighbours are checked", minimum=1)
 
 
 def geometric_consistency(ref_cam: Camera, ref_depth: np.ndarray, src_cams: list[Camera],
@@ -536,10 +540,10 @@ def geometric_consistency(ref_cam: Camera, ref_depth: np.ndarray, src_cams: list
 class FusionParams:
     """Parameters of the ``fuse_depth`` stage (``pycolmap.stereo_fusion`` options and workspace set-up)."""
 
-    min_num_pixels: int = 3  # a fused point needs this many agreeing pixels (over all views)
-    max_reproj_error: float = 2.0  # pixels: reprojection tolerance when collecting pixels of one point
-    max_depth_error: float = 0.01  # relative depth tolerance (also for the overlap graph)
-    max_normal_error: float = 10.0  # degrees between the normals of pixels of one point
-    overlap_samples: int = 300  # pixels sampled per view to tell fusion which views overlap
-    num_threads: int = 2  # fusion threads
-    seed: int = 0  # seed of the overlap sampling
+    min_num_pixels: int = param(3, "a fused point needs this many agreeing pixels (over all views)", minimum=1)
+    max_reproj_error: float = param(2.0, "pixels: reprojection tolerance when collecting pixels of one point")
+    max_depth_error: float = param(0.01, "relative depth tolerance (also for the overlap graph)")
+    max_normal_error: float = param(10.0, "degrees between the normals of pixels of one point")
+    overlap_samples: int = param(300, "pixels sampled per view to tell fusion which views overlap", minimum=1)
+    num_threads: int = param(2, "fusion threads", minimum=1)
+    seed: int = param(0, "seed of the overlap sampling")

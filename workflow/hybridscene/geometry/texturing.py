@@ -35,6 +35,7 @@ import numpy as np
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
 from ..core.mesh_io import Mesh
+from ..core.params import param
 
 log = logging.getLogger(__name__)
 
@@ -43,20 +44,31 @@ log = logging.getLogger(__name__)
 class TextureParams:
     """Parameters of unwrapping and baking (the ``texture`` config section)."""
 
-    resolution: int = 2048  # largest atlas side in texels; the atlas may come out smaller (or non-square)
-    texels_per_unit: float = 0.0  # texels per metre; 0 = the largest density that fits ``resolution``
-    padding: int = 2  # texels of gutter between charts (xatlas pack padding)
-    max_chart_cost: float = 2.0  # xatlas ChartOptions.max_cost: higher = fewer, more distorted charts
-    depth_tolerance: float = 0.01  # visibility: |z_texel - z_gbuffer| <= (this + 1.5 tan(angle) / f) * z_texel
-    edge_margin_px: int = 1  # pixels rejected around depth discontinuities and the mesh silhouette
-    min_cos: float = 0.1  # samples seen more grazing than this cosine (normal vs. view ray) are dropped
-    normal_agreement: float = 0.0  # visible only if dot(texel normal, G-buffer normal) > this (thin walls)
-    angle_power: float = 1.0  # sample weight cos^angle_power ...
-    distance_power: float = 2.0  # ... / depth^distance_power (cos / z^2 ~ texel footprint in pixels)
-    max_samples: int = 16  # per texel, the highest-weight samples kept for the weighted median (toy: 3 / 8 / 16 / 32
-    # samples -> 25.3 / 26.5 / 27.6 / 27.8 dB held-out PSNR after gain; memory N_texels * this * 10 bytes)
-    border_px: float = 1.0  # samples whose projection is within this many pixels of the image border are dropped
-    chunk_texels: int = 1 << 20  # texels per ray-casting / projection chunk, samples per median chunk (peak memory)
+    resolution: int = param(2048, "largest atlas side in texels; the atlas may come out smaller (or non-square)",
+                            minimum=16)
+    texels_per_unit: float = param(0.0, "texels per metre; 0 = the largest density that fits ``resolution``", minimum=0)
+    padding: int = param(2, "texels of gutter between charts (xatlas pack padding)", minimum=0)
+    max_chart_cost: float = param(2.0, "xatlas ChartOptions.max_cost: higher = fewer, more distorted charts")
+    depth_tolerance: float = param(0.01, "visibility: |z_texel - z_gbuffer| <= (this + 1.5 tan(angle) / f) * z_texel")
+    edge_margin_px: int = param(1, "pixels rejected around depth discontinuities and the mesh silhouette")
+    min_cos: float = param(0.1, "samples seen more grazing than this cosine (normal vs. view ray) are dropped")
+    normal_agreement: float = param(0.0, "visible only if dot(texel normal, G-buffer normal) > this (thin walls)")
+    angle_power: float = param(1.0, "sample weight cos^angle_power / depth^distance_power: the cosine exponent")
+    distance_power: float = param(2.0, "sample weight: the depth exponent (cos / z^2 ~ texel footprint in pixels)")
+    max_samples: int = param(16, "per texel, the highest-weight samples kept for the weighted median (toy: 3 / 8 / "
+                             "16 / 32 samples -> 25.3 / 26.5 / 27.6 / 27.8 dB held-out PSNR after gain; memory "
+                             "N_texels * this * 10 bytes)", minimum=1)
+    border_px: float = param(1.0, "samples whose projection is within this many pixels of the image border are dropped")
+    chunk_texels: int = param(1 << 20, "texels per ray-casting / projection chunk, samples per median chunk (peak "
+                              "memory)", minimum=1)
+
+
+@dataclass
+class EvaluateTextureParams:
+    """Parameters of the held-out evaluation of a textured mesh (config section ``evaluate_texture``)."""
+
+    diff_gain: float = param(4.0, "preview: the third panel shows |rendered (gain-compensated) - captured| * this",
+                             exclusive_minimum=0)
 
 
 @dataclass
