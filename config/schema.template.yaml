@@ -1,0 +1,86 @@
+# Template of config/schema.yaml (python -m hybridscene.core.config_schema --write config/schema.yaml).
+# Hand-written here: the top level and the scenes. Stage sections name their parameter dataclass
+# (x-params: module:Class; x-exclude: fields a rule fills from elsewhere), single keys a dataclass field
+# (x-param: module:Class.field); their properties, types, defaults, bounds and descriptions are generated.
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  Configuration of the hybridscene pipeline. Every key has a description and a default; unknown keys
+  are errors. Stage sections are passed as they are to the stage's parameter dataclass.
+type: object
+additionalProperties: false
+properties:
+  scenes:
+    description: Scenes by name; the name is the {scene} wildcard in results/{scene}/...
+    type: object
+    default:
+      toy: {kind: toy, description: resources/scenes/toy/scene.yaml}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [kind]
+      properties:
+        kind:
+          description: >
+            toy: generated and rendered from a description; mitsuba: a Mitsuba XML scene (the description's
+            mitsuba_xml) rendered with the description's camera rig; photos: a folder of 8-bit photos.
+          type: string
+          enum: [toy, mitsuba, photos]
+          default: toy
+        description:
+          description: >
+            (toy, mitsuba) YAML scene description, relative to the repository root. Its camera_rig,
+            capture (with the capture seed) and render sections are read by hybridscene.data.camera_rig and
+            hybridscene.data.capture.
+          type: string
+          default: resources/scenes/toy/scene.yaml
+        overrides:
+          x-param: hybridscene.data.scenes:DescriptionParams.overrides
+          description: >
+            (toy, mitsuba) values merged (deeply) over the scene description, e.g.
+            {camera_rig: {n_views: 16}, capture: {seed: 1}, render: {spp: 8}}.
+        path:
+          description: (photos) folder holding the photos (JPEG/PNG, 8-bit sRGB).
+          type: string
+          default: ""
+        heldout:
+          x-param: hybridscene.data.photos:PhotoPlanParams.heldout
+          description: (photos) photo stems kept out of SfM for evaluation.
+        metres_per_unit:
+          x-param: hybridscene.geometry.align:MetricParams.metres_per_unit
+          description: >
+            (photos) metres per SfM unit for the stages that need metric scale (synthetic scenes take it
+            from the alignment to their true cameras).
+  colour:
+    description: How 8-bit images are decoded to linear at the entrance of the pipeline.
+    x-params: hybridscene.core.colour:DecodeParams
+  photos:
+    description: Import of a folder of photos (kind photos).
+    x-params: hybridscene.data.photos:PhotoPlanParams
+    x-exclude: [heldout]
+  sfm:
+    description: Structure from motion with pycolmap (CPU).
+    x-params: hybridscene.geometry.colmap_utils:SfmParams
+  select_views:
+    description: Neighbour views and depth ranges for MVS.
+    x-params: hybridscene.geometry.mvs:SelectParams
+  estimate_depth:
+    description: Per-view depth estimation (plane sweep, ZNCC).
+    x-params: hybridscene.geometry.mvs:DepthParams
+  filter_depth:
+    description: Multi-view geometric consistency filter of the depth maps.
+    x-params: hybridscene.geometry.mvs:FilterParams
+  fuse_depth:
+    description: Fusion of the filtered depth maps into points (pycolmap stereo_fusion).
+    x-params: hybridscene.geometry.mvs:FusionParams
+  mesh_points:
+    description: The global mesh from the fused points (screened Poisson, cleaning, decimation).
+    x-params: hybridscene.geometry.meshing:MeshingParams
+  evaluate_mvs:
+    description: Depth and mesh accuracy against the ground truth.
+    x-params: hybridscene.eval.geometry_metrics:EvaluateMvsParams
+  texture_mesh:
+    description: UV unwrapping and texture baking of the global mesh.
+    x-params: hybridscene.geometry.texturing:TextureParams
+  evaluate_texture:
+    description: Held-out view rendering of the textured mesh.
+    x-params: hybridscene.geometry.texturing:EvaluateTextureParams
