@@ -138,7 +138,8 @@ rule fuse_depth:
         "results/{scene}/logs/fuse_depth.log",
     benchmark:
         "results/{scene}/benchmarks/fuse_depth.tsv"
-    threads: 2
+    # 1 thread: COLMAP's fusion is not reproducible with more (geometry/colmap_dense.py run_fusion).
+    threads: 1
     resources:
         mem_mb=8000,
         runtime=20,
@@ -160,8 +161,8 @@ rule mesh_points:
         "results/{scene}/logs/mesh_points.log",
     benchmark:
         "results/{scene}/benchmarks/mesh_points.tsv"
-    # 1 thread: the Poisson solver (OpenMP) gets the job's threads, and on a shared 2-core machine 2
-    # threads ran 9x slower than 1 (geometry/meshing.py); raise it with --set-threads mesh_points=N.
+    # 1 thread: the Poisson solver always runs on one (not reproducible with more, and on a shared 2-core
+    # machine 2 threads ran 9x slower than 1; geometry/meshing.py POISSON_THREADS).
     threads: 1
     resources:
         mem_mb=8000,
