@@ -27,16 +27,11 @@ sys.path.insert(0, str(REPO / "tests"))
 
 from conftest import load_stage_module  # noqa: E402
 from hybridscene.core.cameras import load_cameras, save_cameras  # noqa: E402
-from hybridscene.core.image_io import RGB, read_exr  # noqa: E402
+from hybridscene.core.image_io import read_ground_truth  # noqa: E402
 from hybridscene.data.scenes import read_views  # noqa: E402
+from hybridscene.eval.image_metrics import psnr  # noqa: E402
 from hybridscene.geometry.align import align_cameras, camera_errors, transform_cameras  # noqa: E402
 from hybridscene.geometry.colmap_utils import SfmParams, run_sfm  # noqa: E402
-from hybridscene.geometry.mvs import scaled_camera  # noqa: E402
-
-
-def psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = float(np.mean((np.clip(a, 0, 1) - np.clip(b, 0, 1)) ** 2))
-    return 10 * np.log10(1.0 / max(mse, 1e-12))
 
 
 def write_table(path: Path, rows: list[dict], columns: list[str], title: str) -> None:
@@ -58,7 +53,7 @@ def bench_capture(scene_dir: Path, report: Path, quick: bool) -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        small = [scaled_camera(c, factor) for c in cams]
+        small = [c.scaled(factor) for c in cams]
         save_cameras(tmp / "cameras.json", small)
 
         def render(view, **kw):
@@ -68,7 +63,7 @@ def bench_capture(scene_dir: Path, report: Path, quick: bool) -> None:
                              str(scene_dir / "capture" / "description.yaml"), str(out) + ".png",
                              str(out) + ".exr", str(out) + ".json", view, params)
             meta = json.loads(Path(str(out) + ".json").read_text())
-            return read_exr(str(out) + ".exr", RGB), meta
+            return read_ground_truth(str(out) + ".exr").radiance, meta
 
         for view in views:
             ref, ref_meta = render(view, spp=ref_spp, denoise="off")

@@ -28,11 +28,11 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from capture_sfm import write_table  # noqa: E402
 from conftest import load_stage_module  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
-from hybridscene.core.image_io import DEPTH, read_exr  # noqa: E402
+from hybridscene.core.image_io import read_depth  # noqa: E402
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
 from hybridscene.eval.geometry_metrics import (  # noqa: E402
-    depth_accuracy, fscore_from_distances, gt_depth_for_camera, gt_scene, mesh_distances, scene_extent,
-    visible_from_cameras)
+    depth_accuracy, fscore_from_distances, gt_depth_for_camera, mesh_distances, scene_extent, visible_from_cameras)
+from hybridscene.render.scene import mesh_scene  # noqa: E402
 
 
 def _plot(path: Path, rows: list[dict], x: str, ys: list[str], label: str, xlabel: str) -> None:
@@ -58,7 +58,7 @@ def bench_depth(scene_dir: Path, report: Path, quick: bool) -> None:
     mvs = scene_dir / "mvs"
     cams = load_cameras(mvs / "cameras.json")
     subset = cams[:: max(1, len(cams) // (3 if quick else 6))]
-    gt = gt_scene(read_ply(scene_dir / "capture" / "gt" / "mesh.ply"))
+    gt = mesh_scene(read_ply(scene_dir / "capture" / "gt" / "mesh.ply"), "gt")
     truth = {c.name: gt_depth_for_camera(gt, c) for c in subset}
     base = estimate.Params()
     settings = [("default", {})]
@@ -78,8 +78,8 @@ def bench_depth(scene_dir: Path, report: Path, quick: bool) -> None:
                 estimate.main(str(mvs / "cameras.json"), str(mvs / "images"), str(mvs / "neighbours.json"),
                               str(out), cam.name, params)
                 seconds.append(time.perf_counter() - t0)
-                d = read_exr(out, DEPTH)
-                accs.append(depth_accuracy(d[..., 0], d[..., 1] > 0.5, *truth[cam.name]))
+                d = read_depth(out)
+                accs.append(depth_accuracy(d.z, d.valid, *truth[cam.name]))
             rows.append({"setting": label, "views": len(subset),
                          "within_1pct": float(np.mean([a["within_1pct"] for a in accs])),
                          "within_5pct": float(np.mean([a["within_5pct"] for a in accs])),
@@ -101,7 +101,7 @@ def bench_mesh(scene_dir: Path, report: Path, quick: bool) -> None:
     gt_mesh = read_ply(capture / "gt" / "mesh.ply")
     extent = scene_extent(gt_mesh)
     cams = load_cameras(mvs / "cameras.json")
-    gt = gt_scene(gt_mesh)
+    gt = mesh_scene(gt_mesh, "gt")
     depths = [gt_depth_for_camera(gt, c) for c in cams]
 
     def visible(p):

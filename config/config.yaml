@@ -13,6 +13,19 @@ scenes:
     overrides:
       camera_rig: {n_views: 16, width: 320, height: 240}
       render: {spp: 8}
+  # The toy room with faint, low-contrast textures and a plain glossy sphere (extends the toy description):
+  # SfM's default SIFT threshold registers too few views here, the adaptive ladder (sfm.adapt_*) saves it.
+  toy_lowtex:
+    kind: toy
+    description: resources/scenes/toy_lowtex/scene.yaml
+  # Its small configuration: toy_tiny's image size and spp, but the full 48-view ring: with 16 views (22.5
+  # degrees apart) these faint textures register 2 of 14 views at every SIFT threshold tried (measured).
+  toy_lowtex_tiny:
+    kind: toy
+    description: resources/scenes/toy_lowtex/scene.yaml
+    overrides:
+      camera_rig: {width: 320, height: 240}
+      render: {spp: 8}
   # A Mitsuba XML scene rendered with a camera rig (resources/scenes/cbox/scene.yaml names the XML).
   cbox:
     kind: mitsuba
@@ -37,10 +50,12 @@ sfm:
   sift_peak_threshold: 0.006666666666666667
   exhaustive_max_images: 50
   sequential_overlap: 10
-  num_threads: 2
   seed: 0
   max_unregistered_fraction: 0.1
   min_registered: 3
+  adapt_min_registered_fraction: 0.9
+  adapt_peak_thresholds: [0.004, 0.002, 0.001]
+  adapt_max_num_features: [8192, 16384, 16384]
 
 # Dense geometry and texturing (rules/dense.smk, rules/texture.smk).
 select_views:
@@ -80,7 +95,6 @@ fuse_depth:
   max_depth_error: 0.01
   max_normal_error: 10.0
   overlap_samples: 300
-  num_threads: 2
   seed: 0
 mesh_points:
   depth: 9
@@ -94,7 +108,6 @@ mesh_points:
   min_component_fraction: 0.01
   face_budget: 50000
   min_points: 100
-  poisson_threads: 1
 evaluate_mvs:
   fscore_threshold_fraction: 0.01
   extra_threshold_fractions:

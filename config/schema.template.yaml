@@ -62,16 +62,16 @@ properties:
     x-params: hybridscene.geometry.colmap_utils:SfmParams
   select_views:
     description: Neighbour views and depth ranges for MVS.
-    x-params: hybridscene.geometry.mvs:SelectParams
+    x-params: hybridscene.geometry.view_selection:SelectParams
   estimate_depth:
     description: Per-view depth estimation (plane sweep, ZNCC).
-    x-params: hybridscene.geometry.mvs:DepthParams
+    x-params: hybridscene.geometry.plane_sweep:DepthParams
   filter_depth:
     description: Multi-view geometric consistency filter of the depth maps.
-    x-params: hybridscene.geometry.mvs:FilterParams
+    x-params: hybridscene.geometry.depth_filter:FilterParams
   fuse_depth:
     description: Fusion of the filtered depth maps into points (pycolmap stereo_fusion).
-    x-params: hybridscene.geometry.mvs:FusionParams
+    x-params: hybridscene.geometry.colmap_dense:FusionParams
   mesh_points:
     description: The global mesh from the fused points (screened Poisson, cleaning, decimation).
     x-params: hybridscene.geometry.meshing:MeshingParams

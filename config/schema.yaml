@@ -112,11 +112,6 @@ properties:
         type: integer
         minimum: 1
         default: 10
-      num_threads:
-        description: CPU threads for extraction, matching and mapping
-        type: integer
-        minimum: 1
-        default: 2
       seed:
         description: seed of COLMAP's random number generators (RANSAC, mapper)
         type: integer
@@ -132,6 +127,28 @@ properties:
         type: integer
         minimum: 2
         default: 3
+      adapt_min_registered_fraction:
+        description: 'feature ladder: a step that registers at least this fraction of the images ends the ladder;
+          below it SfM is redone from extraction with the next adapt_* step (lower SIFT threshold, more features)'
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.9
+      adapt_peak_thresholds:
+        description: 'feature ladder: SIFT peak thresholds of the retries after sift_peak_threshold, in order ([]:
+          no retries, the first setting''s failure is final)'
+        type: array
+        items:
+          type: number
+          exclusiveMinimum: 0
+        default: [0.004, 0.002, 0.001]
+      adapt_max_num_features:
+        description: 'feature ladder: max_num_features of each retry (one per adapt_peak_thresholds entry)'
+        type: array
+        items:
+          type: integer
+          minimum: 64
+        default: [8192, 16384, 16384]
   select_views:
     description: Neighbour views and depth ranges for MVS.
     type: object
@@ -191,7 +208,7 @@ properties:
       num_planes:
         description: depth hypotheses per plane family, uniform in inverse depth (coarse sweep)
         type: integer
-        minimum: 2
+        minimum: 3
         default: 64
       window:
         description: ZNCC window side (pixels at the working resolution, odd; larger fattens depth edges)
@@ -300,11 +317,6 @@ properties:
         type: integer
         minimum: 1
         default: 300
-      num_threads:
-        description: fusion threads
-        type: integer
-        minimum: 1
-        default: 2
       seed:
         description: seed of the overlap sampling
         type: integer
@@ -359,10 +371,6 @@ properties:
         description: minimum number of input points
         type: integer
         default: 100
-      poisson_threads:
-        description: Poisson solver threads
-        type: integer
-        default: 1
   evaluate_mvs:
     description: Depth and mesh accuracy against the ground truth.
     type: object

@@ -5,6 +5,7 @@
 
 rule write_scene_description:
     input:
+        lambda w: _scenes.description_files(scene_cfg(w.scene)["description"])[1:],  # what it extends
         description=lambda w: scene_cfg(w.scene)["description"],
     output:
         resolved="results/{scene}/capture/description.yaml",
@@ -70,7 +71,8 @@ rule render_toy_view:
     resources:
         mem_mb=4000,
         runtime=20,
-        gpu=0,
+        # gpu: Mitsuba renders with cuda_ad_rgb when a GPU is usable, else on the CPU (render/variant.py).
+        gpu=1,
     conda:
         "../envs/capture.yaml"
     script:
@@ -94,6 +96,8 @@ rule prepare_mitsuba_scene:
     resources:
         mem_mb=2000,
         runtime=5,
+        # gpu: loads the scene with the chosen Mitsuba variant, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
     conda:
         "../envs/capture.yaml"
     script:
@@ -120,7 +124,8 @@ rule render_mitsuba_view:
     resources:
         mem_mb=4000,
         runtime=20,
-        gpu=0,
+        # gpu: Mitsuba renders with cuda_ad_rgb when a GPU is usable, else on the CPU (render/variant.py).
+        gpu=1,
     conda:
         "../envs/capture.yaml"
     script:

@@ -9,6 +9,7 @@ checkpoint run_sfm:
         cameras="results/{scene}/sfm/cameras.json",
         points="results/{scene}/sfm/points.ply",
         model=directory("results/{scene}/sfm/model"),
+        attempts="results/{scene}/sfm/attempts.json",
     params:
         stage=lambda w: stage_params("sfm"),
         images=lambda w: f"results/{w.scene}/capture/images",
@@ -20,7 +21,7 @@ checkpoint run_sfm:
     resources:
         mem_mb=8000,
         runtime=60,
-        gpu=0,
+        # no gpu: pycolmap runs on the CPU (Device.cpu), with the job's threads.
     conda:
         "../envs/sfm.yaml"
     script:
@@ -31,6 +32,7 @@ rule evaluate_sfm:
     input:
         cameras=rules.run_sfm.output.cameras,
         model=rules.run_sfm.output.model,
+        attempts=rules.run_sfm.output.attempts,
         truth="results/{scene}/capture/gt/cameras.json",
         views="results/{scene}/capture/views.json",
     output:

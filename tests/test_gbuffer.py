@@ -56,7 +56,8 @@ def _cube():
 
 
 def test_plane_depth_normals_triangles_uv(mi):
-    from hybridscene.render.gbuffer import pixel_grid, render_gbuffer
+    from hybridscene.core.pixels import pixel_grid
+    from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_to_mitsuba
 
     mesh = _plane(size=6.0, z=-0.5)
@@ -99,7 +100,8 @@ def _ray_box(o, d, lo=0.0, hi=1.0):
 
 
 def test_unit_cube(mi):
-    from hybridscene.render.gbuffer import pixel_grid, render_gbuffer
+    from hybridscene.core.pixels import pixel_grid
+    from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_to_mitsuba
 
     scene = mi.load_dict({"type": "scene", "cube": mesh_to_mitsuba(_cube())})
@@ -156,7 +158,8 @@ def test_shape_index_and_misses(mi):
 
 def test_sample_atlas_convention(mi):
     """mesh_to_mitsuba (t flip in) + G-buffer uv (flip out) + sample_atlas == Mitsuba's bilinear bitmap."""
-    from hybridscene.render.gbuffer import pixel_grid, render_gbuffer
+    from hybridscene.core.pixels import pixel_grid
+    from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import bitmap_texture, mesh_to_mitsuba, sample_atlas
 
     rng = np.random.default_rng(3)

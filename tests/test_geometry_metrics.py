@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at
 from hybridscene.core.errors import PipelineError
+from hybridscene.core.mesh_geometry import face_areas
 from hybridscene.core.mesh_io import Mesh
 from hybridscene.eval.geometry_metrics import (
     depth_accuracy,
-    face_areas,
     gt_depth_for_camera,
-    gt_scene,
     mesh_fscore,
     sample_surface,
     scene_extent,
@@ -110,8 +109,10 @@ def test_depth_accuracy_empty_and_nonfinite():
 
 @pytest.mark.requires_vectorized
 def test_gt_depth_plane_any_camera_size():
+    from hybridscene.render.scene import mesh_scene
+
     plane = _plane(size=20.0, z=0.0, n=2)
-    scene = gt_scene(plane)
+    scene = mesh_scene(plane, "gt")
     # Looking straight down from z = 2 (up vector along y): z-depth is 2 at every pixel; odd image size.
     cam = _camera([0.0, 0.0, 2.0], [0.0, 0.0, 0.0], w=39, h=29, up=(0.0, 1.0, 0.0))
     depth, valid = gt_depth_for_camera(scene, cam)
@@ -192,7 +193,7 @@ def test_fscore_holes_and_degenerate_faces_finite():
     only_degenerate = Mesh(v, np.vstack([degenerate, coincident]))
     r = mesh_fscore(only_degenerate, s, 0.02, 1000)
     assert r["fscore"] == 0.0 and r["est_area_m2"] == 0.0
-    assert np.all(face_areas(only_degenerate) == 0.0)
+    assert np.all(face_areas(only_degenerate.vertices, only_degenerate.faces) == 0.0)
     r = mesh_fscore(s, only_degenerate, 0.02, 1000)
     assert r["fscore"] == 0.0
 

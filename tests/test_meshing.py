@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.mesh_io import Mesh, read_ply, write_ply
-from hybridscene.eval.geometry_metrics import face_areas, mesh_fscore
+from hybridscene.core.mesh_geometry import face_areas
+from hybridscene.eval.geometry_metrics import mesh_fscore
 from hybridscene.geometry.meshing import (
     MeshingParams,
     clean_faces,
@@ -18,7 +19,7 @@ from hybridscene.geometry.meshing import (
     remove_small_components,
 )
 
-FAST = {"depth": 6, "face_budget": 3000, "poisson_threads": 1}
+FAST = {"depth": 6, "face_budget": 3000}
 
 
 def _uv_sphere(radius=1.0, n_lat=48, n_lon=96, center=(0.0, 0.0, 0.0)) -> Mesh:
@@ -83,7 +84,7 @@ def test_sphere_blob_removed_and_budget(sphere_case):
     f = mesh.faces
     assert np.all((f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2]))
     assert len(np.unique(np.sort(f, axis=1), axis=0)) == len(f)
-    assert face_areas(mesh).min() > 0
+    assert face_areas(mesh.vertices, mesh.faces).min() > 0
     np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-5)
     assert np.all(np.isfinite(mesh.vertices))
 
@@ -184,5 +185,39 @@ def test_empty_after_trim_names_step():
     rng = np.random.default_rng(2)
     p, n = _sphere_points(rng, 500, 0.5, noise=0.001)
     with pytest.raises(PipelineError, match="after trimming"):
-        mesh_from_points(p, n, MeshingParams(depth=5, poisson_threads=1, trim_distance_factor=1e-6,
+        mesh_from_points(p, n, MeshingParams(depth=5, trim_distance_factor=1e-6,
                                              outlier_neighbors=0))
+
+
+# Run in a fresh interpreter: a noisy sphere meshed while the job asks for 2 threads; prints faces and a hash.
+_MESH_IN_A_PROCESS = """
+import hashlib
+import numpy as np
+from hybridscene.core.threads import set_threads
+from hybridscene.geometry import meshing
+set_threads(2)
+rng = np.random.default_rng(0)
+d = rng.normal(size=(5000, 3))
+d /= np.linalg.norm(d, axis=1, keepdims=True)
+p = 0.5 * d + rng.normal(scale=0.002, size=d.shape)
+m = meshing.mesh_from_points(p, d, meshing.MeshingParams(depth=6, face_budget=3000)).mesh
+print(len(m.faces), hashlib.sha256(m.vertices.tobytes() + m.faces.tobytes() + m.normals.tobytes()).hexdigest())
+"""
+
+
+def test_meshing_is_reproducible_across_processes(repo):
+    """Same points and parameters, two processes, 2 job threads: the same mesh, bit for bit. (With the
+    Poisson solver on 2 OpenMP threads this cloud gave other vertices in each of 3 runs.)"""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "OMP_NUM_THREADS": "2", "PYTHONPATH": str(repo / "workflow")}
+    outs = []
+    for _ in range(2):
+        res = subprocess.run([sys.executable, "-c", _MESH_IN_A_PROCESS], capture_output=True, text=True, env=env,
+                             timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        outs.append(res.stdout.split()[-2:])
+    assert outs[0] == outs[1], outs
+    assert 2900 <= int(outs[0][0]) <= 3000

@@ -83,7 +83,7 @@ def synth():
 
 
 def _params(**kw):
-    from hybridscene.geometry.mvs import DepthParams
+    from hybridscene.geometry.plane_sweep import DepthParams
 
     return DepthParams(**{"downscale": 1, "num_planes": 48, "window": 7, **kw})
 
@@ -91,7 +91,7 @@ def _params(**kw):
 @pytest.fixture(scope="module")
 def depth1(synth):
     """Depth of view 1 from views 0, 2, 3."""
-    from hybridscene.geometry.mvs import estimate_depth
+    from hybridscene.geometry.plane_sweep import estimate_depth
 
     c, im = synth["cams"], synth["images"]
     return estimate_depth(im[1], c[1], [im[0], im[2], im[3]], [c[0], c[2], c[3]], 1.5, 5.0, _params(top_k=2))
@@ -137,7 +137,7 @@ def test_textureless_invalid_and_glossy_handled(synth, depth1):
 
 @pytest.mark.requires_vectorized
 def test_geometric_filter_removes_outlier(synth):
-    from hybridscene.geometry.mvs import geometric_consistency
+    from hybridscene.geometry.depth_filter import geometric_consistency
 
     c, gb = synth["cams"], synth["gbufs"]
     depths = [g["depth"].copy() for g in gb]
@@ -170,7 +170,7 @@ def test_colmap_array_round_trip(tmp_path):
 
 
 def test_select_neighbours_prefers_good_angles():
-    from hybridscene.geometry.mvs import SelectParams, select_neighbours
+    from hybridscene.geometry.view_selection import SelectParams, select_neighbours
 
     rng = np.random.default_rng(0)
     pts = rng.uniform([-1, -1, -0.2], [1, 1, 0.2], (500, 3))
@@ -245,3 +245,46 @@ def test_bad_inputs(tmp_path, load_stage, synth):
     with pytest.raises(PipelineError, match="nb.json"):
         est.main(str(tmp_path / "cameras.json"), str(tmp_path), str(tmp_path / "nb.json"), str(tmp_path / "d.exr"),
                  "view_009", est.Params())
+
+
+# Run in a fresh interpreter: fuse 6 noisy fronto-parallel depth maps of a plane at z = 3 m while the job asks
+# for 2 threads; prints the point count and a hash.
+_FUSE_IN_A_PROCESS = """
+import hashlib, sys, tempfile
+from pathlib import Path
+import numpy as np
+from hybridscene.core.cameras import Camera, intrinsics_from_fov
+from hybridscene.core.mesh_io import read_ply
+from hybridscene.core.threads import set_threads
+from hybridscene.geometry.colmap_dense import run_fusion, write_workspace
+set_threads(2)
+W, H = 96, 72
+rng = np.random.default_rng(0)
+cams = [Camera(f"v{i}", W, H, intrinsics_from_fov(W, H, 60), np.eye(3), [-0.3 * (i % 3), -0.3 * (i // 3), 0])
+        for i in range(6)]
+zs = [(3.0 + 0.003 * rng.standard_normal((H, W))).astype(np.float32) for _ in cams]
+ns = [np.broadcast_to(np.float32([0, 0, -1]), (H, W, 3)).copy() for _ in cams]
+ws = Path(tempfile.mkdtemp(dir=sys.argv[1]))
+write_workspace(ws / "dense", cams, [np.full((H, W, 3), 128, np.uint8)] * len(cams), zs, ns, seed=0)
+run_fusion(ws / "dense", ws / "fused.ply")
+c = read_ply(ws / "fused.ply")
+print(len(c.vertices), hashlib.sha256(c.vertices.tobytes() + c.normals.tobytes()).hexdigest())
+"""
+
+
+def test_fusion_is_reproducible_across_processes(repo, tmp_path):
+    """Same depth maps, two processes, 2 job threads: the same fused cloud, bit for bit. (COLMAP's fusion
+    on 2 threads gave another cloud in each of 3 runs of this case.)"""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "OMP_NUM_THREADS": "2", "PYTHONPATH": str(repo / "workflow")}
+    outs = []
+    for _ in range(2):
+        res = subprocess.run([sys.executable, "-c", _FUSE_IN_A_PROCESS, str(tmp_path)], capture_output=True,
+                             text=True, env=env, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        outs.append(res.stdout.split()[-2:])
+    assert outs[0] == outs[1], outs
+    assert int(outs[0][0]) > 1000

@@ -7,6 +7,7 @@ end to end (including failing without partial outputs).
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 
 import numpy as np
@@ -17,7 +18,72 @@ from hybridscene.core.errors import PipelineError
 from hybridscene.core.image_io import read_photo, write_photo
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.geometry.align import align_cameras, camera_errors, transform_cameras
-from hybridscene.geometry.colmap_utils import SfmParams, find_duplicates, model_summary, run_sfm
+from hybridscene.geometry.colmap_utils import (SfmParams, find_duplicates, ladder_steps, model_summary, run_ladder,
+                                                 run_sfm)
+
+
+
+class FakeRunner:
+    """Stands in for one SfM step: registers ``counts[k]`` images at step k (None: builds no model)."""
+
+    def __init__(self, counts):
+        self.counts, self.calls, self.discarded = counts, [], []
+
+    def __call__(self, k, peak, features):
+        self.calls.append((k, peak, features))
+        if self.counts[k] is None:
+            raise PipelineError("COLMAP could not initialise a reconstruction")
+        return self.counts[k], f"model{k}"
+
+    def discard(self, payload):
+        self.discarded.append(payload)
+
+
+STEPS = [(0.0067, 8192), (0.004, 8192), (0.002, 16384), (0.001, 16384)]
+
+
+def test_ladder_stops_at_the_first_step_that_reaches_the_target(caplog):
+    run = FakeRunner([2, None, 20, 21])
+    with caplog.at_level(logging.INFO, logger="hybridscene.geometry.colmap_utils"):
+        chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, discard=run.discard)
+    assert (chosen, payload) == (2, "model2")
+    assert run.calls == [(0, 0.0067, 8192), (1, 0.004, 8192), (2, 0.002, 16384)]  # step 3 never runs
+    assert [(a.step, a.registered, a.total) for a in attempts] == [(0, 2, 21), (1, 0, 21), (2, 20, 21)]
+    assert "could not initialise" in attempts[1].error and attempts[0].error == "" and attempts[2].seconds >= 0
+    assert run.discarded == ["model0"]  # the fresh state of a step replaces the worse one
+    steps_logged = [r.getMessage() for r in caplog.records if "feature ladder step" in r.getMessage()]
+    assert len(steps_logged) == 3 and "step 0 (configured setting)" in steps_logged[0]
+    assert "step 2 (retry 2 of 3): peak_threshold 0.002, max_num_features 16384: 20 of 21" in steps_logged[2]
+    assert attempts[2].to_dict() == {"step": 2, "peak_threshold": 0.002, "max_num_features": 16384,
+                                     "registered": 20, "total": 21, "seconds": round(attempts[2].seconds, 3),
+                                     "error": ""}
+
+
+def test_ladder_first_step_success_runs_nothing_else():
+    run = FakeRunner([21, 21, 21, 21])
+    chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, discard=run.discard)
+    assert chosen == 0 and payload == "model0" and len(run.calls) == 1 and len(attempts) == 1 and not run.discarded
+
+
+def test_ladder_keeps_the_best_when_none_reaches_the_target(caplog):
+    run = FakeRunner([5, 12, 12, 9])
+    with caplog.at_level(logging.WARNING, logger="hybridscene.geometry.colmap_utils"):
+        chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, discard=run.discard)
+    assert (chosen, payload) == (1, "model1")  # the most registered, the earliest on ties
+    assert len(attempts) == 4 and sorted(run.discarded) == ["model0", "model2", "model3"]
+    assert any("keeping step 1 (peak_threshold 0.004" in r.getMessage() for r in caplog.records)
+    run = FakeRunner([None, None, None, None])
+    assert run_ladder(STEPS, run, 21, 0.9)[:2] == (None, None)
+
+
+def test_ladder_steps_from_the_config():
+    assert ladder_steps(SfmParams()) == [(0.02 / 3, 8192), (0.004, 8192), (0.002, 16384), (0.001, 16384)]
+    assert ladder_steps(SfmParams(adapt_peak_thresholds=[], adapt_max_num_features=[])) == [(0.02 / 3, 8192)]
+    with pytest.raises(PipelineError, match="same length"):
+        ladder_steps(SfmParams(adapt_peak_thresholds=[0.001], adapt_max_num_features=[]))
+    with pytest.raises(PipelineError, match="must be > 0"):
+        ladder_steps(SfmParams(adapt_peak_thresholds=[0.0], adapt_max_num_features=[100]))
+
 
 pycolmap = pytest.importorskip("pycolmap")
 
@@ -160,8 +226,12 @@ def test_unrelated_and_blank_photos_are_unregistered(room, tmp_path):
     assert r.unregistered == ["blank", "odd"]
     assert [c.name for c in r.cameras] == [c.name for c in cams]
     assert aligned_errors(r, cams)["summary"]["rotation_deg"]["max"] < 0.5
-    with pytest.raises(PipelineError, match=r"2 of 10 images not registered.*\['blank', 'odd'\]"):
-        run_sfm(folder, names, tmp_path / "work", SfmParams(max_unregistered_fraction=0.0))
+    # 8 of 10 is below the ladder's 90% target: every step ran, none did better, the first one is kept.
+    assert [a.registered for a in r.attempts] == [8, 8, 8, 8] and r.chosen == 0
+    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == ["step0", "undistorted"]
+    no_ladder = SfmParams(max_unregistered_fraction=0.0, adapt_peak_thresholds=[], adapt_max_num_features=[])
+    with pytest.raises(PipelineError, match=r"2 of 10 images not registered.*\['blank', 'odd'\]; best of 1 SIFT"):
+        run_sfm(folder, names, tmp_path / "work", no_ladder)
 
 
 def test_blank_images_only(tmp_path):
@@ -211,19 +281,25 @@ def test_stages_end_to_end(room, tmp_path, load_stage):
     out = tmp_path / "sfm"
     run_stage, eval_stage = load_stage("run_sfm"), load_stage("evaluate_sfm")
     run_stage.main(images=str(folder), views=str(views), cameras=str(out / "cameras.json"),
-                   points=str(out / "points.ply"), model=str(out / "model"), params=SfmParams())
+                   points=str(out / "points.ply"), model=str(out / "model"), params=SfmParams(),
+                   attempts=str(out / "attempts.json"))
     est = load_cameras(out / "cameras.json")
     assert [c.name for c in est] == [c.name for c in cams[:7]]
     ply = read_ply(out / "points.ply")
     assert len(ply.vertices) > 100 and ply.colors_srgb is not None
     assert {"cameras.bin", "images.bin", "points3D.bin", "images"} <= {p.name for p in (out / "model").iterdir()}
     assert model_summary(out / "model")["num_registered"] == 7
-    assert sorted(p.name for p in out.iterdir()) == ["cameras.json", "model", "points.ply"]  # no leftovers
+    assert sorted(p.name for p in out.iterdir()) == ["attempts.json", "cameras.json", "model", "points.ply"]
+    ladder = json.loads((out / "attempts.json").read_text())
+    assert [a["step"] for a in ladder["attempts"]] == [0] and ladder["chosen"]["registered"] == 7
+    assert ladder["chosen"]["peak_threshold"] == pytest.approx(0.02 / 3) and ladder["target_fraction"] == 0.9
 
     report, aligned = tmp_path / "report" / "sfm.json", out / "cameras_aligned.json"
     eval_stage.main(cameras=str(out / "cameras.json"), truth=str(truth), views=str(views), report=str(report),
-                    aligned=str(aligned), params=eval_stage.EvalSfmParams(), model=str(out / "model"))
+                    aligned=str(aligned), params=eval_stage.EvalSfmParams(), model=str(out / "model"),
+                    attempts=str(out / "attempts.json"))
     rep = json.loads(report.read_text())
+    assert rep["sift_setting"] == ladder["chosen"] and rep["sift_attempts"] == ladder["attempts"]
     assert rep["registered"] == 7 and rep["total"] == 7 and rep["unregistered"] == []
     assert rep["rotation_error_deg"]["max"] < 0.5 and rep["position_error_fraction"]["max"] < 0.01
     assert rep["metric_scale_source"] == "ground-truth alignment" and rep["metres_per_sfm_unit"] > 0
@@ -240,3 +316,64 @@ def test_stages_end_to_end(room, tmp_path, load_stage):
         run_stage.main(images=str(folder), views=str(views), cameras=str(fail / "cameras.json"),
                        points=str(fail / "points.ply"), model=str(fail / "model"), params=SfmParams())
     assert not fail.exists() or list(fail.iterdir()) == []
+
+
+# ------------------------------------------------------------------ the low-contrast toy room (Mitsuba)
+
+LOWTEX_ARC = ["view_000", "view_001", "view_002", "view_003", "view_004", "view_005", "view_006", "view_008",
+              "view_009", "view_010"]  # consecutive train views of the 48-view ring, 7.5 degrees apart
+
+
+@pytest.fixture(scope="module")
+def lowtex_arc(tmp_path_factory):
+    """toy_lowtex at its tiny configuration (config/config.yaml: 320x240, 8 spp), rendered through the
+    build_toy_scene and render_view stages for the 10 views of LOWTEX_ARC; and their true cameras."""
+    import yaml
+
+    from conftest import REPO, load_stage_module
+    from hybridscene.data.scenes import resolve_description
+
+    scene = yaml.safe_load((REPO / "config/config.yaml").read_text())["scenes"]["toy_lowtex_tiny"]
+    root = tmp_path_factory.mktemp("lowtex")
+    desc_path = root / "description.yaml"
+    desc_path.write_text(yaml.safe_dump(resolve_description(REPO / scene["description"], scene["overrides"])))
+    build, render = load_stage_module("build_toy_scene"), load_stage_module("render_view")
+    gt = {k: str(root / "gt" / f) for k, f in (("mesh", "mesh.ply"), ("atlas", "atlas.exr"),
+                                                 ("cameras", "cameras.json"))}
+    build.main(description=str(desc_path), views=str(root / "views.json"), params=build.Params(), **gt)
+    assert set(LOWTEX_ARC) <= set(json.loads((root / "views.json").read_text())["train"])
+    for view in LOWTEX_ARC:
+        render.main(description=str(desc_path), view=view, params=render.Params(), **gt,
+                    image=str(root / "images" / f"{view}.png"), gt=str(root / "gt" / f"{view}.exr"),
+                    meta=str(root / "meta" / f"{view}.json"))
+    truth = {c.name: c for c in load_cameras(gt["cameras"])}
+    return root, [truth[v] for v in LOWTEX_ARC]
+
+
+def relative_rotation_errors_deg(est, truth):
+    """Angle (degrees) of R_i R_j^T (estimated) against the truth for consecutive views: no alignment."""
+    out = []
+    for (a, b), (ta, tb) in zip(zip(est, est[1:]), zip(truth, truth[1:])):
+        d = (a.R @ b.R.T) @ (ta.R @ tb.R.T).T
+        out.append(np.degrees(np.arccos(np.clip((np.trace(d) - 1) / 2, -1, 1))))
+    return np.array(out)
+
+
+@pytest.mark.slow
+@pytest.mark.requires_vectorized
+def test_lowtex_scene_registers_through_the_ladder(lowtex_arc, tmp_path):
+    """Faint textures: the default SIFT threshold registers too few views, a lower step of the ladder all.
+
+    Measured (10 views 320x240, 8 spp): default 0.0067 registers 6 of 10, 0.004 7, 0.002 all 10 (~5 s in
+    all); after the Sim3 on the centres rotation error max 1.4 deg (mean 1.2: mostly the alignment of a
+    short arc, the consecutive relative rotations are within 0.1 deg), position max 0.5% of the extent."""
+    root, truth = lowtex_arc
+    r = run_sfm(root / "images", [f"{v}.png" for v in LOWTEX_ARC], tmp_path / "work", SfmParams())
+    steps = [(a.step, a.registered) for a in r.attempts]
+    assert r.attempts[0].registered < 9, steps  # the default alone fails (max_unregistered_fraction 0.1)
+    assert r.chosen > 0 and r.attempts[r.chosen].registered == 10 and len(r.attempts) == r.chosen + 1, steps
+    assert r.attempts[r.chosen].peak_threshold < SfmParams().sift_peak_threshold
+    assert [c.name for c in r.cameras] == LOWTEX_ARC and r.unregistered == []
+    errors = aligned_errors(r, truth)["summary"]
+    assert errors["rotation_deg"]["max"] < 2.5 and errors["position_fraction"]["max"] < 0.012, errors
+    assert relative_rotation_errors_deg(r.cameras, truth).max() < 0.5

@@ -72,10 +72,10 @@ def ring_cameras(n: int = 6, radius: float = 2.6, elevation_deg: float = 30.0, p
 
 def synth_views(mesh: Mesh, cams: list[Camera], background=(0.0, 0.0, 0.0)) -> dict[str, np.ndarray]:
     """Linear images of the known texture: colour_fn at each pixel's hit point, ``background`` elsewhere."""
-    from hybridscene.geometry.texturing import visibility_scene
+    from hybridscene.render.scene import mesh_scene
     from hybridscene.render.gbuffer import render_gbuffer
 
-    scene = visibility_scene(mesh)
+    scene = mesh_scene(mesh)
     out = {}
     for c in cams:
         g = render_gbuffer(scene, c)
@@ -238,7 +238,7 @@ def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
 
 
 def test_gain_compensation(mi):
-    from hybridscene.geometry.texturing import psnr, rgb_gain
+    from hybridscene.eval.image_metrics import psnr, rgb_gain
 
     rng = np.random.default_rng(0)
     a = rng.uniform(0.1, 0.6, (8, 8, 3)).astype(np.float32)

@@ -90,6 +90,8 @@ def test_tiny_toy_end_to_end(tiny_run):
     assert report["position_error_fraction"]["max"] < 0.01
     assert report["focal_error_rel"]["max"] < 0.01
     assert report["reprojection_error_px"] < 0.5
+    # The rich toy textures register with the configured SIFT setting: the feature ladder adds no step.
+    assert report["sift_setting"]["step"] == 0 and len(report["sift_attempts"]) == 1
     aligned = json.loads((tiny_run / "results/toy_tiny/sfm/cameras_aligned.json").read_text())
     assert {v["name"] for v in aligned["views"]} == set(views["train"] + views["heldout"])
 

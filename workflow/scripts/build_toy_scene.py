@@ -8,7 +8,7 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import save_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, write_exr
+from hybridscene.core.image_io import MaterialAtlas, write_atlas
 from hybridscene.core.mesh_io import write_ply
 from hybridscene.data.camera_rig import toy_cameras, view_names
 from hybridscene.data.scenes import resolve_description
@@ -38,10 +38,7 @@ def main(description: str, mesh: str, atlas: str, cameras: str, views: str, para
         log.info("part %-15s %5d faces, material %s", part, int(np.sum(scene.face_part == scene.parts.index(part))),
                  scene.materials[part])
     write_ply(mesh, scene.mesh)
-    a = scene.atlas
-    write_exr(atlas, {**{n: a["diffuse"][..., i] for i, n in enumerate(DIFFUSE)},
-                      **{n: a["specular"][..., i] for i, n in enumerate(SPECULAR)},
-                      ROUGHNESS[0]: a["roughness"]})
+    write_atlas(atlas, MaterialAtlas(**scene.atlas))
     cams = toy_cameras(desc)
     save_cameras(cameras, cams)
     train, heldout = view_names(desc)

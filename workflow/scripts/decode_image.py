@@ -4,7 +4,7 @@ import logging
 from hybridscene.core import stage
 from hybridscene.core.colour import DecodeParams as Params
 from hybridscene.core.colour import decode_8bit
-from hybridscene.core.image_io import read_photo, write_exr
+from hybridscene.core.image_io import read_photo, write_rgb
 
 log = logging.getLogger(__name__)
 
@@ -13,7 +13,7 @@ def main(image: str, linear: str, params: Params) -> None:
     """``image`` (8-bit, (H, W, 3)) -> ``linear`` EXR with channels R, G, B (linear, float32)."""
     rgb = decode_8bit(read_photo(image), params.transfer)
     log.info("%s decoded with %s transfer", image, params.transfer)
-    write_exr(linear, {"R": rgb[..., 0], "G": rgb[..., 1], "B": rgb[..., 2]})
+    write_rgb(linear, rgb)
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

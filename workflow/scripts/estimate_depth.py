@@ -4,14 +4,13 @@ import logging
 import time
 from pathlib import Path
 
-import numpy as np
 from hybridscene.core import stage
 from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json
-from hybridscene.core.image_io import RGB, read_exr, write_exr
-from hybridscene.geometry.mvs import DepthParams as Params
-from hybridscene.geometry.mvs import estimate_depth, torch_device
+from hybridscene.core.image_io import DepthMap, read_rgb, write_depth
+from hybridscene.geometry.plane_sweep import DepthParams as Params
+from hybridscene.geometry.plane_sweep import estimate_depth, torch_device
 
 log = logging.getLogger(__name__)
 
@@ -34,17 +33,15 @@ def main(cameras: str, images: str, neighbours: str, depth: str, view: str, para
     log.info("%s: sources %s, depth [%.3f, %.3f] m, device %s", view, ", ".join(names), entry["depth_min"],
              entry["depth_max"], torch_device())
     start = time.perf_counter()
-    ref_image = read_exr(folder / f"{view}.exr", RGB, ref)
-    src_images = [read_exr(folder / f"{c.name}.exr", RGB, c) for c in src_cams]
+    ref_image = read_rgb(folder / f"{view}.exr", ref)
+    src_images = [read_rgb(folder / f"{c.name}.exr", c) for c in src_cams]
     r = estimate_depth(ref_image, ref, src_images, src_cams,
                        float(entry["depth_min"]), float(entry["depth_max"]), params)
     st = r["stats"]
     log.info("%s: sweep %.1f s at %dx%d; %d of %d working pixels valid (%d textureless, %d high cost, "
              "%d at a range bound)", view, time.perf_counter() - start, *st["working_size"], st["valid"],
              st["pixels"], st["textureless"], st["high_cost"], st["at_bound"])
-    n = r["normal"]
-    write_exr(depth, {"Z": r["depth"], "valid": r["valid"].astype(np.float32), "N.X": n[..., 0],
-                      "N.Y": n[..., 1], "N.Z": n[..., 2], "cost": r["cost"]})
+    write_depth(depth, DepthMap(r["depth"], r["valid"], r["normal"], r["cost"]))
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

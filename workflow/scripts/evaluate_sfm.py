@@ -6,7 +6,7 @@ from pathlib import Path
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras, save_cameras
 from hybridscene.core.errors import PipelineError
-from hybridscene.core.files import write_json
+from hybridscene.core.files import read_json, write_json
 from hybridscene.data.scenes import read_views
 from hybridscene.geometry.align import EvalSfmParams, align_cameras, camera_errors, transform_cameras
 
@@ -14,11 +14,12 @@ log = logging.getLogger(__name__)
 
 
 def main(cameras: str, truth: str, views: str, report: str, aligned: str, params: EvalSfmParams,
-         model: str | None = None) -> None:
+         model: str | None = None, attempts: str | None = None) -> None:
     """Align the estimated ``cameras`` to ``truth`` (Sim3 on the centres of the registered views).
 
     Writes ``report`` (errors, the Sim3 with scale = metres per SfM unit, reprojection error when the
-    COLMAP ``model`` folder is given) and ``aligned``: the aligned estimated cameras of the registered
+    COLMAP ``model`` folder is given, SfM's feature-ladder steps and chosen SIFT setting when its
+    ``attempts`` JSON is given) and ``aligned``: the aligned estimated cameras of the registered
     views and the true cameras of the held-out views, all in the true (metric) frame.
     """
     split = read_views(views)
@@ -53,13 +54,18 @@ def main(cameras: str, truth: str, views: str, report: str, aligned: str, params
         reprojection = model_summary(Path(model))["mean_reprojection_error"]
     else:
         log.warning("no COLMAP model given: reprojection error not reported")
+    ladder = read_json(attempts) if attempts else None
+    if ladder is not None and not (isinstance(ladder, dict) and {"attempts", "chosen"} <= set(ladder)):
+        raise PipelineError('expected {"attempts": [...], "chosen": {...}}', attempts)
     write_json(report, {
         "registered": len(est), "total": len(split["train"]), "unregistered": unregistered,
         "rotation_error_deg": summary["rotation_deg"], "position_error_m": summary["position_m"],
         "position_error_fraction": summary["position_fraction"], "focal_error_rel": summary["focal_rel"],
         "scene_extent_m": errors["extent"], "reprojection_error_px": reprojection,
         "sim3": sim.to_dict(), "metres_per_sfm_unit": sim.s,
-        "metric_scale_source": "ground-truth alignment", "per_view": errors["per_view"],
+        "metric_scale_source": "ground-truth alignment",
+        "sift_setting": ladder["chosen"] if ladder else None, "sift_attempts": ladder["attempts"] if ladder else None,
+        "per_view": errors["per_view"],
     })
     save_cameras(aligned, moved + [gt[n] for n in split["heldout"]])
 
@@ -68,4 +74,5 @@ def main(cameras: str, truth: str, views: str, report: str, aligned: str, params
 if "snakemake" in globals():
     stage.run_snakemake(main, EvalSfmParams, snakemake)  # noqa: F821
 elif __name__ == "__main__":
-    stage.run_cli(main, EvalSfmParams, inputs=("cameras", "truth", "views", "model"), outputs=("report", "aligned"))
+    stage.run_cli(main, EvalSfmParams, inputs=("cameras", "truth", "views", "model", "attempts"),
+                  outputs=("report", "aligned"))

@@ -8,11 +8,11 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.core.image_io import RGB, exr_channel_names, read_exr, write_preview
+from hybridscene.core.image_io import read_rgb, read_texture, write_preview
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
+from hybridscene.eval.image_metrics import heldout_view_scores, mean_scores, render_textured
 from hybridscene.geometry.texturing import EvaluateTextureParams as Params
-from hybridscene.geometry.texturing import psnr, render_textured, rgb_gain
 
 log = logging.getLogger(__name__)
 
@@ -28,46 +28,37 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     saw, from the texture's ``seen`` channel when it has one). ``previews`` (folder): ``<view>.png`` sRGB,
     rendered | captured | |diff|.
     """
-    from hybridscene.render.scene import mesh_to_mitsuba
-    from hybridscene.render.variant import use_mitsuba
+    from hybridscene.render.scene import mesh_scene
 
     mesh = read_ply(textured)
     if mesh.uv is None or mesh.faces is None or len(mesh.faces) == 0:
         raise PipelineError("textured mesh needs faces and s t texture coordinates", textured)
     # The bake's `seen` channel (1 = observed, 0 = filled), when present, tells how much of a view is observed.
-    has_seen = "seen" in exr_channel_names(texture)
-    tex = read_exr(texture, RGB + (("seen",) if has_seen else ()))
+    baked = read_texture(texture)
+    has_seen = baked.seen is not None
+    tex = baked.channels()
     cams = {c.name: c for c in load_cameras(cameras)}
     heldout = read_views(views)["heldout"]
     missing = [v for v in heldout if v not in cams]
     if missing:
         raise PipelineError(f"held-out views without a camera: {missing}", cameras)
-    mi = use_mitsuba()
-    scene = mi.load_dict({"type": "scene", "mesh": mesh_to_mitsuba(mesh, "mesh")})
+    scene = mesh_scene(mesh, uv=True)
     Path(previews).mkdir(parents=True, exist_ok=True)
     per_view = {}
     for name in heldout:
         cam = cams[name]
         path = Path(images) / f"{name}.exr"
-        img = read_exr(path, RGB, cam)
+        img = read_rgb(path, cam)
         rendered, mask = render_textured(scene, cam, tex)
-        rendered, observed = rendered[..., :3], rendered[..., 3:]
-        gain = rgb_gain(rendered, img, mask)
-        comp = rendered * gain.astype(np.float32)
-        per_view[name] = {"psnr": psnr(rendered, img, mask), "psnr_gain": psnr(comp, img, mask),
-                          "gain": gain.tolist(), "coverage": float(mask.mean())}
-        if has_seen:
-            per_view[name]["observed"] = float(np.mean(observed[mask, 0] >= 0.5)) if mask.any() else 0.0
+        rendered, observed = rendered[..., :3], (rendered[..., 3] if has_seen else None)
+        per_view[name], comp = heldout_view_scores(rendered, img, mask, observed)
         log.info("%s: PSNR %.2f dB raw, %.2f dB with gain %s, coverage %.3f", name, per_view[name]["psnr"],
-                 per_view[name]["psnr_gain"], np.round(gain, 3).tolist(), per_view[name]["coverage"])
+                 per_view[name]["psnr_gain"], np.round(per_view[name]["gain"], 3).tolist(),
+                 per_view[name]["coverage"])
         diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
         write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
-    summary = {}
-    if per_view:
-        for key in ("psnr", "psnr_gain", "coverage", "observed"):
-            if all(key in v for v in per_view.values()):
-                summary[key] = float(np.mean([v[key] for v in per_view.values()]))
-    else:
+    summary = mean_scores(per_view)
+    if not per_view:
         log.info("no held-out views in %s: empty report", views)
     write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,
                         "texture": str(texture), "mesh": str(textured)})

@@ -10,10 +10,10 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.colour import encode_8bit
 from hybridscene.core.errors import PipelineError
-from hybridscene.core.image_io import DEPTH, NORMAL, RGB, read_exr, read_photo
+from hybridscene.core.image_io import read_depth, read_photo, read_rgb
 from hybridscene.core.mesh_io import Mesh, read_ply, write_ply
+from hybridscene.geometry.colmap_dense import FusionParams as Params
 from hybridscene.geometry.colmap_dense import run_fusion, write_workspace
-from hybridscene.geometry.mvs import FusionParams as Params
 
 log = logging.getLogger(__name__)
 
@@ -22,7 +22,7 @@ def _colours(folder: Path, cam) -> np.ndarray:
     """(H, W, 3) uint8 sRGB of ``cam`` from ``<folder>/<view>.exr`` (linear) or ``.png`` (8-bit sRGB)."""
     exr, png = folder / f"{cam.name}.exr", folder / f"{cam.name}.png"
     if exr.exists():
-        return encode_8bit(read_exr(exr, RGB, cam))
+        return encode_8bit(read_rgb(exr, cam))
     img = read_photo(png)
     if img.shape[:2] != (cam.height, cam.width):
         raise PipelineError(f"image is {img.shape[1]}x{img.shape[0]}, camera {cam.width}x{cam.height}",
@@ -42,12 +42,10 @@ def main(cameras: str, images: str, depths: str, fused: str, params: Params) -> 
         if not path.exists():
             log.warning("%s: no depth map %s, skipped", c.name, path)
             continue
-        zv = read_exr(path, DEPTH)
-        if zv.shape[:2] != (c.height, c.width):
-            raise PipelineError(f"depth map is {zv.shape[1]}x{zv.shape[0]}, camera {c.width}x{c.height}", path)
+        dm = read_depth(path, c, normals=True)
         used.append(c)
-        zs.append(np.where(zv[..., 1] > 0.5, zv[..., 0], 0.0).astype(np.float32))
-        ns.append(read_exr(path, NORMAL))
+        zs.append(dm.z)
+        ns.append(dm.normals)
         imgs.append(_colours(ifolder, c))
     if len(used) < 2:
         raise PipelineError(f"fusion needs depth maps of >= 2 views, found {len(used)}", depths)
@@ -58,7 +56,7 @@ def main(cameras: str, images: str, depths: str, fused: str, params: Params) -> 
         write_workspace(work / "dense", used, imgs, zs, ns, overlap_samples=params.overlap_samples,
                         overlap_tol=params.max_depth_error, seed=params.seed)
         run_fusion(work / "dense", work / "fused.ply", params.min_num_pixels, params.max_reproj_error,
-                   params.max_depth_error, params.max_normal_error, params.num_threads)
+                   params.max_depth_error, params.max_normal_error)  # 1 thread: reproducible (run_fusion)
         cloud = read_ply(work / "fused.ply")
         if len(cloud.vertices) == 0:
             raise PipelineError("stereo fusion produced no points (depth maps inconsistent?)", depths)

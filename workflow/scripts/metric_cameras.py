@@ -29,7 +29,7 @@ def main(cameras: str, points: str, metric: str, metric_points: str, transform: 
         sim3 = read_json(alignment).get("sim3")
         if not sim3:
             raise PipelineError("no 'sim3' in the SfM report", alignment)
-        sim = Sim3(float(sim3["scale"]), np.asarray(sim3["R"], float), np.asarray(sim3["t"], float))
+        sim = Sim3.from_dict(sim3, alignment)
         source = "ground-truth alignment (Sim3 of report/sfm.json)"
     else:
         if not params.metres_per_unit > 0:

@@ -15,7 +15,7 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.core.image_io import DIFFUSE, ROUGHNESS, SPECULAR, read_exr
+from hybridscene.core.image_io import read_atlas
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.capture import ToyRenderParams as Params
 from hybridscene.data.capture import (
@@ -56,8 +56,7 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     m = read_ply(mesh)
     if m.faces is None or m.uv is None:
         raise PipelineError("mesh needs faces and s t texture coordinates", mesh)
-    a = read_exr(atlas, DIFFUSE + SPECULAR + ROUGHNESS)
-    atl = {"diffuse": a[..., 0:3], "specular": a[..., 3:6], "roughness": a[..., 6]}
+    atl = read_atlas(atlas).as_dict()
 
     mi = use_mitsuba()
     seed_view = render_seed(capture.seed, index)

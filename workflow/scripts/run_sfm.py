@@ -9,20 +9,24 @@ from pathlib import Path
 
 from hybridscene.core import stage
 from hybridscene.core.cameras import save_cameras
-from hybridscene.data.scenes import read_views
+from hybridscene.core.files import write_json
 from hybridscene.core.mesh_io import Mesh, write_ply
+from hybridscene.data.scenes import read_views
 from hybridscene.geometry.colmap_utils import SfmParams, run_sfm
 
 log = logging.getLogger(__name__)
 
 
-def main(images: str, views: str, cameras: str, points: str, model: str, params: SfmParams) -> None:
+def main(images: str, views: str, cameras: str, points: str, model: str, params: SfmParams,
+         attempts: str | None = None) -> None:
     """SfM on the "train" views of ``views`` (files ``<images>/<name>.png``).
 
     Writes ``cameras`` (cameras.json of the undistorted images, SfM frame), ``points`` (sparse PLY with
-    sRGB colours) and ``model`` (folder: COLMAP cameras.bin, images.bin, points3D.bin of the undistorted
+    sRGB colours), ``model`` (folder: COLMAP cameras.bin, images.bin, points3D.bin of the undistorted
     images, and those images in ``model/images/``, whose size may differ from the input by the crop of
-    the undistortion). Nothing is written to the final paths when SfM fails.
+    the undistortion) and ``attempts`` (JSON: the feature-ladder steps that ran, each with its SIFT
+    setting, registered count and seconds, and the ``chosen`` one). Nothing is written to the final
+    paths when SfM fails.
     """
     train = read_views(views)["train"]
     log.info("SfM on %d train views of %s", len(train), views)
@@ -37,11 +41,17 @@ def main(images: str, views: str, cameras: str, points: str, model: str, params:
                  result.unregistered or "none", result.duplicates or "none", len(result.points),
                  result.mean_reprojection_error, result.track_lengths.mean() if len(result.points) else 0.0)
         log.info("timing (s): %s", ", ".join(f"{k} {v:.1f}" for k, v in result.timing.items()))
+        won = result.attempts[result.chosen]
+        log.info("SIFT setting used: feature ladder step %d (%d tried), peak_threshold %.4g, max_num_features %d",
+                 won.step, len(result.attempts), won.peak_threshold, won.max_num_features)
         staging.mkdir()
         result.reconstruction.write_binary(str(staging))
         shutil.copytree(work / "colmap" / "undistorted" / "images", staging / "images")
         write_ply(points, Mesh(result.points.astype("float32"), colors_srgb=result.colors))
         save_cameras(cameras, result.cameras)
+        if attempts:
+            write_json(attempts, {"attempts": [a.to_dict() for a in result.attempts],
+                                  "chosen": won.to_dict(), "target_fraction": params.adapt_min_registered_fraction})
         if model.exists():
             shutil.rmtree(model)
         os.replace(staging, model)
@@ -54,4 +64,4 @@ def main(images: str, views: str, cameras: str, points: str, model: str, params:
 if "snakemake" in globals():
     stage.run_snakemake(main, SfmParams, snakemake)  # noqa: F821
 elif __name__ == "__main__":
-    stage.run_cli(main, SfmParams, inputs=("images", "views"), outputs=("cameras", "points", "model"))
+    stage.run_cli(main, SfmParams, inputs=("images", "views"), outputs=("cameras", "points", "model", "attempts"))

@@ -8,24 +8,11 @@ from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json, write_json
 from hybridscene.core.mesh_io import read_ply
-from hybridscene.geometry.mvs import SelectParams as Params
-from hybridscene.geometry.mvs import select_neighbours
+from hybridscene.geometry.align import Sim3
+from hybridscene.geometry.view_selection import SelectParams as Params
+from hybridscene.geometry.view_selection import select_neighbours
 
 log = logging.getLogger(__name__)
-
-
-def read_transform(path: str) -> tuple[float, np.ndarray, np.ndarray]:
-    """``{"scale", "R", "t"}`` JSON (dst = scale * R @ x + t) -> (s, (3, 3), (3,)); "" -> identity."""
-    if not path:
-        return 1.0, np.eye(3), np.zeros(3)
-    d = read_json(path)
-    try:
-        s, R, t = float(d["scale"]), np.asarray(d["R"], float).reshape(3, 3), np.asarray(d["t"], float).reshape(3)
-    except (KeyError, TypeError, ValueError) as e:
-        raise PipelineError(f"not a similarity transform {{scale, R, t}} ({type(e).__name__}: {e})", path) from None
-    if not (s > 0 and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
-        raise PipelineError("transform has a non-positive scale or non-finite values", path)
-    return s, R, t
 
 
 def main(cameras: str, points: str, transform: str, neighbours: str, params: Params) -> None:
@@ -37,8 +24,8 @@ def main(cameras: str, points: str, transform: str, neighbours: str, params: Par
     pts = read_ply(points).vertices.astype(np.float64)
     if len(pts) == 0:
         raise PipelineError("no sparse points", points)
-    s, R, t = read_transform(transform)
-    pts = s * pts @ R.T + t
+    sim = Sim3.from_dict(read_json(transform), transform) if transform else Sim3.identity()
+    pts = sim.apply(pts)
     result = select_neighbours(cams, pts, params)
     for name, r in result.items():
         log.info("%s: %d points, depth [%.3f, %.3f] m, neighbours %s", name, r["num_points"], r["depth_min"],

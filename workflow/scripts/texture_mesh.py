@@ -7,7 +7,7 @@ import numpy as np
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
-from hybridscene.core.image_io import RGB, read_exr, write_exr, write_preview
+from hybridscene.core.image_io import Texture, read_rgb, write_preview, write_texture
 from hybridscene.core.mesh_io import read_ply, write_obj, write_ply
 from hybridscene.geometry.texturing import TextureParams, bake_texture, check_mesh
 
@@ -38,15 +38,14 @@ def main(mesh: str, cameras: str, images: str, textured: str, texture: str, obj:
     by_name = {c.name: c for c in cams}
 
     def load(name: str) -> np.ndarray:
-        return read_exr(folder / f"{name}.exr", RGB, by_name[name])
+        return read_rgb(folder / f"{name}.exr", by_name[name])
 
     out_mesh, result = bake_texture(m, cams, load, params)
     unused = [n for n, c in result.contributions.items() if c == 0]
     if unused:
         log.info("views that contributed no texel: %s", unused)
     rgb = result.rgb
-    write_exr(texture, {"R": rgb[..., 0], "G": rgb[..., 1], "B": rgb[..., 2],
-                        "seen": result.seen.astype(np.float32)})
+    write_texture(texture, Texture(rgb, result.seen))
     write_ply(textured, out_mesh)
     obj_path = Path(obj)
     png_name = obj_path.with_suffix(".png").name

@@ -33,16 +33,57 @@ def deep_merge(base: dict, overrides: dict) -> dict:
     return out
 
 
-def resolve_description(description_path: str | Path, overrides: dict | None) -> dict:
-    """Load a toy scene description (YAML) and merge the scene's config overrides into it."""
-    path = Path(description_path)
+def _load_description(path: Path, chain: tuple[Path, ...]) -> dict:
+    """One description file with its ``extends`` chain resolved (bases first, this file merged over)."""
     if not path.is_file():
-        raise PipelineError("scene description not found", path)
+        raise PipelineError("scene description not found" + (f" (extended by {chain[-1]})" if chain else ""),
+                            path)
+    key = path.resolve()
+    if key in chain:
+        cycle = " -> ".join(str(p) for p in chain[chain.index(key):] + (key,))
+        raise PipelineError(f"scene descriptions extend each other in a cycle: {cycle}", path)
     try:
-        base = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise PipelineError(f"invalid YAML ({e})", path) from None
-    return deep_merge(base, overrides or {})
+    if not isinstance(data, dict):
+        raise PipelineError("a scene description must be a mapping", path)
+    base_ref = data.pop("extends", None)
+    if base_ref is None:
+        return data
+    if not isinstance(base_ref, str) or not base_ref:
+        raise PipelineError(f"'extends' must name one description file, got {base_ref!r}", path)
+    base_path = path.parent / base_ref
+    base = _load_description(base_path, chain + (key,))
+    if isinstance(base.get("mitsuba_xml"), str):  # relative to the file that names it
+        base["mitsuba_xml"] = str((base_path.parent / base["mitsuba_xml"]).resolve())
+    return deep_merge(base, data)
+
+
+def description_files(description_path: str | Path) -> list[Path]:
+    """The description file and the files it extends, in order (this file first): a rule's inputs."""
+    files: list[Path] = []
+    path = Path(description_path)
+    while path.is_file() and path.resolve() not in {f.resolve() for f in files}:
+        files.append(path)
+        try:
+            ref = (yaml.safe_load(path.read_text()) or {}).get("extends")
+        except (yaml.YAMLError, AttributeError):
+            break  # resolve_description reports it
+        if not isinstance(ref, str) or not ref:
+            break
+        path = path.parent / ref
+    return files
+
+
+def resolve_description(description_path: str | Path, overrides: dict | None) -> dict:
+    """Load a scene description (YAML) and merge the scene's config overrides into it.
+
+    A description may start from another one: ``extends: ../toy/scene.yaml`` (relative to the file) loads
+    that description (itself possibly extending another), then merges this file over it deeply (mappings
+    merge, lists and other values replace). A cycle of ``extends`` is an error that names the files.
+    """
+    return deep_merge(_load_description(Path(description_path), ()), overrides or {})
 
 
 def photo_files(folder: str | Path) -> list[Path]:

@@ -15,13 +15,18 @@ Units: metres; depth is z along the camera axis (docs/conventions.md).
 
 from __future__ import annotations
 
+import logging
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.mesh_geometry import face_areas
 from ..core.mesh_io import Mesh
 from ..core.params import param
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -86,24 +91,16 @@ def depth_accuracy(est_depth: np.ndarray, est_valid: np.ndarray, gt_depth: np.nd
     return out
 
 
-def gt_scene(gt_mesh: Mesh):
-    """Mitsuba scene of the GT mesh alone, for :func:`gt_depth_for_camera` (build once, reuse per view)."""
-    from ..render.scene import mesh_to_mitsuba
-    from ..render.variant import use_mitsuba
-
-    mi = use_mitsuba()
-    plain = Mesh(np.asarray(gt_mesh.vertices, np.float32), np.asarray(gt_mesh.faces, np.int32))
-    return mi.load_dict({"type": "scene", "gt": mesh_to_mitsuba(plain, "gt")})
-
-
 def gt_depth_for_camera(gt, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     """Ground-truth (depth (H, W) float32 z in m, valid (H, W) bool) for ``camera`` (H x W = its size).
 
-    ``gt``: the GT :class:`Mesh` or, to reuse across views, the scene from :func:`gt_scene`.
+    ``gt``: the GT :class:`Mesh` or, to reuse across views, its
+    :func:`hybridscene.render.scene.mesh_scene`.
     """
     from ..render.gbuffer import render_gbuffer
+    from ..render.scene import mesh_scene
 
-    scene = gt_scene(gt) if isinstance(gt, Mesh) else gt
+    scene = mesh_scene(gt, "gt") if isinstance(gt, Mesh) else gt
     g = render_gbuffer(scene, camera)
     return g["depth"], g["valid"]
 
@@ -121,23 +118,13 @@ def scene_extent(reference) -> float:
     return float(np.linalg.norm(pts.max(0) - pts.min(0)))
 
 
-def face_areas(mesh: Mesh) -> np.ndarray:
-    """(F,) float64 triangle areas (m^2); 0 for degenerate triangles and non-finite vertices."""
-    v = np.asarray(mesh.vertices, np.float64)
-    f = np.asarray(mesh.faces, np.int64).reshape(-1, 3)
-    if len(f) == 0:
-        return np.zeros(0)
-    a = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    return np.where(np.isfinite(a), a, 0.0)
-
-
 def sample_surface(mesh: Mesh, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """``n`` points uniformly distributed over the surface area of ``mesh`` (seeded).
 
     Returns ((n, 3) float64 points, (n,) int64 face indices); empty arrays when the mesh has no area
     (no faces, only degenerate ones).
     """
-    area = face_areas(mesh)
+    area = face_areas(mesh.vertices, mesh.faces)
     total = float(area.sum()) if len(area) else 0.0
     if n <= 0 or not total > 0:
         return np.zeros((0, 3)), np.zeros(0, np.int64)
@@ -258,9 +245,9 @@ def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0,
     """
     est_pts, est_face = sample_surface(est_mesh, n_samples, seed)
     gt_pts, gt_face = sample_surface(gt_mesh, n_samples, seed + 1)
-    gt_area = float(face_areas(gt_mesh).sum())
+    gt_area = float(face_areas(gt_mesh.vertices, gt_mesh.faces).sum())
     vis = np.ones(len(gt_pts), bool) if gt_visible is None else np.asarray(gt_visible(gt_pts), bool)
-    out = {"est_area_m2": float(face_areas(est_mesh).sum()), "gt_area_m2": gt_area,
+    out = {"est_area_m2": float(face_areas(est_mesh.vertices, est_mesh.faces).sum()), "gt_area_m2": gt_area,
            "gt_sample_spacing_m": float(np.sqrt(gt_area / n_samples)) if n_samples > 0 else 0.0,
            "gt_visible": vis, "d_est": np.zeros(0), "d_gt": np.zeros(0)}
     if len(est_pts) and len(gt_pts):
@@ -308,3 +295,86 @@ def mesh_fscore(est_mesh: Mesh, gt_mesh: Mesh, threshold_m: float, n_samples: in
                est_to_gt_median_m=float(np.median(dist["d_est"])) if len(dist["d_est"]) else 0.0,
                gt_to_est_median_m=float(np.median(dist["d_gt"][vis])) if len(dist["d_gt"]) and vis.any() else 0.0)
     return out
+
+
+# ------------------------------------------------------------------------------------ the MVS evaluation
+
+def depth_summary(per_view: dict) -> dict:
+    """Pixel-weighted totals over all views of :func:`depth_accuracy` results ({view: result}) plus the mean
+    over views of the main fractions."""
+    n_cmp = sum(v["n_compared"] for v in per_view.values())
+    n_gt = sum(v["n_gt_valid"] for v in per_view.values())
+    out = {"n_views": len(per_view), "n_compared": n_cmp, "n_gt_valid": n_gt,
+           "n_est_valid": sum(v["n_est_valid"] for v in per_view.values())}
+    for key in ("within_1pct", "within_5pct", "mean_abs_rel"):
+        out[key] = sum(v[key] * v["n_compared"] for v in per_view.values()) / n_cmp if n_cmp else 0.0
+    for key in ("complete_within_1pct", "complete_within_5pct", "completeness"):
+        out[key] = sum(v[key] * v["n_gt_valid"] for v in per_view.values()) / n_gt if n_gt else 0.0
+    for key in ("within_1pct", "within_5pct", "completeness", "median_abs_rel"):
+        out[f"view_mean_{key}"] = float(np.mean([v[key] for v in per_view.values()])) if per_view else 0.0
+    return out
+
+
+def evaluate_mvs(cameras: list[Camera], load_depth, gt: Mesh, est: Mesh, params: EvaluateMvsParams) -> dict:
+    """The MVS report (``report/mvs.json``): depth accuracy of each view's depth map against depth ray-cast
+    from ``gt`` with the same camera, and precision / recall / F-score of ``est`` against ``gt`` at
+    ``params.fscore_threshold_fraction`` x the scene extent (recall over the GT surface the cameras see when
+    ``params.recall_visible_only``), with the curve over the other thresholds.
+
+    ``load_depth(camera)`` -> (z (H, W) m, valid (H, W) bool) of the estimate. Both meshes need faces.
+    Raises :class:`PipelineError` when ``max_distance_fraction`` does not exceed every threshold fraction.
+    """
+    from ..core.errors import PipelineError
+    from ..render.scene import mesh_scene
+
+    extent = scene_extent(gt)
+    t0 = time.perf_counter()
+    scene = mesh_scene(gt, "gt")
+    per_view, gt_depths, gt_valids = {}, [], []
+    for cam in cameras:
+        z, valid = load_depth(cam)
+        gd, gv = gt_depth_for_camera(scene, cam)
+        gt_depths.append(gd)
+        gt_valids.append(gv)
+        per_view[cam.name] = depth_accuracy(z, valid, gd, gv)
+        log.info("%s: within 1%% %.3f, 5%% %.3f, completeness %.3f", cam.name, per_view[cam.name]["within_1pct"],
+                 per_view[cam.name]["within_5pct"], per_view[cam.name]["completeness"])
+    t_depth = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    visible = None
+    if params.recall_visible_only:
+        def visible(p):
+            return visible_from_cameras(p, cameras, gt_depths, gt_valids, params.visibility_rel_tol)
+    fractions = sorted(set(params.extra_threshold_fractions) | {params.fscore_threshold_fraction})
+    if params.max_distance_fraction <= fractions[-1]:
+        raise PipelineError(f"max_distance_fraction {params.max_distance_fraction} must exceed the largest "
+                            f"threshold fraction {fractions[-1]}")
+    dist = mesh_distances(est, gt, params.n_samples, params.seed, visible, params.max_distance_fraction * extent)
+    thr = params.fscore_threshold_fraction * extent
+    main_score = fscore_from_distances(dist, thr)
+    curve = [{"fraction": fr, **fscore_from_distances(dist, fr * extent)} for fr in fractions]
+    vis = dist["gt_visible"]
+    t_mesh = time.perf_counter() - t0
+    log.info("mesh: precision %.4f recall %.4f F %.4f at %.4f m (1%% of extent %.3f m); %.1f%% of the GT surface "
+             "visible", main_score["precision"], main_score["recall"], main_score["fscore"], thr, extent,
+             100 * vis.mean() if len(vis) else 0.0)
+    return {
+        "scene_extent_m": extent,
+        "scene_extent_definition": "diagonal of the axis-aligned bounding box of the GT mesh vertices",
+        "depth": {"summary": depth_summary(per_view), "views": per_view,
+                  "definition": "within_Xpct: fraction of pixels valid in both maps with |d - gt| / gt < X; "
+                                "completeness: fraction of GT-valid pixels with a valid estimate; GT depth "
+                                "ray-cast from the GT mesh with the evaluated cameras"},
+        "mesh": {**main_score, "threshold_fraction": params.fscore_threshold_fraction, "curve": curve,
+                 "recall_over": "GT surface visible from >= 1 camera" if params.recall_visible_only else "all GT",
+                 "n_samples": params.n_samples, "seed": params.seed,
+                 "n_gt_samples_visible": int(vis.sum()), "gt_visible_fraction": float(vis.mean()) if len(vis) else 0.0,
+                 "gt_sample_spacing_m": dist["gt_sample_spacing_m"], "est_area_m2": dist["est_area_m2"],
+                 "gt_area_m2": dist["gt_area_m2"],
+                 "est_to_gt_median_m": float(np.median(dist["d_est"])) if len(dist["d_est"]) else 0.0,
+                 "max_distance_m": params.max_distance_fraction * extent,
+                 "est_faces": len(est.faces), "est_vertices": len(est.vertices),
+                 "gt_faces": len(gt.faces)},
+        "timing_s": {"depth": t_depth, "mesh": t_mesh},
+    }

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.errors import PipelineError
 from ..core.params import param
 
 
@@ -44,7 +45,26 @@ class Sim3:
         return self.s * np.asarray(points, dtype=np.float64) @ self.R.T + self.t
 
     def to_dict(self) -> dict:
+        """``{"scale", "R", "t"}`` (plain floats and lists): the JSON form (``mvs/transform.json``, the
+        ``sim3`` of ``report/sfm.json``); :meth:`from_dict` reads it back."""
         return {"scale": float(self.s), "R": self.R.tolist(), "t": self.t.tolist()}
+
+    @staticmethod
+    def from_dict(d: dict, source=None) -> "Sim3":
+        """Inverse of :meth:`to_dict`. A missing key, a non-positive scale or non-finite values raise
+        :class:`PipelineError` naming ``source`` (the file the dict came from)."""
+        try:
+            s, R, t = float(d["scale"]), np.asarray(d["R"], float).reshape(3, 3), np.asarray(d["t"], float).reshape(3)
+        except (KeyError, TypeError, ValueError) as e:
+            raise PipelineError(f"not a similarity transform {{scale, R, t}} ({type(e).__name__}: {e})",
+                                source) from None
+        if not (s > 0 and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
+            raise PipelineError("transform has a non-positive scale or non-finite values", source)
+        return Sim3(s, R, t)
+
+    @staticmethod
+    def identity() -> "Sim3":
+        return Sim3(1.0, np.eye(3), np.zeros(3))
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:

@@ -23,17 +23,26 @@ that fused points land where the project's cameras put them.
 Fusion also needs to know which views overlap: COLMAP derives that from shared sparse points
 (``Model::GetMaxOverlappingImages``). The workspace's ``points3D.txt`` holds points sampled from the depth
 maps themselves, each observed by the views whose depth maps agree with it (:func:`overlap_tracks`).
+
+``pycolmap.patch_match_stereo`` (COLMAP's PatchMatch) needs a CUDA build of pycolmap (the PyPI wheels are
+CPU-only; :func:`patch_match_available` says whether this one has it) and processes all views of a workspace
+in one call, so it does not fit the one-job-per-view stages; with CUDA, :func:`write_workspace` writes the
+workspace it expects (``images/``, ``sparse/``, ``stereo/patch-match.cfg``) and the ``.geometric.bin`` maps it
+leaves are read by :func:`read_colmap_array`. The pipeline uses the plane sweep of
+:mod:`.plane_sweep`, which runs everywhere (torch on CUDA when available, else CPU).
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
+from ..core.params import param
 
 log = logging.getLogger(__name__)
 
@@ -189,9 +198,15 @@ def write_workspace(workspace: str | Path, cameras: list[Camera], images_srgb: l
 
 def run_fusion(workspace: str | Path, output_ply: str | Path, min_num_pixels: int = 3,
                max_reproj_error: float = 2.0, max_depth_error: float = 0.01, max_normal_error: float = 10.0,
-               num_threads: int = 2) -> None:
+               num_threads: int = 1) -> None:
     """``pycolmap.stereo_fusion`` (CPU) on a workspace from :func:`write_workspace` -> PLY at ``output_ply``
-    (COLMAP's PLY: x y z nx ny nz red green blue, plus a ``.vis`` file next to it)."""
+    (COLMAP's PLY: x y z nx ny nz red green blue, plus a ``.vis`` file next to it).
+
+    ``num_threads`` is 1 whatever the job's threads, for reproducibility: with more, COLMAP's fusion threads
+    race for the pixels they fuse and every run gives another cloud (measured, 8 views of 320 x 240, fresh
+    processes: 1 thread 23,966 points every time; 2 threads 23,577 to 23,775, 4 threads 23,651 and 23,677,
+    each run different), which changed the toy scene's global mesh between two identical runs (49,997 vs
+    49,992 faces). One thread costs little here (0.77 s against 0.64 s for 2 threads)."""
     import pycolmap
 
     opts = pycolmap.StereoFusionOptions()
@@ -204,3 +219,25 @@ def run_fusion(workspace: str | Path, output_ply: str | Path, min_num_pixels: in
                            options=opts, output_type="PLY")
     if not Path(output_ply).exists():
         raise PipelineError("pycolmap.stereo_fusion wrote no point cloud", output_ply)
+
+
+def patch_match_available() -> bool:
+    """True when pycolmap was built with CUDA (then ``pycolmap.patch_match_stereo`` can run)."""
+    try:
+        import pycolmap
+
+        return bool(getattr(pycolmap, "has_cuda", False))
+    except ImportError:
+        return False
+
+
+@dataclass
+class FusionParams:
+    """Parameters of the ``fuse_depth`` stage (``pycolmap.stereo_fusion`` options and workspace set-up)."""
+
+    min_num_pixels: int = param(3, "a fused point needs this many agreeing pixels (over all views)", minimum=1)
+    max_reproj_error: float = param(2.0, "pixels: reprojection tolerance when collecting pixels of one point")
+    max_depth_error: float = param(0.01, "relative depth tolerance (also for the overlap graph)")
+    max_normal_error: float = param(10.0, "degrees between the normals of pixels of one point")
+    overlap_samples: int = param(300, "pixels sampled per view to tell fusion which views overlap", minimum=1)
+    seed: int = param(0, "seed of the overlap sampling")

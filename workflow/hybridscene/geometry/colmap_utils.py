@@ -4,6 +4,14 @@
 COLMAP's incremental mapper, keeps the largest model, undistorts the images and returns project
 :class:`~hybridscene.core.cameras.Camera` objects of the *undistorted* images.
 
+Feature ladder: faint, low-contrast scenes give SIFT's default peak threshold too few features to
+register most views. When the configured setting (``sift_peak_threshold``, ``max_num_features``)
+registers fewer than ``adapt_min_registered_fraction`` of the images, SfM is redone from extraction
+with each further step of ``adapt_peak_thresholds`` / ``adapt_max_num_features`` (lower threshold, more
+features) in a fresh database, until a step reaches the target; otherwise the step that registered the
+most images wins (the earliest on ties). :func:`run_ladder` is that logic alone; every step is logged and
+returned in :attr:`SfmResult.attempts`.
+
 Conventions (checked in tests/test_sfm.py): COLMAP's ``cam_from_world`` maps world to camera, like our
 ``R, t``; its camera axes are x right, y down, z forward; its image coordinates put the centre of the
 top-left pixel at (0.5, 0.5) (its SIFT adds 0.5 to the keypoints of the detector), as ours do, so ``K``
@@ -31,6 +39,7 @@ from ..core.cameras import Camera
 from ..core.errors import PipelineError
 from ..core.image_io import read_photo
 from ..core.params import param
+from ..core.threads import get_threads
 
 log = logging.getLogger(__name__)
 
@@ -49,11 +58,38 @@ class SfmParams:
     exhaustive_max_images: int = param(50, "match all pairs up to this many images, else sequentially", minimum=2)
     sequential_overlap: int = param(10, "sequential matching: each image is matched with this many next ones",
                                     minimum=1)
-    num_threads: int = param(2, "CPU threads for extraction, matching and mapping", minimum=1)
     seed: int = param(0, "seed of COLMAP's random number generators (RANSAC, mapper)")
     max_unregistered_fraction: float = param(0.1, "error when more images than this fraction stay unregistered",
                                              minimum=0, maximum=1)
     min_registered: int = param(3, "error when fewer images than this are registered", minimum=2)
+    adapt_min_registered_fraction: float = param(
+        0.9, "feature ladder: a step that registers at least this fraction of the images ends the ladder; below "
+        "it SfM is redone from extraction with the next adapt_* step (lower SIFT threshold, more features)",
+        minimum=0, maximum=1)
+    adapt_peak_thresholds: list[float] = param(
+        [0.004, 0.002, 0.001], "feature ladder: SIFT peak thresholds of the retries after sift_peak_threshold, "
+        "in order ([]: no retries, the first setting's failure is final)", items={"exclusive_minimum": 0})
+    adapt_max_num_features: list[int] = param(
+        [8192, 16384, 16384], "feature ladder: max_num_features of each retry (one per adapt_peak_thresholds "
+        "entry)", items={"minimum": 64})
+
+
+@dataclass
+class SfmAttempt:
+    """One step of the feature ladder: its SIFT setting and what it registered."""
+
+    step: int  # 0: the configured setting, k: the k-th adapt_* retry
+    peak_threshold: float
+    max_num_features: int
+    registered: int = 0  # distinct images in the largest model (0 when none could be built)
+    total: int = 0  # distinct images given to COLMAP
+    seconds: float = 0.0  # extraction, matching and mapping of this step
+    error: str = ""  # why no model was built, when none was
+
+    def to_dict(self) -> dict:
+        return {"step": self.step, "peak_threshold": self.peak_threshold,
+                "max_num_features": self.max_num_features, "registered": self.registered,
+                "total": self.total, "seconds": round(self.seconds, 3), "error": self.error}
 
 
 @dataclass
@@ -70,6 +106,8 @@ class SfmResult:
     duplicates: dict[str, str] = field(default_factory=dict)  # duplicate stem -> stem of its original
     matcher: str = ""  # "exhaustive" or "sequential"
     timing: dict[str, float] = field(default_factory=dict)  # seconds per step and "total"
+    attempts: list[SfmAttempt] = field(default_factory=list)  # the feature ladder's steps that ran, in order
+    chosen: int = 0  # index in ``attempts`` of the step whose model this is
 
 
 def find_duplicates(image_dir: Path, image_names: list[str]) -> dict[str, str]:
@@ -100,12 +138,142 @@ def _pinhole_camera(name: str, cam, image) -> Camera:
     return Camera(name, int(cam.width), int(cam.height), K, m[:, :3], m[:, 3])
 
 
+def ladder_steps(params: SfmParams) -> list[tuple[float, int]]:
+    """(peak_threshold, max_num_features) of each ladder step: the configured setting, then the retries."""
+    thresholds, features = list(params.adapt_peak_thresholds), list(params.adapt_max_num_features)
+    if len(thresholds) != len(features):
+        raise PipelineError(f"sfm.adapt_peak_thresholds ({len(thresholds)} values) and "
+                            f"sfm.adapt_max_num_features ({len(features)} values) must have the same length")
+    steps = [(float(params.sift_peak_threshold), int(params.max_num_features))]
+    steps += [(float(t), int(n)) for t, n in zip(thresholds, features)]
+    for t, n in steps:
+        if not t > 0 or n < 1:
+            raise PipelineError(f"sfm feature ladder: peak threshold must be > 0 and max features >= 1, got {t}, {n}")
+    return steps
+
+
+def run_ladder(steps: list[tuple[float, int]], attempt, total: int, target_fraction: float,
+               discard=None) -> tuple[int | None, object, list[SfmAttempt]]:
+    """Try ``steps`` in order until one registers at least ``target_fraction`` of ``total`` images.
+
+    ``attempt(k, peak_threshold, max_num_features)`` runs step ``k`` from scratch and returns
+    ``(registered, payload)``, or raises :class:`PipelineError` when it builds no model (logged, counted as
+    0 registered). Returns ``(chosen, payload, attempts)``: the index of the step that registered the most
+    images (the earliest on ties; ``None`` with payload ``None`` when no step built a model), its payload and
+    one :class:`SfmAttempt` per step that ran. ``discard(payload)`` is called on every payload not kept.
+    """
+    need = target_fraction * total
+    attempts: list[SfmAttempt] = []
+    chosen, kept = None, None
+    for k, (peak, features) in enumerate(steps):
+        t0 = time.perf_counter()
+        try:
+            registered, payload, error = *attempt(k, peak, features), ""
+        except PipelineError as e:
+            registered, payload, error = 0, None, str(e)
+        a = SfmAttempt(k, peak, features, int(registered), total, time.perf_counter() - t0, error)
+        attempts.append(a)
+        log.info("feature ladder step %d (%s): peak_threshold %.4g, max_num_features %d: %d of %d images "
+                 "registered in %.1f s%s", k, f"retry {k} of {len(steps) - 1}" if k else "configured setting",
+                 peak, features, a.registered, total, a.seconds, f" ({error})" if error else "")
+        if payload is not None and (chosen is None or a.registered > attempts[chosen].registered):
+            if kept is not None and discard:
+                discard(kept)
+            chosen, kept = k, payload
+        elif payload is not None and discard:
+            discard(payload)
+        if chosen is not None and attempts[chosen].registered >= need:
+            break
+    if chosen is None:
+        log.warning("feature ladder: no step built a model")
+    elif attempts[chosen].registered < need:
+        log.warning("feature ladder: no step registered %.0f%% of the %d images; keeping step %d "
+                    "(peak_threshold %.4g, max_num_features %d, %d registered)", 100 * target_fraction, total,
+                    chosen, attempts[chosen].peak_threshold, attempts[chosen].max_num_features,
+                    attempts[chosen].registered)
+    elif chosen > 0:
+        log.info("feature ladder: step %d (peak_threshold %.4g, max_num_features %d) reached the target",
+                 chosen, attempts[chosen].peak_threshold, attempts[chosen].max_num_features)
+    return chosen, kept, attempts
+
+
+def _matcher_choice(n_images: int, params: SfmParams) -> str:
+    # A vocabulary-tree matcher would suit large unordered sets, but it needs a vocabulary file that is
+    # downloaded from the internet, which the pipeline cannot do: above the exhaustive limit the photos
+    # are assumed to be taken in order (a walk through the scene) and matched sequentially.
+    if n_images <= params.exhaustive_max_images:
+        log.info("matcher: exhaustive (%d images <= exhaustive_max_images %d)", n_images,
+                 params.exhaustive_max_images)
+        return "exhaustive"
+    log.info("matcher: sequential, overlap %d (%d images > exhaustive_max_images %d; no vocabulary "
+             "tree offline)", params.sequential_overlap, n_images, params.exhaustive_max_images)
+    return "sequential"
+
+
+def _reconstruct(image_dir: Path, unique: list[str], step_dir: Path, params: SfmParams, peak_threshold: float,
+                 max_num_features: int, matcher: str) -> tuple[dict, dict[str, float]]:
+    """Extraction, matching and mapping in a fresh ``step_dir`` (own database): COLMAP's models by id."""
+    import pycolmap
+
+    step_dir.mkdir(parents=True)
+    database = step_dir / "database.db"
+    pycolmap.set_random_seed(params.seed)
+    timing: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = params.camera_model
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.max_image_size = params.max_image_size
+    extraction.num_threads = get_threads()  # the job's threads (core/threads.py)
+    extraction.use_gpu = False
+    extraction.sift.max_num_features = max_num_features
+    extraction.sift.peak_threshold = peak_threshold
+    camera_mode = pycolmap.CameraMode.SINGLE if params.single_camera else pycolmap.CameraMode.PER_IMAGE
+    # Import first, in name order: extraction alone numbers the images in the order its threads finish,
+    # which makes sequential matching meaningless and runs irreproducible.
+    pycolmap.Database.open(database).close()
+    pycolmap.import_images(database, image_dir, camera_mode, unique, reader)
+    pycolmap.extract_features(database, image_dir, image_names=unique, camera_mode=camera_mode,
+                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    timing["extract"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = get_threads()
+    matching.use_gpu = False
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = params.seed
+    if matcher == "exhaustive":
+        pycolmap.match_exhaustive(database, matching_options=matching, verification_options=verification,
+                                  device=pycolmap.Device.cpu)
+    else:
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = params.sequential_overlap
+        pairing.quadratic_overlap = False  # quadratic pairs image i with i + 2**k (k < overlap) instead
+        pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
+                                  verification_options=verification, device=pycolmap.Device.cpu)
+    timing["match"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    mapping = pycolmap.IncrementalPipelineOptions()
+    mapping.num_threads = get_threads()
+    mapping.random_seed = params.seed
+    mapping.min_model_size = max(1, params.min_registered)  # default 10 would drop small scenes
+    sparse_root = step_dir / "sparse"
+    sparse_root.mkdir()
+    models = pycolmap.incremental_mapping(database, image_dir, sparse_root, options=mapping)
+    timing["map"] = time.perf_counter() - t0
+    return models, timing
+
+
 def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: SfmParams) -> SfmResult:
     """Reconstruct cameras and sparse points of ``image_names`` (files in ``image_dir``).
 
-    ``work_dir`` (deleted first if it exists) receives ``database.db``, ``sparse/<k>`` (COLMAP's models)
-    and ``undistorted/`` (``images/`` and ``sparse/`` of the largest model). Raises
-    :class:`PipelineError` when fewer than 3 (distinct) images are given, when fewer than
+    ``work_dir`` (deleted first if it exists) receives ``step<k>/`` (``database.db`` and ``sparse/<i>``,
+    COLMAP's models, of the feature-ladder step that was kept; the others are deleted) and
+    ``undistorted/`` (``images/`` and ``sparse/`` of its largest model). Raises :class:`PipelineError`
+    when fewer than 3 (distinct) images are given, when no ladder step builds a model, when fewer than
     ``params.min_registered`` register or when the unregistered fraction exceeds
     ``params.max_unregistered_fraction`` (the message names them). Thread count does not change results.
     """
@@ -131,89 +299,55 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
                             f"(duplicates: {sorted(duplicates)})", image_dir)
     timing["hash"] = time.perf_counter() - t0
 
+    steps = ladder_steps(params)
     if work_dir.exists():
         shutil.rmtree(work_dir)
     work_dir.mkdir(parents=True)
-    database = work_dir / "database.db"
-    pycolmap.set_random_seed(params.seed)
+    matcher = _matcher_choice(len(unique), params)
 
-    t0 = time.perf_counter()
-    reader = pycolmap.ImageReaderOptions()
-    reader.camera_model = params.camera_model
-    extraction = pycolmap.FeatureExtractionOptions()
-    extraction.max_image_size = params.max_image_size
-    extraction.num_threads = params.num_threads
-    extraction.use_gpu = False
-    extraction.sift.max_num_features = params.max_num_features
-    extraction.sift.peak_threshold = params.sift_peak_threshold
-    camera_mode = pycolmap.CameraMode.SINGLE if params.single_camera else pycolmap.CameraMode.PER_IMAGE
-    # Import first, in name order: extraction alone numbers the images in the order its threads finish,
-    # which makes sequential matching meaningless and runs irreproducible.
-    pycolmap.Database.open(database).close()
-    pycolmap.import_images(database, image_dir, camera_mode, unique, reader)
-    pycolmap.extract_features(database, image_dir, image_names=unique, camera_mode=camera_mode,
-                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
-    timing["extract"] = time.perf_counter() - t0
+    def attempt(k: int, peak_threshold: float, max_num_features: int):
+        step_dir = work_dir / f"step{k}"
+        models, step_timing = _reconstruct(image_dir, unique, step_dir, params, peak_threshold,
+                                           max_num_features, matcher)
+        if not models:
+            raise PipelineError(f"COLMAP could not initialise a reconstruction from {len(unique)} images "
+                                "(too few features or matches?)", image_dir)
+        best_id = max(models, key=lambda i: (models[i].num_reg_images(), -i))
+        log.info("step %d: kept model %d of %d: %d of %d images registered", k, best_id, len(models),
+                 models[best_id].num_reg_images(), len(unique))
+        return models[best_id].num_reg_images(), (step_dir, best_id, models[best_id], step_timing)
 
-    t0 = time.perf_counter()
-    matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = params.num_threads
-    matching.use_gpu = False
-    verification = pycolmap.TwoViewGeometryOptions()
-    verification.ransac.random_seed = params.seed
-    # A vocabulary-tree matcher would suit large unordered sets, but it needs a vocabulary file that is
-    # downloaded from the internet, which the pipeline cannot do: above the exhaustive limit the photos
-    # are assumed to be taken in order (a walk through the scene) and matched sequentially.
-    if len(unique) <= params.exhaustive_max_images:
-        matcher = "exhaustive"
-        log.info("matcher: exhaustive (%d images <= exhaustive_max_images %d)", len(unique),
-                 params.exhaustive_max_images)
-        pycolmap.match_exhaustive(database, matching_options=matching, verification_options=verification,
-                                  device=pycolmap.Device.cpu)
-    else:
-        matcher = "sequential"
-        log.info("matcher: sequential, overlap %d (%d images > exhaustive_max_images %d; no vocabulary "
-                 "tree offline)", params.sequential_overlap, len(unique), params.exhaustive_max_images)
-        pairing = pycolmap.SequentialPairingOptions()
-        pairing.overlap = params.sequential_overlap
-        pairing.quadratic_overlap = False  # quadratic pairs image i with i + 2**k (k < overlap) instead
-        pycolmap.match_sequential(database, matching_options=matching, pairing_options=pairing,
-                                  verification_options=verification, device=pycolmap.Device.cpu)
-    timing["match"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    mapping = pycolmap.IncrementalPipelineOptions()
-    mapping.num_threads = params.num_threads
-    mapping.random_seed = params.seed
-    mapping.min_model_size = max(1, params.min_registered)  # default 10 would drop small scenes
-    sparse_root = work_dir / "sparse"
-    sparse_root.mkdir()
-    models = pycolmap.incremental_mapping(database, image_dir, sparse_root, options=mapping)
-    timing["map"] = time.perf_counter() - t0
-    if not models:
-        raise PipelineError(f"COLMAP could not initialise a reconstruction from {len(unique)} images "
-                            "(too few features or matches?)", image_dir)
-    best_id = max(models, key=lambda k: (models[k].num_reg_images(), -k))
-    best = models[best_id]
-    log.info("kept model %d of %d: %d of %d images registered", best_id, len(models), best.num_reg_images(),
-             len(unique))
+    chosen, payload, attempts = run_ladder(steps, attempt, len(unique),
+                                           params.adapt_min_registered_fraction,
+                                           discard=lambda pl: shutil.rmtree(pl[0], ignore_errors=True))
+    if payload is None:
+        tried = ", ".join(f"{a.peak_threshold:g}/{a.max_num_features}" for a in attempts)
+        raise PipelineError(f"COLMAP could not initialise a reconstruction from {len(unique)} images with any "
+                            f"SIFT setting tried (peak threshold/max features: {tried}; too few features or "
+                            "matches?)", image_dir)
+    step_dir, best_id, best, step_timing = payload
+    for key, value in step_timing.items():
+        timing[key] = value
+    timing["ladder"] = sum(a.seconds for a in attempts)
 
     registered = {best.image(i).name for i in best.reg_image_ids()}
     unregistered = sorted(_stem(n) for n in unique if n not in registered)
     unregistered += sorted(_stem(d) for d, o in duplicates.items() if o not in registered)
     n_registered = len(names) - len(unregistered)
+    tried = (f"; best of {len(attempts)} SIFT settings (peak threshold/max features/registered: "
+             + ", ".join(f"{a.peak_threshold:g}/{a.max_num_features}/{a.registered}" for a in attempts) + ")")
     if n_registered < params.min_registered:
         raise PipelineError(f"only {n_registered} of {len(names)} images registered (min_registered "
-                            f"{params.min_registered}); unregistered: {sorted(unregistered)}", image_dir)
+                            f"{params.min_registered}); unregistered: {sorted(unregistered)}{tried}", image_dir)
     if len(unregistered) > params.max_unregistered_fraction * len(names):
         raise PipelineError(f"{len(unregistered)} of {len(names)} images not registered (more than "
                             f"max_unregistered_fraction {params.max_unregistered_fraction}): "
-                            f"{sorted(unregistered)}", image_dir)
+                            f"{sorted(unregistered)}{tried}", image_dir)
 
     t0 = time.perf_counter()
     undistorted = work_dir / "undistorted"
-    pycolmap.undistort_images(undistorted, sparse_root / str(best_id), image_dir, output_type="COLMAP",
-                              num_threads=params.num_threads)
+    pycolmap.undistort_images(undistorted, step_dir / "sparse" / str(best_id), image_dir, output_type="COLMAP",
+                              num_threads=get_threads())
     recon = pycolmap.Reconstruction(undistorted / "sparse")
     for dup, orig in duplicates.items():
         if orig in registered:
@@ -239,7 +373,7 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
     timing["total"] = time.perf_counter() - start
     return SfmResult(cameras, recon, points, colors, tracks, float(recon.compute_mean_reprojection_error()),
                      unregistered, duplicates={_stem(d): _stem(o) for d, o in duplicates.items()},
-                     matcher=matcher, timing=timing)
+                     matcher=matcher, timing=timing, attempts=attempts, chosen=chosen)
 
 
 def model_summary(model_dir: Path) -> dict:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import PipelineError
+from ..core.mesh_geometry import face_areas, vertex_normals
 from ..core.mesh_io import Mesh
 from ..core.params import param
 
@@ -65,8 +66,7 @@ class MeshingParams:
     face_budget: int = param(50_000, "max faces after decimation, 0 = off")
     # Fewer input points than this (after outlier removal) is an error.
     min_points: int = param(100, "minimum number of input points")
-    # Threads of the Poisson solver (OpenMP). 1 by default: on a shared 2-core machine 2 threads ran 9x slower.
-    poisson_threads: int = param(1, "Poisson solver threads")
+    # The Poisson solver runs on one thread (POISSON_THREADS: reproducible, and faster on a shared machine).
 
 
 @dataclass
@@ -143,7 +143,7 @@ def clean_faces(vertices: np.ndarray, faces: np.ndarray, rel_area_eps: float = 1
     if len(f) == 0:
         return vertices[:0], faces[:0].astype(np.int32)
     distinct = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
-    area2 = np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    area2 = 2.0 * face_areas(v, f)
     diag2 = float(np.sum((v.max(0) - v.min(0)) ** 2)) if len(v) else 0.0
     ok = distinct & (area2 > rel_area_eps * max(diag2, 1e-30))
     f = f[ok]
@@ -153,17 +153,11 @@ def clean_faces(vertices: np.ndarray, faces: np.ndarray, rel_area_eps: float = 1
     return v2, f2
 
 
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(V, 3) float32 unit vertex normals: sum of the adjacent faces' area-weighted normals (winding order)."""
-    v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces, np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    n = np.where(length > 0, n / np.maximum(length, 1e-30), np.array([0.0, 0.0, 1.0]))
-    return n.astype(np.float32)
+# Screened Poisson runs on one thread whatever the job's threads: with 2 (OpenMP) the vertex positions differ
+# from run to run (measured, 172k points, depth 9, fresh processes: 1 thread gave the same mesh 3 times; 2
+# threads the same 600,616 faces but other vertices each time, so the decimation stopped at 50,000 instead of
+# 49,999 faces, on other vertices), and on a shared 2-core machine 2 threads ran 9x slower than 1.
+POISSON_THREADS = 1
 
 
 def _poisson(points: np.ndarray, normals: np.ndarray, params: MeshingParams):
@@ -175,7 +169,7 @@ def _poisson(points: np.ndarray, normals: np.ndarray, params: MeshingParams):
                         v_normals_matrix=np.asarray(normals, np.float64)))
     ms.generate_surface_reconstruction_screened_poisson(
         depth=int(params.depth), samplespernode=float(params.samples_per_node),
-        pointweight=float(params.point_weight), threads=int(params.poisson_threads), preclean=True)
+        pointweight=float(params.point_weight), threads=POISSON_THREADS, preclean=True)
     m = ms.current_mesh()
     v, f = m.vertex_matrix(), m.face_matrix().astype(np.int32)
     density = m.vertex_scalar_array() if m.has_vertex_scalar() else np.zeros(len(v))

@@ -1,4 +1,4 @@
-"""Texture atlas of a global mesh: UV unwrap (xatlas), texel rasterization, multi-view baking, evaluation.
+"""Texture atlas of a global mesh: UV unwrap (xatlas), texel rasterization, multi-view baking.
 
 Pipeline (all vectorized; the only Python loops run over views and over fixed-size chunks):
 
@@ -34,7 +34,9 @@ import numpy as np
 
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
+from ..core.mesh_geometry import face_normals, vertex_normals
 from ..core.mesh_io import Mesh
+from ..core.pixels import bilinear, pixel_grid
 from ..core.params import param
 
 log = logging.getLogger(__name__)
@@ -114,28 +116,6 @@ def check_mesh(mesh: Mesh, path=None) -> None:
         raise PipelineError("mesh face index out of range", path)
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(V, 3), (F, 3) -> ((F, 3) float64 unit normals by the winding, zero for degenerate faces; (F,) areas m^2)."""
-    v = np.asarray(vertices, np.float64)
-    c = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
-    norm = np.linalg.norm(c, axis=1)
-    ok = norm > 1e-20
-    n = np.zeros_like(c)
-    n[ok] = c[ok] / norm[ok, None]
-    return n, 0.5 * norm
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (V, 3) float32 (unit; +z for vertices of no/degenerate faces)."""
-    n, area = face_normals(vertices, faces)
-    acc = np.zeros((len(vertices), 3))
-    for k in range(3):
-        np.add.at(acc, faces[:, k], n * area[:, None])
-    norm = np.linalg.norm(acc, axis=1, keepdims=True)
-    out = np.where(norm > 1e-20, acc / np.maximum(norm, 1e-20), np.array([0.0, 0.0, 1.0]))
-    return out.astype(np.float32)
-
-
 def unwrap(mesh: Mesh, params: TextureParams) -> tuple[Mesh, np.ndarray, tuple[int, int]]:
     """xatlas charts + packing into one atlas.
 
@@ -186,8 +166,8 @@ def unwrap(mesh: Mesh, params: TextureParams) -> tuple[Mesh, np.ndarray, tuple[i
 
 def texel_centres(width: int, height: int) -> np.ndarray:
     """(H * W, 2) float64 (s, t) of the texel centres, row-major from the top row."""
-    ii, jj = np.mgrid[0:height, 0:width]
-    return np.stack([(jj.ravel() + 0.5) / width, 1.0 - (ii.ravel() + 0.5) / height], axis=1)
+    px = pixel_grid(width, height)
+    return np.stack([px[:, 0] / width, 1.0 - px[:, 1] / height], axis=1)
 
 
 def rasterize_atlas(mesh: Mesh, width: int, height: int, chunk: int = 1 << 20) -> TexelMap:
@@ -197,14 +177,12 @@ def rasterize_atlas(mesh: Mesh, width: int, height: int, chunk: int = 1 << 20) -
     texel centres (:func:`texel_centres`), ``chunk`` rays at a time.
     """
     from ..render.gbuffer import cast_rays
-    from ..render.scene import mesh_to_mitsuba
-    from ..render.variant import use_mitsuba
+    from ..render.scene import mesh_scene
 
     if mesh.uv is None:
         raise ValueError("rasterize_atlas needs a mesh with uv")
-    mi = use_mitsuba()
     flat = np.concatenate([mesh.uv.astype(np.float32), np.zeros((len(mesh.uv), 1), np.float32)], axis=1)
-    scene = mi.load_dict({"type": "scene", "uvmesh": mesh_to_mitsuba(Mesh(flat, mesh.faces), "uvmesh")})
+    scene = mesh_scene(Mesh(flat, mesh.faces), "uvmesh")
     st = texel_centres(width, height)
     n = len(st)
     tri = np.full(n, -1, np.int32)
@@ -227,18 +205,6 @@ def rasterize_atlas(mesh: Mesh, width: int, height: int, chunk: int = 1 << 20) -
     nrm[hit] = fn[tri[hit]]
     return TexelMap(tri.reshape(height, width), bary.reshape(height, width, 2),
                     pos.reshape(height, width, 3), nrm.reshape(height, width, 3))
-
-
-def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear sample of (H, W, C) ``img`` at pixel coordinates (x, y) (pixel centres at +0.5), clamped."""
-    h, w = img.shape[:2]
-    xf, yf = x - 0.5, y - 0.5
-    x0, y0 = np.floor(xf), np.floor(yf)
-    fx, fy = (xf - x0)[:, None], (yf - y0)[:, None]
-    x0, y0 = np.clip(x0.astype(np.int64), 0, w - 1), np.clip(y0.astype(np.int64), 0, h - 1)
-    x1, y1 = np.clip(x0 + 1, 0, w - 1), np.clip(y0 + 1, 0, h - 1)
-    return (img[y0, x0] * (1 - fx) * (1 - fy) + img[y0, x1] * fx * (1 - fy)
-            + img[y1, x0] * (1 - fx) * fy + img[y1, x1] * fx * fy)
 
 
 def _slope_tolerance(z: np.ndarray, cos: np.ndarray, focal: float, params: TextureParams) -> np.ndarray:
@@ -309,7 +275,7 @@ def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, g
     yn = np.clip(np.floor(y).astype(np.int64), 0, h - 1)
     vis &= np.einsum("ij,ij->i", gbuf["normal"][yn, xn], texels_n[idx]) > params.normal_agreement
     idx, x, y, z, cos = idx[vis], x[vis], y[vis], z[vis], cos[vis]
-    colour = _bilinear(image, x, y).astype(np.float32)
+    colour = bilinear(image, x, y).astype(np.float32)
     weight = (cos ** params.angle_power / np.maximum(z, 1e-6) ** params.distance_power).astype(np.float32)
     return idx, colour, np.maximum(weight, 1e-30)
 
@@ -376,15 +342,6 @@ def fill_unseen(rgb: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return rgb[ii, jj]
 
 
-def visibility_scene(mesh: Mesh):
-    """Mitsuba scene of the mesh geometry only (no vertex normals: G-buffer normals are face normals)."""
-    from ..render.scene import mesh_to_mitsuba
-    from ..render.variant import use_mitsuba
-
-    mi = use_mitsuba()
-    return mi.load_dict({"type": "scene", "mesh": mesh_to_mitsuba(Mesh(mesh.vertices, mesh.faces), "mesh")})
-
-
 def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callable[[str], np.ndarray],
          params: TextureParams) -> BakeResult:
     """Bake the linear RGB images of ``cameras`` into the atlas rasterized as ``texels``.
@@ -392,6 +349,7 @@ def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callab
     ``load_image(name)`` -> (H, W, 3) linear float32 of the camera's size. Views are streamed one at a time.
     """
     from ..render.gbuffer import render_gbuffer
+    from ..render.scene import mesh_scene
 
     h, w = texels.triangle.shape
     covered = texels.covered
@@ -400,7 +358,7 @@ def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callab
     nrm = texels.normal.reshape(-1, 3)[cov_idx]
     chunk = max(int(params.chunk_texels), 1)
     buf = SampleBuffer(len(cov_idx), params.max_samples)
-    scene = visibility_scene(mesh)
+    scene = mesh_scene(mesh)  # no vertex normals: the G-buffer normals are face normals
     contributions: dict[str, int] = {}
     t0 = time.perf_counter()
     for k, cam in enumerate(cameras):
@@ -442,41 +400,3 @@ def bake_texture(mesh: Mesh, cameras: list[Camera], load_image: Callable[[str], 
     log.info("rasterized %dx%d atlas: %d texels in charts (%.1f s)", w, h, int(texels.covered.sum()),
              time.perf_counter() - t0)
     return textured, bake(textured, texels, cameras, load_image, params)
-
-
-# ----------------------------------------------------------------------------------------------- evaluation
-
-def render_textured(scene, camera: Camera, texture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Emission-free render of a textured mesh: G-buffer uv lookup (:func:`sample_atlas`) of ``texture``
-    (H_t, W_t, C) (e.g. linear RGB, optionally more channels). ``scene`` holds the mesh with uv
-    (:func:`mesh_to_mitsuba`). Returns ((H, W, C) float32, 0 off the mesh; (H, W) bool mesh coverage)."""
-    from ..render.gbuffer import render_gbuffer
-    from ..render.scene import sample_atlas
-
-    g = render_gbuffer(scene, camera)
-    mask = g["valid"]
-    out = np.zeros((camera.height, camera.width, texture.shape[-1]), np.float32)
-    out[mask] = sample_atlas(texture, g["uv"][mask])
-    return out, mask
-
-
-def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
-    """PSNR (dB, peak 1) between (H, W, 3) images clipped to [0, 1] over (H, W) ``mask``; 100 if identical."""
-    if not mask.any():
-        return 0.0
-    d = np.clip(a[mask], 0, 1).astype(np.float64) - np.clip(b[mask], 0, 1).astype(np.float64)
-    mse = float(np.mean(d * d))
-    return 100.0 if mse < 1e-10 else float(-10.0 * np.log10(mse))
-
-
-def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray, saturation: float = 0.99) -> np.ndarray:
-    """(3,) least-squares per-channel gain g minimizing |g * rendered - target|^2 over ``mask``.
-
-    Fitted on the pixels where both images are below ``saturation`` in every channel: clipped highlights, light
-    sources and light baked into the texture would bias it. 1 where undefined.
-    """
-    use = mask & np.all(target < saturation, axis=-1) & np.all(rendered < saturation, axis=-1)
-    x = rendered[use].astype(np.float64)
-    y = target[use].astype(np.float64)
-    den = (x * x).sum(axis=0)
-    return np.where(den > 1e-12, (x * y).sum(axis=0) / np.maximum(den, 1e-12), 1.0)

@@ -1,5 +1,8 @@
-"""Multi-view stereo on the CPU (or CUDA when torch sees one): view selection, plane-sweep depth, geometric
-consistency filtering.
+"""Plane-sweep depth of one view, on the CPU (or CUDA when torch sees one).
+
+The multi-view stereo stages: view selection (:mod:`.view_selection`), this depth estimator, depth-map
+utilities (:mod:`.depth_maps`: normals, upsampling), geometric consistency filtering (:mod:`.depth_filter`),
+fusion (:mod:`.colmap_dense`).
 
 Everything here works in the metric frame of a ``cameras.json`` (metres, docs/conventions.md cameras) on linear
 float32 images. The depth estimator is a vectorized torch plane sweep:
@@ -25,12 +28,7 @@ Memory per view is about ``num_planes * h * w`` floats for one plane family's co
 (h, w, 3) maps, plus per neighbour its luminance and a (3, h * w) warp term; the cost volumes do not grow
 with the number of neighbours (a running top-k) and nothing grows with the number of views.
 
-``pycolmap.patch_match_stereo`` (COLMAP's PatchMatch) needs a CUDA build of pycolmap (the PyPI wheels are
-CPU-only; :func:`patch_match_available` says whether this one has it) and processes all views of a workspace
-in one call, so it does not fit the one-job-per-view stages; with CUDA, :mod:`.colmap_dense` writes the
-workspace it expects (``images/``, ``sparse/``, ``stereo/patch-match.cfg``) and the ``.geometric.bin`` maps it
-leaves are read by :func:`~.colmap_dense.read_colmap_array`. The pipeline uses the plane sweep here, which
-runs everywhere (torch on CUDA when available, else CPU).
+COLMAP's PatchMatch (CUDA builds of pycolmap only) is the alternative, see :mod:`.colmap_dense`.
 """
 
 from __future__ import annotations
@@ -42,125 +40,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.colour import luminance
 from ..core.errors import PipelineError
 from ..core.params import param
+from ..core.pixels import pixel_grid
+from .depth_maps import normals_from_depth, upsample_depth
 
 log = logging.getLogger(__name__)
 
 
 def torch_device():
-    """``cuda`` when torch sees a GPU, else ``cpu``."""
-    import torch
+    """``cuda`` when torch sees a GPU, else ``cpu``. The entry of the torch code here: it also gives torch
+    the job's thread count (:func:`hybridscene.core.threads.configure_torch`)."""
+    from ..core.threads import configure_torch
 
+    torch = configure_torch()
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
-
-def patch_match_available() -> bool:
-    """True when pycolmap was built with CUDA (then ``pycolmap.patch_match_stereo`` can run)."""
-    try:
-        import pycolmap
-
-        return bool(getattr(pycolmap, "has_cuda", False))
-    except ImportError:
-        return False
-
-
-# ----------------------------------------------------------------------------------------------- selection
-
-@dataclass
-class SelectParams:
-    """Parameters of :func:`select_neighbours` (the ``select_views`` stage)."""
-
-    num_neighbours: int = param(8, "source views kept per reference view", minimum=1)
-    min_angle_deg: float = param(5.0, "triangulation angles (at shared points) below this are down-weighted")
-    max_angle_deg: float = param(40.0, "triangulation angles above this are down-weighted")
-    angle_sigma_deg: float = param(5.0, "width of the Gaussian fall-off outside [min_angle_deg, max_angle_deg]")
-    max_view_angle_deg: float = param(80.0, "pairs whose viewing directions differ by more are never neighbours")
-    depth_percentiles: tuple[float, float] = param((1.0, 99.0), "percentiles of sparse point depths -> depth range")
-    depth_margin: float = param(0.25, "range widened to [p_lo / (1 + m), p_hi * (1 + m)]", minimum=0)
-    min_points: int = param(20, "fewer visible sparse points: range from all points in front of the camera", minimum=0)
-
-
-def angle_weight(theta_deg: np.ndarray, lo: float, hi: float, sigma: float) -> np.ndarray:
-    """Weight in [0, 1] of triangulation angles (degrees): 1 inside [lo, hi], Gaussian fall-off outside."""
-    th = np.asarray(theta_deg, np.float64)
-    below = np.exp(-0.5 * ((th - lo) / sigma) ** 2)
-    above = np.exp(-0.5 * ((th - hi) / sigma) ** 2)
-    return np.where(th < lo, below, np.where(th > hi, above, 1.0))
-
-
-def visibility(cameras: list[Camera], points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(V, P) bool: point in front of camera and inside its image; (V, P) float64 depths z (m)."""
-    vis = np.zeros((len(cameras), len(points)), bool)
-    depth = np.zeros((len(cameras), len(points)))
-    for i, c in enumerate(cameras):
-        uv, z = c.project(points)
-        vis[i] = (z > 1e-6) & (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] < c.width) & (uv[:, 1] < c.height)
-        depth[i] = z
-    return vis, depth
-
-
-def select_neighbours(cameras: list[Camera], points: np.ndarray, p: SelectParams) -> dict:
-    """Per view: the best ``p.num_neighbours`` source views and a depth range.
-
-    ``points``: (P, 3) sparse points in the cameras' (metric) frame. Pair score = sum over points visible in
-    both views of :func:`angle_weight` (triangulation angle at the point), 0 for pairs whose viewing
-    directions differ by more than ``max_view_angle_deg``. Returns ``{view: {"neighbours": [names, best
-    first], "scores": [...], "depth_min": m, "depth_max": m, "num_points": visible sparse points}}``.
-    """
-    if len(cameras) < 2:
-        raise PipelineError(f"multi-view stereo needs at least 2 views, got {len(cameras)}")
-    points = np.asarray(points, np.float64).reshape(-1, 3)
-    vis, depth = visibility(cameras, points)
-    centers = np.stack([c.center for c in cameras])
-    fwd = np.stack([c.forward for c in cameras])
-    # Unit rays from each point to each camera centre, (V, P, 3), only where needed (small V * P).
-    rays = centers[:, None, :] - points[None]
-    rays /= np.maximum(np.linalg.norm(rays, axis=2, keepdims=True), 1e-12)
-    v = len(cameras)
-    score = np.zeros((v, v))
-    max_cos = math.cos(math.radians(p.max_view_angle_deg))
-    for i in range(v):
-        for j in range(i + 1, v):
-            if fwd[i] @ fwd[j] < max_cos:
-                continue
-            both = vis[i] & vis[j]
-            if not both.any():
-                continue
-            cosang = np.clip(np.einsum("pk,pk->p", rays[i, both], rays[j, both]), -1.0, 1.0)
-            theta = np.degrees(np.arccos(cosang))
-            score[i, j] = score[j, i] = angle_weight(theta, p.min_angle_deg, p.max_angle_deg,
-                                                     p.angle_sigma_deg).sum()
-    out = {}
-    lo_pct, hi_pct = p.depth_percentiles
-    for i, c in enumerate(cameras):
-        order = [j for j in np.argsort(-score[i], kind="stable") if j != i and score[i, j] > 0]
-        order = order[: p.num_neighbours]
-        z = depth[i, vis[i]]
-        if len(z) < p.min_points:
-            z = depth[i, depth[i] > 1e-6]
-            log.warning("view %s sees %d sparse points (< %d): depth range from all %d points in front",
-                        c.name, int(vis[i].sum()), p.min_points, len(z))
-        if len(z) == 0:
-            raise PipelineError(f"view {c.name}: no sparse point in front of the camera, no depth range")
-        zlo, zhi = np.percentile(z, [lo_pct, hi_pct])
-        dmin, dmax = zlo / (1.0 + p.depth_margin), zhi * (1.0 + p.depth_margin)
-        if not order:
-            log.warning("view %s: no neighbour shares sparse points at a usable angle", c.name)
-        out[c.name] = {"neighbours": [cameras[j].name for j in order],
-                       "scores": [float(score[i, j]) for j in order],
-                       "depth_min": float(dmin), "depth_max": float(dmax), "num_points": int(vis[i].sum())}
-    return out
-
-
-# ---------------------------------------------------------------------------------------------- plane sweep
 
 @dataclass
 class DepthParams:
     """Parameters of :func:`estimate_depth` (the ``estimate_depth`` stage)."""
 
     downscale: int = param(2, "the sweep runs at 1/downscale of the image size (1 = full resolution)", minimum=1)
-    num_planes: int = param(64, "depth hypotheses per plane family, uniform in inverse depth (coarse sweep)", minimum=2)
+    num_planes: int = param(64, "depth hypotheses per plane family, uniform in inverse depth (coarse sweep)", minimum=3)
     window: int = param(5, "ZNCC window side (pixels at the working resolution, odd; larger fattens depth edges)",
                         minimum=1)
     top_k: int = param(3, "per pixel and plane, the mean of the best top_k neighbour costs is the cost", minimum=1)
@@ -187,18 +90,6 @@ def _box(x, k: int):
     return F.avg_pool2d(x, (k, 1), stride=1, padding=(r, 0), count_include_pad=False)
 
 
-def scaled_camera(cam: Camera, downscale: int) -> Camera:
-    """The camera of the image resized by 1/downscale (pixel-centre convention kept: K rows 0, 1 scaled)."""
-    if downscale == 1:
-        return cam
-    w, h = max(1, round(cam.width / downscale)), max(1, round(cam.height / downscale))
-    sx, sy = w / cam.width, h / cam.height
-    K = cam.K.copy()
-    K[0] *= sx
-    K[1] *= sy
-    return Camera(cam.name, w, h, K, cam.R, cam.t)
-
-
 def _plane_normals(slant_deg: float) -> np.ndarray:
     """(F, 3) plane normals in the reference camera frame, pointing back at the camera (-z first)."""
     ns = [np.array([0.0, 0.0, -1.0])]
@@ -206,85 +97,6 @@ def _plane_normals(slant_deg: float) -> np.ndarray:
         s, c = math.sin(math.radians(slant_deg)), math.cos(math.radians(slant_deg))
         ns += [np.array([s, 0, -c]), np.array([-s, 0, -c]), np.array([0, s, -c]), np.array([0, -s, -c])]
     return np.stack(ns)
-
-
-def _backproject(depth: np.ndarray, cam: Camera) -> np.ndarray:
-    """(H, W) z (m) -> (H, W, 3) camera-frame points."""
-    h, w = depth.shape
-    ys, xs = np.mgrid[0:h, 0:w]
-    pix = np.stack([xs + 0.5, ys + 0.5, np.ones_like(xs, dtype=np.float64)], axis=-1)
-    return (pix @ np.linalg.inv(cam.K).T) * depth[..., None]
-
-
-def normals_from_depth(depth: np.ndarray, valid: np.ndarray, cam: Camera, edge_rel: float = 0.02,
-                       radius: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """World-space unit normals (H, W, 3) facing the camera, and their (H, W) validity, from the depth map.
-
-    The back-projected points are averaged over a (2 radius + 1)^2 box (valid pixels only; the depth noise of
-    stereo makes single-pixel differences useless), then differenced over +-radius pixels. A normal is valid
-    where the pixel and its four +-radius neighbours are valid and their depths differ by at most
-    ``edge_rel`` (relative) per pixel of distance (no depth edge in between).
-    """
-    from scipy.ndimage import uniform_filter
-
-    h, w = depth.shape
-    r = max(1, int(radius))
-    d = np.where(valid, depth, 0.0).astype(np.float64)
-    P = _backproject(d, cam)
-    k = 2 * r + 1
-    wsum = uniform_filter(valid.astype(np.float64), k, mode="constant")
-    Ps = np.stack([uniform_filter(P[..., i], k, mode="constant") for i in range(3)], -1)
-    Ps = Ps / np.maximum(wsum, 1e-12)[..., None]
-    ok = np.zeros((h, w), bool)
-    if h <= 2 * r or w <= 2 * r:
-        return np.zeros((h, w, 3), np.float32), ok
-    c = (slice(r, h - r), slice(r, w - r))
-    xa, xb = (slice(r, h - r), slice(2 * r, None)), (slice(r, h - r), slice(None, w - 2 * r))
-    ya, yb = (slice(2 * r, None), slice(r, w - r)), (slice(None, h - 2 * r), slice(r, w - r))
-    good = valid[c].copy()
-    for sa in (xa, xb, ya, yb):
-        good &= valid[sa] & (np.abs(d[sa] - d[c]) <= edge_rel * r * d[c])
-    ok[c] = good
-    n = np.zeros((h, w, 3))
-    n[c] = np.cross(Ps[xa] - Ps[xb], Ps[ya] - Ps[yb])
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    ok &= norm[..., 0] > 1e-12
-    n = np.where(ok[..., None], n / np.maximum(norm, 1e-12), 0.0)
-    flip = np.einsum("hwk,hwk->hw", n, P) > 0  # must face the camera: n . (point - centre) < 0
-    n[flip] *= -1
-    n_world = n @ cam.R  # R^T n
-    return np.where(ok[..., None], n_world, 0.0).astype(np.float32), ok
-
-
-def upsample_depth(depth: np.ndarray, valid: np.ndarray, width: int, height: int,
-                   edge_rel: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(h, w) depth at a working resolution -> (height, width): bilinear where the four source pixels are
-    valid and within ``edge_rel`` of each other, else the nearest source pixel. Returns (depth, valid,
-    (height, width, 2) int nearest source pixel indices (row, col)) for carrying other maps along."""
-    h, w = depth.shape
-    ys = (np.arange(height) + 0.5) * h / height - 0.5
-    xs = (np.arange(width) + 0.5) * w / width - 0.5
-    y0 = np.clip(np.floor(ys).astype(int), 0, h - 1)
-    x0 = np.clip(np.floor(xs).astype(int), 0, w - 1)
-    y1, x1 = np.clip(y0 + 1, 0, h - 1), np.clip(x0 + 1, 0, w - 1)
-    fy = np.clip(ys - y0, 0, 1)[:, None]
-    fx = np.clip(xs - x0, 0, 1)[None, :]
-    d = np.where(valid, depth, 0.0)
-    corners = [d[np.ix_(y0, x0)], d[np.ix_(y0, x1)], d[np.ix_(y1, x0)], d[np.ix_(y1, x1)]]
-    cv = [valid[np.ix_(y0, x0)], valid[np.ix_(y0, x1)], valid[np.ix_(y1, x0)], valid[np.ix_(y1, x1)]]
-    bil = (corners[0] * (1 - fx) * (1 - fy) + corners[1] * fx * (1 - fy) + corners[2] * (1 - fx) * fy
-           + corners[3] * fx * fy)
-    stack = np.stack(corners)
-    all_valid = cv[0] & cv[1] & cv[2] & cv[3]
-    smooth = all_valid & (stack.max(0) <= (1 + edge_rel) * stack.min(0))
-    yn = np.clip(np.round(ys).astype(int), 0, h - 1)
-    xn = np.clip(np.round(xs).astype(int), 0, w - 1)
-    near_idx = np.stack(np.meshgrid(yn, xn, indexing="ij"), axis=-1)
-    near_d = d[near_idx[..., 0], near_idx[..., 1]]
-    near_v = valid[near_idx[..., 0], near_idx[..., 1]]
-    out = np.where(smooth, bil, np.where(near_v, near_d, 0.0))
-    out_valid = smooth | near_v
-    return out.astype(np.float32), out_valid, near_idx
 
 
 class _Level:
@@ -297,8 +109,8 @@ class _Level:
 
         def lum_at(img, cam):
             img = np.asarray(img, np.float32)
-            lum = img @ np.array([0.2126, 0.7152, 0.0722], np.float32) if img.ndim == 3 else img
-            wc = scaled_camera(cam, downscale)
+            lum = luminance(img) if img.ndim == 3 else img
+            wc = cam.scaled(downscale)
             if downscale != 1:
                 lum = resize_linear(lum[..., None], wc.width, wc.height)[..., 0]
             return torch.from_numpy(np.ascontiguousarray(lum)).to(dev), wc
@@ -311,9 +123,8 @@ class _Level:
         var = (_box(ref4 * ref4, window) - mu * mu).clamp_min(0)
         self.mu_r, self.var_r = mu[0, 0], var[0, 0]
         self.rel_std = (var.sqrt() / mu.abs().clamp_min(1e-6))[0, 0].cpu().numpy()
-        ys, xs = torch.meshgrid(torch.arange(h, device=dev, dtype=torch.float64) + 0.5,
-                                torch.arange(w, device=dev, dtype=torch.float64) + 0.5, indexing="ij")
-        pix = torch.stack([xs.ravel(), ys.ravel(), torch.ones(h * w, device=dev, dtype=torch.float64)])
+        centres = torch.from_numpy(pixel_grid(w, h).T.copy()).to(dev)  # (2, N) pixel centres (x, y), row-major
+        pix = torch.cat([centres, torch.ones((1, h * w), device=dev, dtype=torch.float64)])
         self.rays = torch.from_numpy(np.linalg.inv(self.cam.K)).to(dev) @ pix  # (3, N), z = 1
         self.r_c = np.linalg.inv(self.cam.K) @ np.array([w / 2, h / 2, 1.0])
         self.srcs = []
@@ -406,6 +217,8 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         raise PipelineError(f"view {ref_cam.name}: no source views")
     if p.window % 2 != 1 or p.window < 3:
         raise PipelineError(f"window must be odd and >= 3, got {p.window}")
+    if p.num_planes < 3:  # the sub-plane parabola needs a plane on each side of the winner
+        raise PipelineError(f"num_planes must be >= 3, got {p.num_planes}")
     for img, cam in zip([ref_image] + list(src_images), [ref_cam] + list(src_cams)):
         if np.asarray(img).shape[:2] != (cam.height, cam.width):
             raise PipelineError(f"view {cam.name}: image is {img.shape[1]}x{img.shape[0]}, camera "
@@ -489,61 +302,3 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
     full_c = np.where(np.isfinite(cost), cost, 2.0)[ny, nx]
     return {"depth": full_d, "valid": full_v, "normal": full_n.astype(np.float32),
             "cost": full_c.astype(np.float32), "stats": stats}
-
-
-# ------------------------------------------------------------------------------------ geometric filtering
-
-@dataclass
-class FilterParams:
-    """Parameters of :func:`geometric_consistency` (the ``filter_depth`` stage)."""
-
-    max_rel_depth: float = param(0.01, "|z_back - z| / z below this (forward-backward depth agreement)")
-    max_reproj_px: float = param(1.0, "forward-backward reprojection error below this (pixels, reference image)")
-    min_consistent: int = param(2, "keep pixels consistent with at least this many neighbours", minimum=0)
-    max_neighbours: int = param(8, "at most this many of the selected neighbours are checked", minimum=1)
-
-
-def geometric_consistency(ref_cam: Camera, ref_depth: np.ndarray, src_cams: list[Camera],
-                          src_depths: list[np.ndarray], max_rel_depth: float = 0.01,
-                          max_reproj_px: float = 1.0) -> np.ndarray:
-    """(H, W) int32: for each reference pixel with depth > 0, the number of source views whose depth map
-    agrees with it.
-
-    Per source: the reference pixel's 3D point projects to (u, v) in the source; the source depth at the
-    nearest pixel (0 = none) back-projects (u, v) to a 3D point, which projects back into the reference at
-    (x', y') with depth z'. Consistent when |(x', y') - (x, y)| < ``max_reproj_px`` and
-    |z' - z| / z < ``max_rel_depth``. ``ref_depth``/``src_depths``: z in metres of each camera's size.
-    """
-    h, w = ref_depth.shape
-    ys, xs = np.nonzero(ref_depth > 0)
-    count = np.zeros((h, w), np.int32)
-    if len(ys) == 0:
-        return count
-    px = np.stack([xs + 0.5, ys + 0.5], axis=1).astype(np.float64)
-    z = ref_depth[ys, xs].astype(np.float64)
-    world = ref_cam.unproject(px, z)
-    for sc, sd in zip(src_cams, src_depths):
-        uv, zs = sc.project(world)
-        col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
-        inside = (zs > 1e-9) & (col >= 0) & (row >= 0) & (col < sd.shape[1]) & (row < sd.shape[0])
-        ds = np.zeros(len(z))
-        ds[inside] = sd[row[inside], col[inside]]
-        has = inside & (ds > 0)
-        uv2, z2 = ref_cam.project(sc.unproject(uv, ds))
-        err = np.linalg.norm(uv2 - px, axis=1)
-        ok = has & (err < max_reproj_px) & (np.abs(z2 - z) < max_rel_depth * z)
-        count[ys[ok], xs[ok]] += 1
-    return count
-
-
-@dataclass
-class FusionParams:
-    """Parameters of the ``fuse_depth`` stage (``pycolmap.stereo_fusion`` options and workspace set-up)."""
-
-    min_num_pixels: int = param(3, "a fused point needs this many agreeing pixels (over all views)", minimum=1)
-    max_reproj_error: float = param(2.0, "pixels: reprojection tolerance when collecting pixels of one point")
-    max_depth_error: float = param(0.01, "relative depth tolerance (also for the overlap graph)")
-    max_normal_error: float = param(10.0, "degrees between the normals of pixels of one point")
-    overlap_samples: int = param(300, "pixels sampled per view to tell fusion which views overlap", minimum=1)
-    num_threads: int = param(2, "fusion threads", minimum=1)
-    seed: int = param(0, "seed of the overlap sampling")
