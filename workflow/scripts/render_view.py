@@ -8,23 +8,20 @@ settings actually used.
 """
 
 import logging
-import time
 
 import numpy as np
 from hybridscene.core import stage
 from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
-from hybridscene.core.files import write_json
-from hybridscene.core.image_io import read_atlas
+from hybridscene.core.image_io import GroundTruthView, read_atlas
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.capture import ToyRenderParams as Params
 from hybridscene.data.capture import (
     capture_settings,
-    capture_variation,
     render_seed,
     render_settings,
     sampling_settings,
-    write_capture,
+    write_view,
 )
 from hybridscene.data.scenes import resolve_description
 
@@ -37,9 +34,9 @@ AUX_OFFSETS = ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))
 def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: str, meta: str, view: str,
          params: Params) -> None:
     """Render ``view``: photo (PNG), ground truth (EXR) and metadata (JSON)."""
+    from hybridscene.render.capture import render_radiance
     from hybridscene.render.gbuffer import render_gbuffer
-    from hybridscene.render.scene import auto_max_depth, mesh_shape_index, sample_atlas, scene_dict, sensor_dict
-    from hybridscene.render.scene import denoise as oidn_denoise
+    from hybridscene.render.scene import auto_max_depth, mesh_shape_index, sample_atlas, scene_dict
     from hybridscene.render.variant import use_mitsuba
 
     desc = resolve_description(description, None)
@@ -59,7 +56,6 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     atl = read_atlas(atlas).as_dict()
 
     mi = use_mitsuba()
-    seed_view = render_seed(capture.seed, index)
     base = scene_dict(m, atl, a_min, light=desc.get("light"), ambient=desc.get("ambient"))
     scene = mi.load_dict(base)  # geometry, materials, lights; sensor and integrator are passed to render
     mesh_idx = mesh_shape_index(scene)
@@ -80,27 +76,10 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
     rr_depth = params.rr_depth or max_depth
     log.info("rr_depth %d (%s)", rr_depth, "stage parameter" if params.rr_depth else "= max_depth: no Russian roulette")
     log.info("spp %d; denoise %s (%s)", spp, do_denoise, denoise_why)
-    rfilter = "box" if do_denoise else "gaussian"
-    log.info("reconstruction filter %s (%s)", rfilter,
-             "uncorrelated pixel noise for the denoiser" if do_denoise else "Mitsuba's default, no denoiser")
 
-    integrator = mi.load_dict({"type": "path", "max_depth": max_depth, "rr_depth": rr_depth})
-    sensor = mi.load_dict(sensor_dict(cam, spp, rfilter))
-    t0 = time.perf_counter()
-    rgb = np.array(mi.render(scene, sensor=sensor, integrator=integrator, seed=seed_view), dtype=np.float32)[..., :3]
-    t_render = time.perf_counter() - t0
-    if not np.all(np.isfinite(rgb)):
-        bad = int(np.sum(~np.isfinite(rgb)))
-        log.warning("%d non-finite radiance values set to 0", bad)
-        rgb = np.nan_to_num(rgb, nan=0.0, posinf=0.0, neginf=0.0)
-    log.info("rendered %s %dx%d at %d spp in %.2f s (%s)", view, cam.width, cam.height, spp, t_render, mi.variant())
-
-    g = render_gbuffer(scene, cam)
-    valid = g["valid"] & (g["shape"] == mesh_idx)
-    t_denoise = 0.0
-    if do_denoise:
-        t1 = time.perf_counter()
-        alb, nrm = np.zeros_like(rgb), np.zeros_like(rgb)
+    def guides():
+        """Albedo (diffuse + specular at the hit, 1 on the emitter) and normal, box-filtered like the image."""
+        alb, nrm = np.zeros((cam.height, cam.width, 3), np.float32), np.zeros((cam.height, cam.width, 3), np.float32)
         for off in AUX_OFFSETS:
             gs = render_gbuffer(scene, cam, off)
             on_mesh = gs["valid"] & (gs["shape"] == mesh_idx)
@@ -108,13 +87,14 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
             alb[on_mesh] += np.clip(sample_atlas(atl["diffuse"], uv) + sample_atlas(atl["specular"], uv), 0, 1)
             alb[gs["valid"] & ~on_mesh] += 1.0  # the emitter: OIDN keeps its colour
             nrm += gs["normal"]
-        rgb = oidn_denoise(rgb, alb / len(AUX_OFFSETS), nrm / len(AUX_OFFSETS))
-        t_denoise = time.perf_counter() - t1
-        log.info("denoised (OIDN, albedo + normal guides from %d sub-pixel G-buffers) in %.2f s",
-                 len(AUX_OFFSETS), t_denoise)
+        return alb / len(AUX_OFFSETS), nrm / len(AUX_OFFSETS)
 
-    ev, wb = capture_variation(capture, index)
-    log.info("capture: exposure %+.3f EV, white balance %s", ev, np.round(wb, 4).tolist())
+    integrator = mi.load_dict({"type": "path", "max_depth": max_depth, "rr_depth": rr_depth})
+    seed_view = render_seed(capture.seed, index)
+    shot = render_radiance(scene, cam, spp, integrator, seed_view, guides if do_denoise else None)
+
+    g = render_gbuffer(scene, cam)
+    valid = g["valid"] & (g["shape"] == mesh_idx)
     uv = g["uv"][valid]
     maps = {}
     for key in ("diffuse", "specular", "roughness"):
@@ -122,12 +102,12 @@ def main(mesh: str, atlas: str, cameras: str, description: str, image: str, gt: 
         plane = np.zeros(valid.shape + (vals.shape[1],), np.float32)
         plane[valid] = vals
         maps[key] = plane
-    write_capture(image, gt, rgb, ev, wb, valid, g["depth"], g["normal"], maps)
-    write_json(meta, {"view": view, "view_index": index, "exposure_ev": ev, "white_balance": wb,
-                      "spp": spp, "max_depth": max_depth, "max_depth_reason": why, "rr_depth": rr_depth,
-                      "denoised": do_denoise, "rfilter": rfilter, "render_seconds": t_render,
-                      "denoise_seconds": t_denoise, "capture_seed": capture.seed, "render_seed": seed_view,
-                      "variant": mi.variant(), "width": cam.width, "height": cam.height})
+    truth = GroundTruthView(shot.radiance, g["depth"], valid, g["normal"], maps["diffuse"], maps["specular"],
+                            maps["roughness"][..., 0])
+    write_view(image, gt, meta, truth, capture, view, index,
+               {"spp": spp, "max_depth": max_depth, "max_depth_reason": why, "rr_depth": rr_depth,
+                "denoised": do_denoise, "rfilter": shot.rfilter, "render_seconds": shot.render_seconds,
+                "denoise_seconds": shot.denoise_seconds, "render_seed": seed_view, "variant": mi.variant()})
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

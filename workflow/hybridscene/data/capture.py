@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.colour import encode_8bit
 from ..core.errors import PipelineError
-from ..core.image_io import DEPTH, DIFFUSE, NORMAL, RGB, ROUGHNESS, SPECULAR, write_exr, write_photo
+from ..core.files import write_json
+from ..core.image_io import GroundTruthView, write_ground_truth, write_photo
 from ..core.params import from_mapping, param
 
 # Stream tag of the exposure / white-balance draws: SeedSequence([seed, view, EXPOSURE_STREAM]) is independent
 # of the renderer's SeedSequence([seed, view]) (render_seed), both from the same capture.seed.
 EXPOSURE_STREAM = 7
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -77,28 +81,22 @@ class ToyRenderParams:
                              "less noise)", minimum=0)
 
 
-def write_capture(image: str, gt: str, radiance: np.ndarray, exposure_ev: float, white_balance: np.ndarray,
-                  valid: np.ndarray, depth: np.ndarray, normal: np.ndarray, maps: dict[str, np.ndarray],
-                  extra: dict[str, np.ndarray] | None = None) -> None:
-    """Write the 8-bit sRGB photo and the ground-truth EXR of one view.
+def write_view(image: str, gt: str, meta: str, truth: GroundTruthView, capture: CaptureSettings, view: str,
+               view_index: int, info: dict) -> None:
+    """Write one simulated capture: the 8-bit sRGB photo, the ground truth and the metadata of ``view``.
 
-    radiance (H, W, 3) linear, before exposure / white balance; the photo is
-    ``encode_8bit(radiance * 2**exposure_ev * white_balance)``. valid (H, W) bool; depth (H, W) z in metres;
-    normal (H, W, 3) world; maps: "diffuse" (H, W, 3), "specular" (H, W, 3), "roughness" (H, W), all
-    linear. Invalid pixels are written as 0. ``extra``: more named (H, W) channels.
+    ``truth.radiance`` is linear, before exposure and white balance; the photo is
+    ``encode_8bit(radiance * 2**ev * wb)`` with (ev, wb) = :func:`capture_variation` (``capture``, ``view_index``).
+    ``meta`` (JSON) gets the view, its index, ev, wb, the capture seed, the image size and ``info`` (the render
+    settings actually used).
     """
-    write_photo(image, encode_8bit(radiance * (2.0 ** exposure_ev) * np.asarray(white_balance)))
-    ch = {n: radiance[..., i] for i, n in enumerate(RGB)}
-    ch[DEPTH[0]] = np.where(valid, depth, 0.0)
-    ch[DEPTH[1]] = valid.astype(np.float32)
-    for i, n in enumerate(NORMAL):
-        ch[n] = np.where(valid, normal[..., i], 0.0)
-    for key, names in (("diffuse", DIFFUSE), ("specular", SPECULAR), ("roughness", ROUGHNESS)):
-        m = maps[key].reshape(valid.shape + (len(names),))
-        for i, n in enumerate(names):
-            ch[n] = np.where(valid, m[..., i], 0.0)
-    ch.update(extra or {})
-    write_exr(gt, ch)
+    ev, wb = capture_variation(capture, view_index)
+    log.info("capture of %s: exposure %+.3f EV, white balance %s", view, ev, np.round(wb, 4).tolist())
+    write_photo(image, encode_8bit(truth.radiance * (2.0 ** ev) * wb))
+    write_ground_truth(gt, truth)
+    height, width = truth.valid.shape
+    write_json(meta, {"view": view, "view_index": view_index, "exposure_ev": ev, "white_balance": wb,
+                      "capture_seed": capture.seed, "width": width, "height": height, **info})
 
 
 def render_seed(seed: int, view_index: int) -> int:
