@@ -83,4 +83,4 @@ properties:
     x-params: hybridscene.geometry.texturing:TextureParams
   evaluate_texture:
     description: Held-out view rendering of the textured mesh.
-    x-params: hybridscene.geometry.texturing:EvaluateTextureParams
+    x-params: hybridscene.eval.image_metrics:EvaluateTextureParams

@@ -12,7 +12,7 @@ from hybridscene.core.image_io import read_rgb, read_texture, write_preview
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
 from hybridscene.eval.image_metrics import heldout_view_scores, mean_scores, render_textured
-from hybridscene.geometry.texturing import EvaluateTextureParams as Params
+from hybridscene.eval.image_metrics import EvaluateTextureParams as Params
 
 log = logging.getLogger(__name__)
 

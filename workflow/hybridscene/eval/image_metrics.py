@@ -5,9 +5,20 @@ Images are linear RGB float32 (H, W, 3); metrics clip them to [0, 1] (peak 1) ov
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.params import param
+
+
+@dataclass
+class EvaluateTextureParams:
+    """Parameters of the held-out evaluation of a textured mesh (config section ``evaluate_texture``)."""
+
+    diff_gain: float = param(4.0, "preview: the third panel shows |rendered (gain-compensated) - captured| * this",
+                             exclusive_minimum=0)
 
 
 def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:

@@ -66,14 +66,6 @@ class TextureParams:
 
 
 @dataclass
-class EvaluateTextureParams:
-    """Parameters of the held-out evaluation of a textured mesh (config section ``evaluate_texture``)."""
-
-    diff_gain: float = param(4.0, "preview: the third panel shows |rendered (gain-compensated) - captured| * this",
-                             exclusive_minimum=0)
-
-
-@dataclass
 class TexelMap:
     """Rasterized atlas: per texel of an (H, W) atlas.
 
