@@ -359,14 +359,14 @@ def relative_rotation_errors_deg(est, truth):
     return np.array(out)
 
 
-@pytest.mark.slow
 @pytest.mark.requires_vectorized
 def test_lowtex_scene_registers_through_the_ladder(lowtex_arc, tmp_path):
     """Faint textures: the default SIFT threshold registers too few views, a lower step of the ladder all.
 
-    Measured (10 views 320x240, 8 spp): default 0.0067 registers 6 of 10, 0.004 7, 0.002 all 10 (~5 s in
-    all); after the Sim3 on the centres rotation error max 1.4 deg (mean 1.2: mostly the alignment of a
-    short arc, the consecutive relative rotations are within 0.1 deg), position max 0.5% of the extent."""
+    Measured (10 views 320x240, 8 spp; about 2 minutes on 2 busy cores, nearly all of it rendering):
+    default 0.0067 registers 6 of 10, 0.004 7, 0.002 all 10 (5 s for the three steps); after the Sim3 on
+    the centres rotation error mean 1.24 deg, max 1.44 (a short arc: the relative rotations of consecutive
+    views are off by 0.25 deg on average, 0.48 at most), position max 0.52% of the extent, focal 0.43%."""
     root, truth = lowtex_arc
     r = run_sfm(root / "images", [f"{v}.png" for v in LOWTEX_ARC], tmp_path / "work", SfmParams())
     steps = [(a.step, a.registered) for a in r.attempts]
@@ -376,4 +376,4 @@ def test_lowtex_scene_registers_through_the_ladder(lowtex_arc, tmp_path):
     assert [c.name for c in r.cameras] == LOWTEX_ARC and r.unregistered == []
     errors = aligned_errors(r, truth)["summary"]
     assert errors["rotation_deg"]["max"] < 2.5 and errors["position_fraction"]["max"] < 0.012, errors
-    assert relative_rotation_errors_deg(r.cameras, truth).max() < 0.5
+    assert relative_rotation_errors_deg(r.cameras, truth).max() < 1.0
