@@ -1,7 +1,8 @@
 # The toy room with faint, low-contrast textures (painted walls, a lightly grained floor) and a plain
-# (untextured) glossy sphere: a hard case for feature detection (SIFT's default peak threshold finds too
-# few features here; see sfm.adapt_* in config/schema.yaml). Everything not set here (room size, light,
-# camera rig, capture, render) comes from the toy description this file extends.
+# (untextured) glossy sphere: a hard case for feature detection. Measured at 640x480 (42 train views): SIFT's
+# default peak threshold 0.0067 finds ~80 features per view and registers 3 views, 0.004 15, 0.002 all 42
+# (the feature ladder, sfm.adapt_* in config/schema.yaml, gets there by itself). Everything not set here
+# (room size, light, camera rig, capture, render) comes from the toy description this file extends.
 extends: ../toy/scene.yaml
 
 room:
@@ -15,7 +16,8 @@ room:
     ceiling:
       diffuse: {texture: paint, tint: [0.95, 0.95, 0.95]}
 
-# Low palette spread, contrast below 1, weak grain, a few faint blobs and lines.
+# Faint textures: palettes spread by 0.1 at most (the toy's by 0.3 to 0.6), noise contrast 1.2 (toy 2 to
+# 2.5), weak grain, a few blobs and lines in colours close to the palette (the toy: 14 to 150 per m^2).
 textures:
   paint:
     palette: [[0.62, 0.60, 0.56], [0.72, 0.70, 0.66], [0.60, 0.60, 0.58]]
