@@ -18,8 +18,9 @@ scenes:
   toy_lowtex:
     kind: toy
     description: resources/scenes/toy_lowtex/scene.yaml
-  # Its small configuration: toy_tiny's image size and spp, but the full 48-view ring: with 16 views (22.5
-  # degrees apart) these faint textures register 2 of 14 views at every SIFT threshold tried (measured).
+  # Its small configuration: toy_tiny's image size and spp, but the full 48-view ring, whose 42 train views
+  # register at the ladder's last step (peak threshold 0.001; 6 of 42 at the default). With toy_tiny's 16 views
+  # (22.5 degrees apart) 2 of 14 register at every threshold from 0.0067 down to 0.00025 (measured).
   toy_lowtex_tiny:
     kind: toy
     description: resources/scenes/toy_lowtex/scene.yaml
@@ -41,6 +42,12 @@ colour:
 
 photos:
   long_edge: 1024
+
+ground_truth:
+  texture_contrast_threshold: 0.1
+  glossy_max_roughness: 0.5
+  metal_min_specular: 0.5
+  tessellation_max_error_m: 0.0002
 
 sfm:
   camera_model: SIMPLE_RADIAL
