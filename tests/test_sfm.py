@@ -363,7 +363,7 @@ def relative_rotation_errors_deg(est, truth):
 def test_lowtex_scene_registers_through_the_ladder(lowtex_arc, tmp_path):
     """Faint textures: the default SIFT threshold registers too few views, a lower step of the ladder all.
 
-    Measured (10 views 320x240, 8 spp; about 2 minutes on 2 busy cores, nearly all of it rendering):
+    Measured (10 views 320x240, 8 spp; 50 s to 2 min on 2 shared cores, nearly all of it rendering):
     default 0.0067 registers 6 of 10, 0.004 7, 0.002 all 10 (5 s for the three steps); after the Sim3 on
     the centres rotation error mean 1.24 deg, max 1.44 (a short arc: the relative rotations of consecutive
     views are off by 0.25 deg on average, 0.48 at most), position max 0.52% of the extent, focal 0.43%."""
