@@ -24,16 +24,18 @@ from hybridscene.geometry.colmap_utils import (SfmParams, find_duplicates, ladde
 
 
 class FakeRunner:
-    """Stands in for one SfM step: registers ``counts[k]`` images at step k (None: builds no model)."""
+    """Stands in for one SfM step: registers ``counts[k]`` images at step k (None: builds no model), with
+    ``densities[k]`` observations per image and megapixel (default 5000, above the ladder's target)."""
 
-    def __init__(self, counts):
+    def __init__(self, counts, densities=None):
         self.counts, self.calls, self.discarded = counts, [], []
+        self.densities = densities or [5000.0] * len(counts)
 
     def __call__(self, k, peak, features):
         self.calls.append((k, peak, features))
         if self.counts[k] is None:
             raise PipelineError("COLMAP could not initialise a reconstruction")
-        return self.counts[k], f"model{k}"
+        return self.counts[k], self.densities[k], f"model{k}"
 
     def discard(self, payload):
         self.discarded.append(payload)
@@ -45,7 +47,7 @@ STEPS = [(0.0067, 8192), (0.004, 8192), (0.002, 16384), (0.001, 16384)]
 def test_ladder_stops_at_the_first_step_that_reaches_the_target(caplog):
     run = FakeRunner([2, None, 20, 21])
     with caplog.at_level(logging.INFO, logger="hybridscene.geometry.colmap_utils"):
-        chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, discard=run.discard)
+        chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, 1500, discard=run.discard)
     assert (chosen, payload) == (2, "model2")
     assert run.calls == [(0, 0.0067, 8192), (1, 0.004, 8192), (2, 0.002, 16384)]  # step 3 never runs
     assert [(a.step, a.registered, a.total) for a in attempts] == [(0, 2, 21), (1, 0, 21), (2, 20, 21)]
@@ -55,21 +57,33 @@ def test_ladder_stops_at_the_first_step_that_reaches_the_target(caplog):
     assert len(steps_logged) == 3 and "step 0 (configured setting)" in steps_logged[0]
     assert "step 2 (retry 2 of 3): peak_threshold 0.002, max_num_features 16384: 20 of 21" in steps_logged[2]
     assert attempts[2].to_dict() == {"step": 2, "peak_threshold": 0.002, "max_num_features": 16384,
-                                     "registered": 20, "total": 21, "seconds": round(attempts[2].seconds, 3),
-                                     "error": ""}
+                                     "registered": 20, "observations_per_mpx": 5000.0, "total": 21,
+                                     "seconds": round(attempts[2].seconds, 3), "error": ""}
+
+
+def test_ladder_goes_on_while_the_registered_views_are_sparsely_observed():
+    # toy_lowtex at 640x480 (measured): 0.002 registers every view with 490 observations per image and
+    # megapixel and 0.35 deg rotation error, 0.001 with 6100 and 0.038 deg.
+    run = FakeRunner([3, 15, 42, 42], [100.0, 300.0, 490.0, 6100.0])
+    chosen, payload, attempts = run_ladder(STEPS, run, 42, 0.9, 1500, discard=run.discard)
+    assert (chosen, payload) == (3, "model3") and len(run.calls) == 4
+    assert attempts[2].registered == 42 and attempts[2].observations_per_mpx == 490.0
+    run = FakeRunner([42, 42, 42, 42], [400.0, 900.0, 700.0, 300.0])  # none dense enough: the densest of the most
+    assert run_ladder(STEPS, run, 42, 0.9, 1500, discard=run.discard)[:2] == (1, "model1")
+    assert run_ladder(STEPS, FakeRunner([42, 42, 42, 42], [400.0] * 4), 42, 0.9, 0.0)[0] == 0  # criterion off
 
 
 def test_ladder_first_step_success_runs_nothing_else():
     run = FakeRunner([21, 21, 21, 21])
-    chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, discard=run.discard)
+    chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, 1500, discard=run.discard)
     assert chosen == 0 and payload == "model0" and len(run.calls) == 1 and len(attempts) == 1 and not run.discarded
 
 
 def test_ladder_keeps_the_best_when_none_reaches_the_target(caplog):
     run = FakeRunner([5, 12, 12, 9])
     with caplog.at_level(logging.WARNING, logger="hybridscene.geometry.colmap_utils"):
-        chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, discard=run.discard)
-    assert (chosen, payload) == (1, "model1")  # the most registered, the earliest on ties
+        chosen, payload, attempts = run_ladder(STEPS, run, 21, 0.9, 1500, discard=run.discard)
+    assert (chosen, payload) == (1, "model1")  # the most registered, the earliest on equal counts and density
     assert len(attempts) == 4 and sorted(run.discarded) == ["model0", "model2", "model3"]
     assert any("keeping step 1 (peak_threshold 0.004" in r.getMessage() for r in caplog.records)
     run = FakeRunner([None, None, None, None])
@@ -226,9 +240,11 @@ def test_unrelated_and_blank_photos_are_unregistered(room, tmp_path):
     assert r.unregistered == ["blank", "odd"]
     assert [c.name for c in r.cameras] == [c.name for c in cams]
     assert aligned_errors(r, cams)["summary"]["rotation_deg"]["max"] < 0.5
-    # 8 of 10 is below the ladder's 90% target: every step ran, none did better, the first one is kept.
-    assert [a.registered for a in r.attempts] == [8, 8, 8, 8] and r.chosen == 0
-    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == ["step0", "undistorted"]
+    # 8 of 10 is below the ladder's 90% target: every step ran, none registered more; the densest is kept.
+    assert [a.registered for a in r.attempts] == [8, 8, 8, 8]
+    densest = max(range(4), key=lambda k: (r.attempts[k].observations_per_mpx, -k))
+    assert r.chosen == densest
+    assert sorted(p.name for p in (tmp_path / "work").iterdir()) == [f"step{densest}", "undistorted"]
     no_ladder = SfmParams(max_unregistered_fraction=0.0, adapt_peak_thresholds=[], adapt_max_num_features=[])
     with pytest.raises(PipelineError, match=r"2 of 10 images not registered.*\['blank', 'odd'\]; best of 1 SIFT"):
         run_sfm(folder, names, tmp_path / "work", no_ladder)
@@ -364,9 +380,11 @@ def test_lowtex_scene_registers_through_the_ladder(lowtex_arc, tmp_path):
     """Faint textures: the default SIFT threshold registers too few views, a lower step of the ladder all.
 
     Measured (10 views 320x240, 8 spp; 50 s to 2 min on 2 shared cores, nearly all of it rendering):
-    default 0.0067 registers 6 of 10, 0.004 7, 0.002 all 10 (5 s for the three steps); after the Sim3 on
-    the centres rotation error mean 1.24 deg, max 1.44 (a short arc: the relative rotations of consecutive
-    views are off by 0.25 deg on average, 0.48 at most), position max 0.52% of the extent, focal 0.43%."""
+    default 0.0067 registers 6 of 10, 0.004 7, 0.002 all 10 but with 904 observations per image and
+    megapixel (below the 1500 target: rotation max 1.44 deg, position max 0.52% of the extent), 0.001 all 10
+    with 2372 (the winner; 5 s for the four steps): after the Sim3 on the centres rotation error mean
+    0.57 deg, max 0.69 (a short arc: the relative rotations of consecutive views are off by 0.14 deg on
+    average, 0.28 at most), position max 0.28% of the extent."""
     root, truth = lowtex_arc
     r = run_sfm(root / "images", [f"{v}.png" for v in LOWTEX_ARC], tmp_path / "work", SfmParams())
     steps = [(a.step, a.registered) for a in r.attempts]
@@ -375,5 +393,6 @@ def test_lowtex_scene_registers_through_the_ladder(lowtex_arc, tmp_path):
     assert r.attempts[r.chosen].peak_threshold < SfmParams().sift_peak_threshold
     assert [c.name for c in r.cameras] == LOWTEX_ARC and r.unregistered == []
     errors = aligned_errors(r, truth)["summary"]
-    assert errors["rotation_deg"]["max"] < 2.5 and errors["position_fraction"]["max"] < 0.012, errors
-    assert relative_rotation_errors_deg(r.cameras, truth).max() < 1.0
+    assert r.attempts[r.chosen].observations_per_mpx >= SfmParams().adapt_min_observations_per_mpx
+    assert errors["rotation_deg"]["max"] < 1.2 and errors["position_fraction"]["max"] < 0.006, errors
+    assert relative_rotation_errors_deg(r.cameras, truth).max() < 0.5

@@ -1,7 +1,8 @@
 # The toy room with faint, low-contrast textures (painted walls, a lightly grained floor) and a plain
 # (untextured) glossy sphere: a hard case for feature detection. Measured at 640x480 (42 train views): SIFT's
 # default peak threshold 0.0067 finds ~80 features per view and registers 3 views, 0.004 15, 0.002 all 42
-# (the feature ladder, sfm.adapt_* in config/schema.yaml, gets there by itself). Everything not set here
+# but sparsely, 0.001 all 42 densely (the feature ladder, sfm.adapt_* in config/schema.yaml, gets there by
+# itself). Everything not set here
 # (room size, light, camera rig, capture, render) comes from the toy description this file extends.
 extends: ../toy/scene.yaml
 

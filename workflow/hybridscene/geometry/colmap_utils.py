@@ -8,9 +8,12 @@ Feature ladder: faint, low-contrast scenes give SIFT's default peak threshold to
 register most views. When the configured setting (``sift_peak_threshold``, ``max_num_features``)
 registers fewer than ``adapt_min_registered_fraction`` of the images, SfM is redone from extraction
 with each further step of ``adapt_peak_thresholds`` / ``adapt_max_num_features`` (lower threshold, more
-features) in a fresh database, until a step reaches the target; otherwise the step that registered the
-most images wins (the earliest on ties). :func:`run_ladder` is that logic alone; every step is logged and
-returned in :attr:`SfmResult.attempts`.
+features) in a fresh database, until a step reaches the target. Registering is not enough: a step must also
+tie its images to the scene densely, with at least ``adapt_min_observations_per_mpx`` observations (2D
+features with a 3D point) per registered image and megapixel; on the faint ``toy_lowtex`` scene the step that
+first registers every view has a tenth of the observations of the next one and ten times its camera error.
+When no step reaches the target, the step that registered the most images wins, the denser on equal counts.
+:func:`run_ladder` is that logic alone; every step is logged and returned in :attr:`SfmResult.attempts`.
 
 Conventions (checked in tests/test_sfm.py): COLMAP's ``cam_from_world`` maps world to camera, like our
 ``R, t``; its camera axes are x right, y down, z forward; its image coordinates put the centre of the
@@ -66,6 +69,10 @@ class SfmParams:
         0.9, "feature ladder: a step that registers at least this fraction of the images ends the ladder; below "
         "it SfM is redone from extraction with the next adapt_* step (lower SIFT threshold, more features)",
         minimum=0, maximum=1)
+    adapt_min_observations_per_mpx: float = param(
+        1500.0, "feature ladder: a step also needs this many observations (features with a 3D point) per "
+        "registered image and megapixel to end the ladder (measured at 640x480: toy 4900; faint toy_lowtex 490 "
+        "at threshold 0.002, where the cameras are 10x worse, 6100 at 0.001)", minimum=0)
     adapt_peak_thresholds: list[float] = param(
         [0.004, 0.002, 0.001], "feature ladder: SIFT peak thresholds of the retries after sift_peak_threshold, "
         "in order ([]: no retries, the first setting's failure is final)", items={"exclusive_minimum": 0})
@@ -82,6 +89,7 @@ class SfmAttempt:
     peak_threshold: float
     max_num_features: int
     registered: int = 0  # distinct images in the largest model (0 when none could be built)
+    observations_per_mpx: float = 0.0  # mean observations per registered image, per megapixel of the images
     total: int = 0  # distinct images given to COLMAP
     seconds: float = 0.0  # extraction, matching and mapping of this step
     error: str = ""  # why no model was built, when none was
@@ -89,6 +97,7 @@ class SfmAttempt:
     def to_dict(self) -> dict:
         return {"step": self.step, "peak_threshold": self.peak_threshold,
                 "max_num_features": self.max_num_features, "registered": self.registered,
+                "observations_per_mpx": round(self.observations_per_mpx, 1),
                 "total": self.total, "seconds": round(self.seconds, 3), "error": self.error}
 
 
@@ -153,48 +162,72 @@ def ladder_steps(params: SfmParams) -> list[tuple[float, int]]:
 
 
 def run_ladder(steps: list[tuple[float, int]], attempt, total: int, target_fraction: float,
-               discard=None) -> tuple[int | None, object, list[SfmAttempt]]:
-    """Try ``steps`` in order until one registers at least ``target_fraction`` of ``total`` images.
+               min_observations_per_mpx: float = 0.0, discard=None) -> tuple[int | None, object, list[SfmAttempt]]:
+    """Try ``steps`` in order until one registers at least ``target_fraction`` of ``total`` images with at
+    least ``min_observations_per_mpx`` observations per registered image and megapixel.
 
     ``attempt(k, peak_threshold, max_num_features)`` runs step ``k`` from scratch and returns
-    ``(registered, payload)``, or raises :class:`PipelineError` when it builds no model (logged, counted as
-    0 registered). Returns ``(chosen, payload, attempts)``: the index of the step that registered the most
-    images (the earliest on ties; ``None`` with payload ``None`` when no step built a model), its payload and
-    one :class:`SfmAttempt` per step that ran. ``discard(payload)`` is called on every payload not kept.
+    ``(registered, observations_per_mpx, payload)``, or raises :class:`PipelineError` when it builds no model
+    (logged, counted as 0 registered). Returns ``(chosen, payload, attempts)``: the index of the step that
+    reached the target, else of the one that registered the most images (the denser on equal counts, then the
+    earlier; ``None`` with payload ``None`` when no step built a model), its payload and one
+    :class:`SfmAttempt` per step that ran. ``discard(payload)`` is called on every payload not kept.
     """
     need = target_fraction * total
     attempts: list[SfmAttempt] = []
     chosen, kept = None, None
+
+    def reached(a: SfmAttempt) -> bool:
+        return a.registered >= need and a.observations_per_mpx >= min_observations_per_mpx
+
+    def rank(a: SfmAttempt) -> tuple:
+        return reached(a), a.registered, a.observations_per_mpx
+
     for k, (peak, features) in enumerate(steps):
         t0 = time.perf_counter()
         try:
-            registered, payload, error = *attempt(k, peak, features), ""
+            registered, density, payload = attempt(k, peak, features)
+            error = ""
         except PipelineError as e:
-            registered, payload, error = 0, None, str(e)
-        a = SfmAttempt(k, peak, features, int(registered), total, time.perf_counter() - t0, error)
+            registered, density, payload, error = 0, 0.0, None, str(e)
+        a = SfmAttempt(k, peak, features, int(registered), float(density), total, time.perf_counter() - t0, error)
         attempts.append(a)
         log.info("feature ladder step %d (%s): peak_threshold %.4g, max_num_features %d: %d of %d images "
-                 "registered in %.1f s%s", k, f"retry {k} of {len(steps) - 1}" if k else "configured setting",
-                 peak, features, a.registered, total, a.seconds, f" ({error})" if error else "")
-        if payload is not None and (chosen is None or a.registered > attempts[chosen].registered):
+                 "registered, %.0f observations per image and megapixel, in %.1f s%s", k,
+                 f"retry {k} of {len(steps) - 1}" if k else "configured setting", peak, features, a.registered,
+                 total, a.observations_per_mpx, a.seconds, f" ({error})" if error else "")
+        if payload is not None and (chosen is None or rank(a) > rank(attempts[chosen])):
             if kept is not None and discard:
                 discard(kept)
             chosen, kept = k, payload
         elif payload is not None and discard:
             discard(payload)
-        if chosen is not None and attempts[chosen].registered >= need:
+        if chosen is not None and reached(attempts[chosen]):
             break
     if chosen is None:
         log.warning("feature ladder: no step built a model")
-    elif attempts[chosen].registered < need:
-        log.warning("feature ladder: no step registered %.0f%% of the %d images; keeping step %d "
-                    "(peak_threshold %.4g, max_num_features %d, %d registered)", 100 * target_fraction, total,
-                    chosen, attempts[chosen].peak_threshold, attempts[chosen].max_num_features,
-                    attempts[chosen].registered)
+    elif not reached(attempts[chosen]):
+        log.warning("feature ladder: no step registered %.0f%% of the %d images with %.0f observations per "
+                    "image and megapixel; keeping step %d (peak_threshold %.4g, max_num_features %d, %d "
+                    "registered, %.0f observations per image and megapixel)", 100 * target_fraction, total,
+                    min_observations_per_mpx, chosen, attempts[chosen].peak_threshold,
+                    attempts[chosen].max_num_features, attempts[chosen].registered,
+                    attempts[chosen].observations_per_mpx)
     elif chosen > 0:
         log.info("feature ladder: step %d (peak_threshold %.4g, max_num_features %d) reached the target",
                  chosen, attempts[chosen].peak_threshold, attempts[chosen].max_num_features)
     return chosen, kept, attempts
+
+
+def observations_per_mpx(model) -> float:
+    """Mean number of observations (features with a 3D point) per registered image of a pycolmap
+    Reconstruction, per megapixel of the images (so that it does not depend on their resolution)."""
+    ids = list(model.reg_image_ids())
+    if not ids:
+        return 0.0
+    pixels = np.mean([model.camera(model.image(i).camera_id).width * model.camera(model.image(i).camera_id).height
+                      for i in ids])
+    return float(model.compute_mean_observations_per_reg_image()) / (pixels / 1e6)
 
 
 def _matcher_choice(n_images: int, params: SfmParams) -> str:
@@ -313,12 +346,13 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
             raise PipelineError(f"COLMAP could not initialise a reconstruction from {len(unique)} images "
                                 "(too few features or matches?)", image_dir)
         best_id = max(models, key=lambda i: (models[i].num_reg_images(), -i))
+        model = models[best_id]
         log.info("step %d: kept model %d of %d: %d of %d images registered", k, best_id, len(models),
-                 models[best_id].num_reg_images(), len(unique))
-        return models[best_id].num_reg_images(), (step_dir, best_id, models[best_id], step_timing)
+                 model.num_reg_images(), len(unique))
+        return model.num_reg_images(), observations_per_mpx(model), (step_dir, best_id, model, step_timing)
 
-    chosen, payload, attempts = run_ladder(steps, attempt, len(unique),
-                                           params.adapt_min_registered_fraction,
+    chosen, payload, attempts = run_ladder(steps, attempt, len(unique), params.adapt_min_registered_fraction,
+                                           params.adapt_min_observations_per_mpx,
                                            discard=lambda pl: shutil.rmtree(pl[0], ignore_errors=True))
     if payload is None:
         tried = ", ".join(f"{a.peak_threshold:g}/{a.max_num_features}" for a in attempts)
