@@ -87,3 +87,31 @@ def pytest_runtest_setup(item):
         if why:
             pytest.skip(f"needs Mitsuba's llvm_ad_rgb or cuda_ad_rgb variant (install LLVM >= 16, e.g. "
                         f"apt-get install libllvm19): {why}")
+
+
+@pytest.fixture
+def restore_threads(monkeypatch):
+    """Undo what ``core.threads.set_threads`` (run by the stage runner) does to this process: module state,
+    thread environment variables, torch's and Dr.Jit's pools (those already imported)."""
+    import os
+
+    from hybridscene.core import threads
+
+    for var in threads.ENV_VARS:  # monkeypatch restores these, whatever set_threads writes
+        if var in os.environ:
+            monkeypatch.setenv(var, os.environ[var])
+        else:
+            monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr(threads, "_threads", None)
+    monkeypatch.setattr(threads, "_applied", {})
+    import torch  # imported here so that its pool is restored even when the test imports it first
+
+    try:
+        import drjit
+    except ImportError:
+        drjit = None
+    before = (torch.get_num_threads(), drjit.thread_count() if drjit else None)
+    yield
+    torch.set_num_threads(before[0])
+    if drjit:
+        drjit.set_thread_count(before[1])

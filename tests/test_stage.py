@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import pytest
@@ -37,24 +36,8 @@ def _run(tmp_path, argv, file_values=None) -> P:
 
 
 @pytest.fixture(autouse=True)
-def _threads_state(monkeypatch):
-    """run_cli sets the process's thread count: restore it (environment, torch, Dr.Jit) afterwards."""
-    import sys
-
-    for var in threads.ENV_VARS:
-        if var in os.environ:
-            monkeypatch.setenv(var, os.environ[var])
-        else:
-            monkeypatch.delenv(var, raising=False)
-    monkeypatch.setattr(threads, "_threads", None)
-    monkeypatch.setattr(threads, "_applied", {})
-    torch, drjit = sys.modules.get("torch"), sys.modules.get("drjit")
-    before = (torch.get_num_threads() if torch else None, drjit.thread_count() if drjit else None)
-    yield
-    if torch:
-        torch.set_num_threads(before[0])
-    if drjit:
-        drjit.set_thread_count(before[1])
+def _threads_state(restore_threads):
+    """run_cli sets the process's thread count: restored afterwards (conftest.restore_threads)."""
 
 
 def test_explicit_flag_equal_to_default_overrides_file(tmp_path):

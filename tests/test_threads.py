@@ -20,30 +20,6 @@ from hybridscene.core.mesh_io import Mesh, write_ply
 
 
 @pytest.fixture
-def restore_threads(monkeypatch):
-    """Undo what set_threads does to this process: module state, environment, torch and Dr.Jit pools."""
-    import torch
-
-    for var in threads.ENV_VARS:  # monkeypatch restores these, whatever set_threads writes
-        if var in os.environ:
-            monkeypatch.setenv(var, os.environ[var])
-        else:
-            monkeypatch.delenv(var, raising=False)
-    monkeypatch.setattr(threads, "_threads", None)
-    monkeypatch.setattr(threads, "_applied", {})
-    torch_before = torch.get_num_threads()
-    try:
-        import drjit
-    except ImportError:
-        drjit = None
-    dr_before = drjit.thread_count() if drjit else None
-    yield
-    torch.set_num_threads(torch_before)
-    if drjit:
-        drjit.set_thread_count(dr_before)
-
-
-@pytest.fixture
 def poisson_calls(monkeypatch):
     """Record the keyword arguments the pipeline hands to pymeshlab's screened Poisson filter."""
     import pymeshlab
