@@ -77,7 +77,8 @@ def test_cli_threads_reach_the_libraries(tmp_path, restore_threads, poisson_call
                         "--stats", str(tmp_path / "stats.json"), "--threads", "1", "--depth", "5",
                         "--face-budget", "2000"])
     assert (tmp_path / "mesh.ply").exists()
-    assert [c["threads"] for c in poisson_calls] == [1]  # pymeshlab got the job's threads
+    # Poisson always runs on 1 thread (meshing.POISSON_THREADS: more threads give a different mesh each run).
+    assert [c["threads"] for c in poisson_calls] == [1]
     _expect_one(_libraries_report())
 
 
@@ -97,7 +98,8 @@ def test_snakemake_threads_reach_the_libraries(tmp_path, restore_threads, poisso
 
 
 def test_pycolmap_options_get_the_job_threads(tmp_path, restore_threads, monkeypatch):
-    """Fusion and SfM build their pycolmap options with get_threads() (the calls are stopped there)."""
+    """SfM builds its pycolmap options with get_threads(); fusion runs on 1 thread whatever the job's count
+    (more threads fuse a different cloud each run). The calls are stopped there."""
     import pycolmap
 
     from hybridscene.geometry.colmap_dense import run_fusion
@@ -117,7 +119,7 @@ def test_pycolmap_options_get_the_job_threads(tmp_path, restore_threads, monkeyp
 
     monkeypatch.setattr(pycolmap, "stereo_fusion", fusion)
     monkeypatch.setattr(pycolmap, "extract_features", extract)
-    threads.set_threads(1)
+    threads.set_threads(2)
     with pytest.raises(PipelineError, match="no point cloud"):  # the fake fusion writes nothing
         run_fusion(tmp_path, tmp_path / "fused.ply")
     from hybridscene.core.image_io import write_photo
@@ -126,7 +128,7 @@ def test_pycolmap_options_get_the_job_threads(tmp_path, restore_threads, monkeyp
         write_photo(tmp_path / f"v{i}.png", np.full((8, 8, 3), 40 * i, np.uint8))
     with pytest.raises(Stop):
         run_sfm(tmp_path, [f"v{i}.png" for i in range(3)], tmp_path / "work", SfmParams())
-    assert seen == {"stereo_fusion": 1, "extract_features": 1}
+    assert seen == {"stereo_fusion": 1, "extract_features": 2}
 
 
 def test_bad_thread_count_is_one_error_line(tmp_path, restore_threads):
