@@ -57,6 +57,11 @@ properties:
     description: Import of a folder of photos (kind photos).
     x-params: hybridscene.data.photos:PhotoPlanParams
     x-exclude: [heldout]
+  ground_truth:
+    description: >
+      Material classes of the ground-truth surfaces (per-class geometry metrics) and the tessellation of
+      analytic Mitsuba shapes in the ground-truth mesh (build_toy_scene, prepare_mitsuba_scene).
+    x-params: hybridscene.core.material_classes:GroundTruthParams
   sfm:
     description: Structure from motion with pycolmap (CPU).
     x-params: hybridscene.geometry.colmap_utils:SfmParams

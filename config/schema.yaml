@@ -72,6 +72,35 @@ properties:
         type: integer
         minimum: 16
         default: 1024
+  ground_truth:
+    description: Material classes of the ground-truth surfaces (per-class geometry metrics) and the tessellation
+      of analytic Mitsuba shapes in the ground-truth mesh (build_toy_scene, prepare_mitsuba_scene).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      texture_contrast_threshold:
+        description: texture contrast (luminance std / mean) of textured diffuse
+        type: number
+        minimum: 0
+        default: 0.1
+      glossy_max_roughness:
+        description: largest roughness of a glossy surface
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.5
+      metal_min_specular:
+        description: smallest F0 (max over RGB) of a metal
+        type: number
+        maximum: 1
+        exclusiveMinimum: 0
+        default: 0.5
+      tessellation_max_error_m:
+        description: tessellation error of analytic shapes (m)
+        type: number
+        exclusiveMinimum: 0
+        default: 0.0002
   sfm:
     description: Structure from motion with pycolmap (CPU).
     type: object
@@ -134,6 +163,13 @@ properties:
         minimum: 0
         maximum: 1
         default: 0.9
+      adapt_min_observations_per_mpx:
+        description: 'feature ladder: a step also needs this many observations (features with a 3D point) per registered
+          image and megapixel to end the ladder (measured at 640x480: toy 4900; faint toy_lowtex 490 at threshold
+          0.002, where the cameras are 10x worse, 6100 at 0.001)'
+        type: number
+        minimum: 0
+        default: 1500.0
       adapt_peak_thresholds:
         description: 'feature ladder: SIFT peak thresholds of the retries after sift_peak_threshold, in order ([]:
           no retries, the first setting''s failure is final)'

@@ -33,6 +33,8 @@ rule build_toy_scene:
         atlas="results/{scene}/capture/gt/atlas.exr",
         cameras="results/{scene}/capture/gt/cameras.json",
         views="results/{scene}/capture/views.json",
+    params:
+        stage=lambda w: stage_params("ground_truth"),
     log:
         "results/{scene}/logs/build_toy_scene.log",
     benchmark:
@@ -86,6 +88,9 @@ rule prepare_mitsuba_scene:
         cameras="results/{scene}/capture/gt/cameras.json",
         views="results/{scene}/capture/views.json",
         bsdfs="results/{scene}/capture/gt/bsdfs.json",
+        gt_mesh="results/{scene}/capture/gt/mesh.ply",
+    params:
+        stage=lambda w: stage_params("ground_truth"),
     log:
         "results/{scene}/logs/prepare_mitsuba_scene.log",
     benchmark:

@@ -189,7 +189,7 @@ rule evaluate_mvs:
     benchmark:
         "results/{scene}/benchmarks/evaluate_mvs.tsv"
     wildcard_constraints:
-        scene=TOY_SCENES,
+        scene=SYNTHETIC_SCENES,
     threads: 2
     resources:
         mem_mb=4000,

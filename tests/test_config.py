@@ -42,7 +42,8 @@ def test_schema_is_generated_from_the_dataclasses():
 
 
 def test_every_stage_section_is_generated():
-    assert set(SECTIONS) == {"colour", "photos", "sfm", "select_views", "estimate_depth", "filter_depth",
+    assert set(SECTIONS) == {"colour", "photos", "ground_truth",
+                             "sfm", "select_views", "estimate_depth", "filter_depth",
                              "fuse_depth", "mesh_points", "evaluate_mvs", "texture_mesh", "evaluate_texture"}
 
 

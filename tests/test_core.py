@@ -274,6 +274,24 @@ def test_ply_round_trip(tmp_path):
     with pytest.raises(ValueError, match="out of range"):
         write_ply(tmp_path / "bad.ply", Mesh(mesh.vertices, np.array([[0, 1, 9]])))
     assert not (tmp_path / "bad.ply").exists()
+    assert back.face_data is None
+
+
+def test_ply_face_properties_round_trip(tmp_path):
+    v = np.eye(3, dtype=np.float32)
+    faces = np.array([[0, 1, 2], [2, 1, 0]], np.int32)
+    mesh = Mesh(v, faces, face_data={"bsdf_id": np.array([3, -1]), "material_class": np.array([0, 4], np.uint8)})
+    write_ply(tmp_path / "m.ply", mesh)
+    header = (tmp_path / "m.ply").read_bytes()[:400].decode("latin-1")
+    assert "property int bsdf_id" in header and "property int material_class" in header
+    back = read_ply(tmp_path / "m.ply")
+    np.testing.assert_array_equal(back.faces, faces)
+    assert sorted(back.face_data) == ["bsdf_id", "material_class"]
+    np.testing.assert_array_equal(back.face_data["bsdf_id"], [3, -1])
+    np.testing.assert_array_equal(back.face_data["material_class"], [0, 4])
+    assert back.face_data["bsdf_id"].dtype == np.int32
+    with pytest.raises(ValueError, match="bsdf_id"):
+        write_ply(tmp_path / "bad.ply", Mesh(v, faces, face_data={"bsdf_id": np.array([1, 2, 3])}))
 
 
 def test_photo_reading_and_bad_photos(tmp_path):

@@ -304,3 +304,78 @@ def test_max_distance_clips_only_far_points():
     assert r["fscore"] == 0.0 and r["est_to_gt_median_m"] == pytest.approx(0.1)
     r = mesh_fscore(q, p, threshold_m=0.5, n_samples=2000, max_distance=1.0)
     assert r["fscore"] == pytest.approx(1.0, abs=1e-3) and r["est_to_gt_median_m"] == pytest.approx(0.3, abs=1e-6)
+
+
+# ---- per material class -----------------------------------------------------------------------------------
+
+def _two_squares(offset_b=0.0):
+    """Unit squares A (x in [0, 1], class diffuse_textured) and B (x in [2, 3], class metal) in z = 0; B raised
+    by ``offset_b``."""
+    a, b = _plane(1.0, 0.0, 4), _plane(1.0, offset_b, 4)
+    va = a.vertices + np.float32([0.5, 0.0, 0.0])
+    vb = b.vertices + np.float32([2.5, 0.0, 0.0])
+    from hybridscene.core.material_classes import class_index
+
+    cls = np.concatenate([np.full(len(a.faces), class_index("diffuse_textured")),
+                          np.full(len(b.faces), class_index("metal"))])
+    return Mesh(np.vstack([va, vb]), np.vstack([a.faces, b.faces + len(va)]).astype(np.int32),
+                face_data={"material_class": cls, "bsdf_id": (cls > 0).astype(np.int32)})
+
+
+def test_class_fscores_known_answer():
+    """Square A reconstructed exactly, square B 0.5 m off (beyond the 0.2 m search bound): A has precision and
+    recall 1, B 0 (its estimated samples are attributed to B, their nearest GT face, by the unbounded
+    fallback search); the overall numbers are the area-weighted mix (0.5)."""
+    from hybridscene.eval.geometry_metrics import class_fscores, face_classes, fscore_from_distances, mesh_distances
+
+    gt, est = _two_squares(), _two_squares(offset_b=0.5)
+    dist = mesh_distances(est, gt, 20000, seed=1, max_distance=0.2, with_faces=True)
+    plain = mesh_distances(est, gt, 20000, seed=1, max_distance=0.2)
+    np.testing.assert_array_equal(dist["d_est"], plain["d_est"])  # the faces do not change the distances
+    np.testing.assert_array_equal(dist["d_gt"], plain["d_gt"])
+    by_class = class_fscores(dist, face_classes(gt), [0.01, 0.1], extent=1.0, main_fraction=0.01)
+    assert sorted(by_class) == ["diffuse_textured", "metal"]
+    a, b = by_class["diffuse_textured"], by_class["metal"]
+    assert a["precision"] == a["recall"] == a["fscore"] == 1.0
+    assert b["precision"] == b["recall"] == b["fscore"] == 0.0
+    assert a["n_gt_samples"] + b["n_gt_samples"] == 20000 and abs(a["n_gt_samples"] - 10000) < 400
+    assert a["n_est_samples"] + b["n_est_samples"] == 20000 and abs(b["n_est_samples"] - 10000) < 400
+    assert [c["fraction"] for c in a["curve"]] == [0.01, 0.1]
+    overall = fscore_from_distances(dist, 0.01)
+    assert overall["precision"] == pytest.approx(a["n_est_samples"] / 20000)
+    assert face_classes(_plane()) is None
+
+
+@pytest.mark.requires_vectorized
+def test_evaluate_mvs_per_class(tmp_path):
+    """Depth maps and mesh recover square A only: per class, A complete (depth and mesh), B empty; the overall
+    numbers equal those of the same GT without classes."""
+    from hybridscene.core.material_classes import class_index
+    from hybridscene.eval.geometry_metrics import EvaluateMvsParams, evaluate_mvs
+
+    gt = _two_squares()
+    cams = [_camera([1.5, -0.4, 2.5], [1.5, 0.0, 0.0], name="view_000"),
+            _camera([1.3, 0.5, 2.0], [1.5, 0.0, 0.0], name="view_001")]
+    metal = class_index("metal")
+    a_only = Mesh(gt.vertices, gt.faces[gt.face_data["material_class"] != metal])
+
+    def load_depth(cam):
+        d, v, tri = gt_depth_for_camera(gt, cam, with_triangle=True)
+        keep = v & (gt.face_data["material_class"][np.maximum(tri, 0)] != metal)
+        return np.where(keep, d, 0.0), keep
+
+    params = EvaluateMvsParams(n_samples=20000)
+    rep = evaluate_mvs(cams, load_depth, gt, a_only, params)
+    plain = evaluate_mvs(cams, load_depth, Mesh(gt.vertices, gt.faces), a_only, params)
+    assert "by_class" not in plain["mesh"] and "by_class" not in plain["depth"]
+    for key in ("precision", "recall", "fscore", "curve"):
+        assert rep["mesh"][key] == plain["mesh"][key]
+    assert rep["depth"]["summary"] == plain["depth"]["summary"]
+    d, m = rep["depth"]["by_class"], rep["mesh"]["by_class"]
+    assert d["diffuse_textured"]["completeness"] == 1.0 and d["metal"]["completeness"] == 0.0
+    assert d["diffuse_textured"]["n_gt_valid"] + d["metal"]["n_gt_valid"] == rep["depth"]["summary"]["n_gt_valid"]
+    assert d["metal"]["n_gt_valid"] > 100
+    assert m["diffuse_textured"]["recall"] == pytest.approx(1.0, abs=1e-3)
+    assert m["diffuse_textured"]["precision"] == 1.0 and m["metal"]["recall"] == 0.0
+    assert m["metal"]["n_est_samples"] == 0 and m["metal"]["precision"] == 0.0
+    assert 0.3 < rep["mesh"]["recall"] < 0.7

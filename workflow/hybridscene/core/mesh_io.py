@@ -17,7 +17,9 @@ class Mesh:
     """Triangle mesh or point cloud.
 
     vertices (V, 3) float32 metres; faces (F, 3) int32 or None; normals (V, 3) float32 or None;
-    colors_srgb (V, 3) uint8 or None; uv (V, 2) float32 (s, t) or None, t up (OpenGL style).
+    colors_srgb (V, 3) uint8 or None; uv (V, 2) float32 (s, t) or None, t up (OpenGL style);
+    face_data: {name: (F,) integer array} of per-face integer properties (e.g. ``bsdf_id``, ``material_class``
+    of a ground-truth mesh), stored as int32 face properties in the PLY; None or {} when there are none.
     """
 
     vertices: np.ndarray
@@ -25,6 +27,7 @@ class Mesh:
     normals: np.ndarray | None = None
     colors_srgb: np.ndarray | None = None
     uv: np.ndarray | None = None
+    face_data: dict[str, np.ndarray] | None = None
 
 
 def write_ply(path: str | Path, mesh: Mesh) -> None:
@@ -57,8 +60,14 @@ def write_ply(path: str | Path, mesh: Mesh) -> None:
         f = np.asarray(mesh.faces, dtype=np.int32)
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
             raise ValueError(f"write_ply {path}: face index out of range")
-        face = np.empty(len(f), dtype=[("vertex_indices", "i4", (3,))])
+        extra = dict(mesh.face_data or {})
+        for name, col in extra.items():
+            if name == "vertex_indices" or np.shape(col) != (len(f),):
+                raise ValueError(f"write_ply {path}: face property {name!r} must be ({len(f)},), got {np.shape(col)}")
+        face = np.empty(len(f), dtype=[("vertex_indices", "i4", (3,))] + [(n, "<i4") for n in extra])
         face["vertex_indices"] = f
+        for name, col in extra.items():
+            face[name] = np.asarray(col).astype(np.int32)
         elements.append(PlyElement.describe(face, "face", len_types={"vertex_indices": "u1"},
                                             val_types={"vertex_indices": "i4"}))
     with atomic_path(path) as tmp:
@@ -89,8 +98,12 @@ def read_ply(path: str | Path) -> Mesh:
         faces = np.stack(fd[key]).astype(np.int32) if len(fd) else np.zeros((0, 3), np.int32)
         if faces.ndim != 2 or faces.shape[1] != 3:
             raise PipelineError("only triangle faces are supported", path)
+        face_data = {n: np.asarray(fd[n]).astype(np.int32) for n in fd.dtype.names
+                     if n != key and np.issubdtype(fd.dtype[n], np.integer) and fd.dtype[n].shape == ()} or None
+    else:
+        face_data = None
     return Mesh(v, faces, stack("nx", "ny", "nz", dtype=np.float32),
-                stack("red", "green", "blue", dtype=np.uint8), stack("s", "t", dtype=np.float32))
+                stack("red", "green", "blue", dtype=np.uint8), stack("s", "t", dtype=np.float32), face_data)
 
 
 def write_obj(path: str | Path, mesh: Mesh, texture_png_name: str) -> None:

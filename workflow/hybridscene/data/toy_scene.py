@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.errors import PipelineError
+from ..core.material_classes import GroundTruthParams, class_index, classify_material, texture_contrast
 from ..core.mesh_io import Mesh
 from ..core.params import param
 from .chart_packing import pack_charts
@@ -40,8 +41,9 @@ ROOM_SURFACES = ("floor", "ceiling", "wall_back", "wall_front", "wall_left", "wa
 
 
 @dataclass
-class ToyBuildParams:
-    """Parameters of the ``build_toy_scene`` stage."""
+class ToyBuildParams(GroundTruthParams):
+    """Parameters of the ``build_toy_scene`` stage: the config section ``ground_truth`` (material classes of
+    the mesh's faces; its tessellation key does not apply to the toy scene) plus the fields below (defaults)."""
 
     seed: int = param(0, "seeds every texture of the scene")
     n_views: int = param(0, "number of views; 0 = camera_rig.n_views of the description", minimum=0)
@@ -182,3 +184,26 @@ def build_toy_scene(description: dict, seed: int) -> ToyScene:
                     charts=[{"name": c.name, "part": c.part, "rect": list(c.rect)} for c in charts],
                     light={k: light[k] for k in ("center", "size", "radiance")}, texel_density=density,
                     materials=materials)
+
+
+def part_material_classes(scene: ToyScene, params: GroundTruthParams) -> dict[str, dict]:
+    """{part: {"material_class", "texture_contrast"}} of every part of ``scene``
+    (:mod:`hybridscene.core.material_classes`): the contrast is that of the atlas's diffuse texels inside the
+    part's charts; specular and roughness come from the part's material."""
+    out = {}
+    for part in scene.parts:
+        texels = [scene.atlas["diffuse"][y0:y0 + h, x0:x0 + w].reshape(-1, 3)
+                  for c in scene.charts if c["part"] == part for x0, y0, w, h in [c["rect"]]]
+        contrast = texture_contrast(np.concatenate(texels)) if texels else 0.0
+        mat = scene.materials[part]
+        out[part] = {"material_class": classify_material(mat["specular"], mat["roughness"], contrast, params),
+                     "texture_contrast": round(contrast, 6)}
+    return out
+
+
+def face_material_data(scene: ToyScene, params: GroundTruthParams) -> dict[str, np.ndarray]:
+    """Face properties of the toy mesh: ``bsdf_id`` (the face's part index in ``scene.parts``) and
+    ``material_class`` (index into ``MATERIAL_CLASSES``), both (F,) int32."""
+    classes = part_material_classes(scene, params)
+    lut = np.array([class_index(classes[p]["material_class"]) for p in scene.parts], np.int32)
+    return {"bsdf_id": scene.face_part.astype(np.int32), "material_class": lut[scene.face_part]}

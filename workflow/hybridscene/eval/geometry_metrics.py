@@ -9,6 +9,10 @@
   cameras (:func:`visible_from_cameras`): a closed room's GT mesh includes walls and backs that no camera
   sees, which no reconstruction can recover.
 * :func:`scene_extent`: the length the thresholds are relative to.
+* :func:`class_depth_summaries`, :func:`class_fscores`: the same depth and mesh metrics per material class
+  (:mod:`hybridscene.core.material_classes`) when the GT mesh has the face property ``material_class``: a depth
+  pixel belongs to the class of the GT triangle it sees, a GT sample to that of its triangle, an estimated
+  sample to that of its nearest GT triangle (precision per class).
 
 Units: metres; depth is z along the camera axis (docs/conventions.md).
 """
@@ -22,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.material_classes import MATERIAL_CLASSES
 from ..core.mesh_geometry import face_areas
 from ..core.mesh_io import Mesh
 from ..core.params import param
@@ -91,8 +96,9 @@ def depth_accuracy(est_depth: np.ndarray, est_valid: np.ndarray, gt_depth: np.nd
     return out
 
 
-def gt_depth_for_camera(gt, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth (depth (H, W) float32 z in m, valid (H, W) bool) for ``camera`` (H x W = its size).
+def gt_depth_for_camera(gt, camera: Camera, with_triangle: bool = False) -> tuple[np.ndarray, ...]:
+    """Ground-truth (depth (H, W) float32 z in m, valid (H, W) bool) for ``camera`` (H x W = its size), and
+    with ``with_triangle`` the (H, W) int32 index of the GT face each pixel sees (-1: none) as a third item.
 
     ``gt``: the GT :class:`Mesh` or, to reuse across views, its
     :func:`hybridscene.render.scene.mesh_scene`.
@@ -102,6 +108,8 @@ def gt_depth_for_camera(gt, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
 
     scene = mesh_scene(gt, "gt") if isinstance(gt, Mesh) else gt
     g = render_gbuffer(scene, camera)
+    if with_triangle:
+        return g["depth"], g["valid"], np.where(g["valid"], g["triangle"], -1).astype(np.int32)
     return g["depth"], g["valid"]
 
 
@@ -204,11 +212,14 @@ def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.n
 
 
 def _surface_distance(query: np.ndarray, ref_pts: np.ndarray, ref_face: np.ndarray, ref: Mesh, k: int = 4,
-                      max_distance: float = np.inf, chunk: int = 200_000) -> np.ndarray:
+                      max_distance: float = np.inf, chunk: int = 200_000, return_face: bool = False):
     """(N,) distance of (N, 3) ``query`` points to the surface of ``ref``, from its samples ``ref_pts`` (with
     their faces ``ref_face``): exact point-to-triangle distance to the faces of the ``k`` nearest samples,
     never more than the distance to the nearest sample. Distances beyond ``max_distance`` are returned as
-    ``max_distance`` (the k-d tree search stops there, which keeps far-away queries fast)."""
+    ``max_distance`` (the k-d tree search stops there, which keeps far-away queries fast).
+
+    ``return_face``: also return the (N,) face of ``ref`` nearest to each query (the one the distance was
+    measured to; for queries with no sample within ``max_distance``, the face of the nearest sample)."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(ref_pts)
@@ -217,6 +228,7 @@ def _surface_distance(query: np.ndarray, ref_pts: np.ndarray, ref_face: np.ndarr
     k = int(min(k, len(ref_pts)))
     bound = float(max_distance) if np.isfinite(max_distance) else np.inf
     out = np.empty(len(query))
+    faces_out = np.full(len(query), -1, np.int64)
     for s in range(0, len(query), chunk):
         q = query[s:s + chunk]
         d, idx = tree.query(q, k=k, distance_upper_bound=bound)
@@ -230,18 +242,29 @@ def _surface_distance(query: np.ndarray, ref_pts: np.ndarray, ref_face: np.ndarr
             best = np.full((len(q), k), np.inf)
             best[rows, cols] = np.minimum(dt, d[rows, cols])
             dist = np.minimum(dist, best.min(axis=1))
+            if return_face:
+                hit = np.isfinite(best).any(axis=1)
+                col = best.argmin(axis=1)
+                faces_out[s:s + chunk][hit] = ref_face[idx[hit, col[hit]]]
         out[s:s + chunk] = dist
-    return out
+    if not return_face:
+        return out
+    far = np.flatnonzero(faces_out < 0)
+    if len(far):
+        _, nearest = tree.query(query[far], k=1)
+        faces_out[far] = ref_face[np.asarray(nearest).reshape(-1)]
+    return out, faces_out
 
 
 def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0, gt_visible=None,
-                   max_distance: float = np.inf) -> dict:
+                   max_distance: float = np.inf, with_faces: bool = False) -> dict:
     """Sample-to-surface distances between the two meshes (see :func:`mesh_fscore` for the sampling).
 
     Returns ``d_est`` ((n,) m, each estimated sample to the GT surface), ``d_gt`` ((n,) m, each GT sample
     to the estimated surface), both clipped at ``max_distance`` (m; set it above every threshold of
     interest: the search is much faster for far-away points), ``gt_visible`` ((n,) bool), and the areas /
-    sample spacing. Empty distance arrays when a mesh has no area.
+    sample spacing. Empty distance arrays when a mesh has no area. ``with_faces``: also ``gt_face`` ((n,), the
+    GT face of each GT sample) and ``est_gt_face`` ((n,), the GT face nearest to each estimated sample).
     """
     est_pts, est_face = sample_surface(est_mesh, n_samples, seed)
     gt_pts, gt_face = sample_surface(gt_mesh, n_samples, seed + 1)
@@ -250,8 +273,14 @@ def mesh_distances(est_mesh: Mesh, gt_mesh: Mesh, n_samples: int, seed: int = 0,
     out = {"est_area_m2": float(face_areas(est_mesh.vertices, est_mesh.faces).sum()), "gt_area_m2": gt_area,
            "gt_sample_spacing_m": float(np.sqrt(gt_area / n_samples)) if n_samples > 0 else 0.0,
            "gt_visible": vis, "d_est": np.zeros(0), "d_gt": np.zeros(0)}
+    if with_faces:
+        out.update(gt_face=gt_face, est_gt_face=np.zeros(0, np.int64))
     if len(est_pts) and len(gt_pts):
-        out["d_est"] = _surface_distance(est_pts, gt_pts, gt_face, gt_mesh, max_distance=max_distance)
+        if with_faces:
+            out["d_est"], out["est_gt_face"] = _surface_distance(est_pts, gt_pts, gt_face, gt_mesh,
+                                                                 max_distance=max_distance, return_face=True)
+        else:
+            out["d_est"] = _surface_distance(est_pts, gt_pts, gt_face, gt_mesh, max_distance=max_distance)
         out["d_gt"] = _surface_distance(gt_pts, est_pts, est_face, est_mesh, max_distance=max_distance)
     return out
 
@@ -297,6 +326,41 @@ def mesh_fscore(est_mesh: Mesh, gt_mesh: Mesh, threshold_m: float, n_samples: in
     return out
 
 
+def face_classes(gt: Mesh) -> np.ndarray | None:
+    """(F,) int material class of each GT face (index into ``MATERIAL_CLASSES``), or None when the mesh has no
+    ``material_class`` face property."""
+    data = gt.face_data or {}
+    return np.asarray(data["material_class"], np.int64) if "material_class" in data else None
+
+
+def class_fscores(dist: dict, face_class: np.ndarray, fractions, extent: float, main_fraction: float) -> dict:
+    """Per material class {name: {precision, recall, fscore, recall_all_gt at ``main_fraction`` x ``extent``,
+    "curve" over ``fractions``, sample counts}} from :func:`mesh_distances` output computed ``with_faces``.
+
+    Recall of class c: the visible GT samples on class-c faces within the threshold of the estimate; precision
+    of class c: the estimated samples whose nearest GT face has class c within the threshold of the GT. Only
+    classes with GT samples are listed."""
+    gt_cls = face_class[dist["gt_face"]] if len(dist["gt_face"]) else np.zeros(0, np.int64)
+    est_cls = face_class[dist["est_gt_face"]] if len(dist["est_gt_face"]) else np.zeros(0, np.int64)
+    out = {}
+    for c in np.unique(gt_cls):
+        on_gt, on_est = gt_cls == c, est_cls == c
+        sub = {"d_est": dist["d_est"][on_est] if len(dist["d_est"]) else np.zeros(0),
+               "d_gt": dist["d_gt"][on_gt] if len(dist["d_gt"]) else np.zeros(0),
+               "gt_visible": dist["gt_visible"][on_gt]}
+        main = fscore_from_distances(sub, main_fraction * extent)
+        out[MATERIAL_CLASSES[int(c)]] = {
+            **main, "n_gt_samples": int(on_gt.sum()), "n_gt_samples_visible": int(sub["gt_visible"].sum()),
+            "n_est_samples": int(on_est.sum()),
+            "curve": [{"fraction": fr, **fscore_from_distances(sub, fr * extent)} for fr in fractions]}
+    return out
+
+
+def class_depth_summaries(per_class_views: dict) -> dict:
+    """{class name: :func:`depth_summary`} from {class index: {view: depth_accuracy on that class's pixels}}."""
+    return {MATERIAL_CLASSES[int(c)]: depth_summary(views) for c, views in sorted(per_class_views.items())}
+
+
 # ------------------------------------------------------------------------------------ the MVS evaluation
 
 def depth_summary(per_view: dict) -> dict:
@@ -321,6 +385,10 @@ def evaluate_mvs(cameras: list[Camera], load_depth, gt: Mesh, est: Mesh, params:
     ``params.fscore_threshold_fraction`` x the scene extent (recall over the GT surface the cameras see when
     ``params.recall_visible_only``), with the curve over the other thresholds.
 
+    When ``gt`` has the face property ``material_class``, "depth.by_class" and "mesh.by_class" give the same
+    metrics per material class (:func:`class_depth_summaries`, :func:`class_fscores`); the overall numbers do not
+    depend on it.
+
     ``load_depth(camera)`` -> (z (H, W) m, valid (H, W) bool) of the estimate. Both meshes need faces.
     Raises :class:`PipelineError` when ``max_distance_fraction`` does not exceed every threshold fraction.
     """
@@ -330,13 +398,18 @@ def evaluate_mvs(cameras: list[Camera], load_depth, gt: Mesh, est: Mesh, params:
     extent = scene_extent(gt)
     t0 = time.perf_counter()
     scene = mesh_scene(gt, "gt")
-    per_view, gt_depths, gt_valids = {}, [], []
+    face_class = face_classes(gt)
+    per_view, gt_depths, gt_valids, per_class_views = {}, [], [], {}
     for cam in cameras:
         z, valid = load_depth(cam)
-        gd, gv = gt_depth_for_camera(scene, cam)
+        gd, gv, tri = gt_depth_for_camera(scene, cam, with_triangle=True)
         gt_depths.append(gd)
         gt_valids.append(gv)
         per_view[cam.name] = depth_accuracy(z, valid, gd, gv)
+        if face_class is not None:
+            pix_class = np.where(tri >= 0, face_class[np.maximum(tri, 0)], -1)
+            for c in np.unique(pix_class[pix_class >= 0]):
+                per_class_views.setdefault(int(c), {})[cam.name] = depth_accuracy(z, valid, gd, gv & (pix_class == c))
         log.info("%s: within 1%% %.3f, 5%% %.3f, completeness %.3f", cam.name, per_view[cam.name]["within_1pct"],
                  per_view[cam.name]["within_5pct"], per_view[cam.name]["completeness"])
     t_depth = time.perf_counter() - t0
@@ -350,16 +423,19 @@ def evaluate_mvs(cameras: list[Camera], load_depth, gt: Mesh, est: Mesh, params:
     if params.max_distance_fraction <= fractions[-1]:
         raise PipelineError(f"max_distance_fraction {params.max_distance_fraction} must exceed the largest "
                             f"threshold fraction {fractions[-1]}")
-    dist = mesh_distances(est, gt, params.n_samples, params.seed, visible, params.max_distance_fraction * extent)
+    dist = mesh_distances(est, gt, params.n_samples, params.seed, visible, params.max_distance_fraction * extent,
+                          with_faces=face_class is not None)
     thr = params.fscore_threshold_fraction * extent
     main_score = fscore_from_distances(dist, thr)
     curve = [{"fraction": fr, **fscore_from_distances(dist, fr * extent)} for fr in fractions]
     vis = dist["gt_visible"]
+    by_class = (class_fscores(dist, face_class, fractions, extent, params.fscore_threshold_fraction)
+                if face_class is not None else None)
     t_mesh = time.perf_counter() - t0
     log.info("mesh: precision %.4f recall %.4f F %.4f at %.4f m (1%% of extent %.3f m); %.1f%% of the GT surface "
              "visible", main_score["precision"], main_score["recall"], main_score["fscore"], thr, extent,
              100 * vis.mean() if len(vis) else 0.0)
-    return {
+    report = {
         "scene_extent_m": extent,
         "scene_extent_definition": "diagonal of the axis-aligned bounding box of the GT mesh vertices",
         "depth": {"summary": depth_summary(per_view), "views": per_view,
@@ -378,3 +454,13 @@ def evaluate_mvs(cameras: list[Camera], load_depth, gt: Mesh, est: Mesh, params:
                  "gt_faces": len(gt.faces)},
         "timing_s": {"depth": t_depth, "mesh": t_mesh},
     }
+    if face_class is not None:
+        for name, c in by_class.items():
+            log.info("mesh %-16s precision %.4f recall %.4f F %.4f (%d visible GT samples)", name, c["precision"],
+                     c["recall"], c["fscore"], c["n_gt_samples_visible"])
+        report["material_classes_definition"] = (
+            "class of the GT triangle (hybridscene.core.material_classes): depth pixels by the GT triangle they "
+            "see, GT samples by their triangle (recall), estimated samples by their nearest GT triangle (precision)")
+        report["depth"]["by_class"] = class_depth_summaries(per_class_views)
+        report["mesh"]["by_class"] = by_class
+    return report

@@ -126,3 +126,51 @@ def material_maps(scene, camera: Camera, shape_index: np.ndarray) -> dict:
         log.warning("BSDF %s does not map onto the project's parameters: its pixels are marked unknown", name)
     out["unknown_bsdfs"] = sorted(unknown)
     return out
+
+
+CONDUCTORS = ("SmoothConductor", "RoughConductor")
+DIELECTRICS = ("SmoothDielectric", "RoughDielectric", "ThinDielectric")
+
+
+def diffuse_texture_samples(bsdf, n: int = 64) -> np.ndarray:
+    """(n * n, 3) diffuse reflectance of ``bsdf`` at an n x n grid of uv in [0, 1]^2 (texel centres), seen from
+    above the surface (wi = +z); for :func:`hybridscene.core.material_classes.texture_contrast`."""
+    mi = use_mitsuba()
+    g = (np.arange(n) + 0.5) / n
+    u, v = (a.ravel().astype(np.float32) for a in np.meshgrid(g, g))
+    cook = bsdf_kind(bsdf)[0] == "cook_torrance"
+
+    def evaluate(si):
+        return bsdf.m_diffuse.eval(si) if cook else bsdf.eval_diffuse_reflectance(si)
+
+    if mi.variant().startswith("scalar"):
+        out = []
+        for a, b in zip(u, v):
+            si = mi.SurfaceInteraction3f()
+            si.uv, si.wi = mi.Point2f(float(a), float(b)), mi.Vector3f(0, 0, 1)
+            out.append(np.asarray(evaluate(si), np.float64).reshape(-1)[:3])
+        return np.broadcast_to(np.array(out).reshape(len(u), -1), (len(u), 3)).copy()
+    si = mi.SurfaceInteraction3f()
+    si.uv = mi.Point2f(u, v)
+    si.wi = mi.Vector3f(np.zeros_like(u), np.zeros_like(u), np.ones_like(u))
+    rgb = np.asarray(evaluate(si), np.float64)
+    rgb = rgb.reshape(len(rgb), -1) if rgb.ndim > 1 else rgb.reshape(-1, 1)  # (channels, N or 1: uniform)
+    return np.broadcast_to(rgb[:3].T if len(rgb) >= 3 else rgb[:1].T, (len(u), 3)).copy()
+
+
+def bsdf_material_class(bsdf, params) -> tuple[str, float | None]:
+    """(class, diffuse texture contrast or None) of a Mitsuba BSDF (classes and contrast:
+    :mod:`hybridscene.core.material_classes`; ``params``: its ``GroundTruthParams``). Conductors are
+    "metal", dielectrics "glossy", BSDFs that do not map onto the project's parameters "other"."""
+    from ..core.material_classes import classify_material, texture_contrast
+
+    kind = bsdf_kind(bsdf)[0]
+    if kind in CONDUCTORS:
+        return "metal", None
+    if kind in DIELECTRICS:
+        return "glossy", None
+    uniform = spatially_uniform_parameters(bsdf)
+    if uniform is None:
+        return "other", None
+    contrast = 0.0 if uniform["diffuse_zero"] else texture_contrast(diffuse_texture_samples(bsdf))
+    return classify_material(uniform["specular"], uniform["roughness"], contrast, params), contrast
