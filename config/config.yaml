@@ -43,6 +43,12 @@ colour:
 photos:
   long_edge: 1024
 
+ground_truth:
+  texture_contrast_threshold: 0.1
+  glossy_max_roughness: 0.5
+  metal_min_specular: 0.5
+  tessellation_max_error_m: 0.0002
+
 sfm:
   camera_model: SIMPLE_RADIAL
   single_camera: true
