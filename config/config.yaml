@@ -61,6 +61,7 @@ sfm:
   max_unregistered_fraction: 0.1
   min_registered: 3
   adapt_min_registered_fraction: 0.9
+  adapt_min_observations_per_mpx: 1500.0
   adapt_peak_thresholds: [0.004, 0.002, 0.001]
   adapt_max_num_features: [8192, 16384, 16384]
 
