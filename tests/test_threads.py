@@ -64,8 +64,8 @@ def _libraries_report() -> dict:
 
 def _expect_one(report):
     assert report["get_threads"] == 1 and report["torch"] == 1 and report["OMP_NUM_THREADS"] == "1", report
-    if "drjit" in report:
-        assert report["drjit"] == 1, report
+    if "drjit" in report:  # Dr.Jit's pool has at least 2 threads: with 1, Mitsuba's Bitmap I/O hangs
+        assert report["drjit"] == threads.DRJIT_MIN_THREADS == 2, report
 
 
 def test_cli_threads_reach_the_libraries(tmp_path, restore_threads, poisson_calls):
@@ -294,3 +294,22 @@ def test_rules_declare_gpu_exactly_when_their_code_uses_one():
         if not use and r["gpu"] is not None:
             wrong.append(f"{name}: no torch/Mitsuba code but declares gpu={r['gpu']}")
     assert not wrong, "\n".join(wrong)
+
+
+def test_mitsuba_bitmap_io_finishes_in_a_one_thread_job(tmp_path):
+    """With Dr.Jit's pool at 1 thread, writing a Bitmap never returned (Mitsuba 3.9.1, Dr.Jit 1.5.0): a job
+    declared with 1 thread must still write and load bitmaps (fresh process, bounded in time)."""
+    code = (
+        "import sys, numpy as np\n"
+        "from hybridscene.core import threads\n"
+        "from hybridscene.render.variant import use_mitsuba\n"
+        "threads.set_threads(1)\n"
+        "mi = use_mitsuba()\n"
+        "path = sys.argv[1]\n"
+        "mi.Bitmap(np.full((8, 8, 3), 0.5, np.float32)).write(path)\n"
+        "scene = mi.load_dict({'type': 'scene', 'r': {'type': 'rectangle', 'bsdf': {'type': 'diffuse',"
+        " 'reflectance': {'type': 'bitmap', 'filename': path}}}})\n"
+        "print('ok', len(scene.shapes()))\n")
+    res = subprocess.run([sys.executable, "-c", code, str(tmp_path / "t.exr")], capture_output=True, text=True,
+                         timeout=120, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO / "workflow")})
+    assert res.returncode == 0 and "ok 1" in res.stdout, res.stderr[-2000:]

@@ -85,12 +85,18 @@ def configure_torch():
     return torch
 
 
+# Dr.Jit's pool never gets fewer threads than this: with 1, Mitsuba's Bitmap I/O (writing an image, loading an
+# XML scene with a bitmap texture) waits forever, on the scalar and llvm variants alike (measured with Mitsuba
+# 3.9.1 / Dr.Jit 1.5.0; tests/test_threads.py keeps checking it).
+DRJIT_MIN_THREADS = 2
+
+
 def configure_drjit():
     """Import Dr.Jit, give its thread pool (the LLVM backend, Mitsuba's CPU work) :func:`get_threads`
-    threads and return the module."""
+    threads, at least :data:`DRJIT_MIN_THREADS`, and return the module."""
     import drjit
 
-    n = get_threads()
+    n = max(get_threads(), DRJIT_MIN_THREADS)
     if _applied.get("drjit") != n:
         drjit.set_thread_count(n)
         _applied["drjit"] = n
