@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -146,6 +147,11 @@ def test_gt_mesh_reproduces_mitsuba_depth_and_classes(tmp_path, load_stage):
 
     inventory = json.loads((tmp_path / "b.json").read_text())
     assert inventory["material_classes"] == list(MATERIAL_CLASSES)
+    for _ in range(3):  # same output whatever order Mitsuba's parallel loader gives the shapes
+        again = {k: v + ".again" for k, v in out.items()}
+        prepare.main(str(desc), **again, params=prepare.Params())
+        assert json.loads(Path(again["bsdfs"]).read_text())["shapes"] == inventory["shapes"]
+        assert Path(again["gt_mesh"]).read_bytes() == Path(out["gt_mesh"]).read_bytes()
     shapes = inventory["shapes"]
     by_name = {e["shape"]: e for e in shapes}
     assert {n: e["material_class"] for n, e in by_name.items()} == {
@@ -167,13 +173,15 @@ def test_gt_mesh_reproduces_mitsuba_depth_and_classes(tmp_path, load_stage):
 
     scene = load_scene_file(str(tmp_path / "scene.xml"))
     gt_scene = mesh_scene(gt, "gt")
-    emitter = np.array([s.is_emitter() for s in scene.shapes()])
+    # Shape index of the G-buffer -> index in bsdfs.json, by shape id: Mitsuba's shape order may differ between
+    # two loads of one file (its loader runs in parallel).
+    bsdf_of_shape = np.array([-1 if s.is_emitter() else [e["shape"] for e in shapes].index(s.id())
+                              for s in scene.shapes()])
     for eye in ((1.6, 1.2, 1.8), (-1.5, 0.8, 1.2)):
         R, t = look_at(np.array(eye), np.array([0.0, 0.3, -0.2]), np.array([0.0, 1.0, 0.0]))
         cam = Camera("v", 160, 120, intrinsics_from_fov(160, 120, 70.0), R, t)
         a, b = render_gbuffer(scene, cam), render_gbuffer(gt_scene, cam)
-        shape_a = np.where(a["valid"], a["shape"], -1)
-        shape_a[(shape_a >= 0) & emitter[np.maximum(shape_a, 0)]] = -1
+        shape_a = np.where(a["valid"], bsdf_of_shape[np.maximum(a["shape"], 0)], -1)
         shape_b = np.where(b["valid"], bsdf_id[np.maximum(b["triangle"], 0)], -1)
         assert np.mean(shape_a == shape_b) > 0.99
         interior = (minimum_filter(shape_a, 3) == maximum_filter(shape_a, 3)) & (shape_a >= 0)

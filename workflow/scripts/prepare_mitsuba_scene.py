@@ -40,7 +40,8 @@ def main(description: str, cameras: str, views: str, bsdfs: str, gt_mesh: str, p
     mi = use_mitsuba()
     inventory, verts, faces, bsdf_ids, classes = [], [], [], [], []
     n_verts = 0
-    for i, shape in enumerate(scene.shapes()):
+    # By id: Mitsuba's loader runs in parallel, and the order of scene.shapes() varies between loads.
+    for i, shape in enumerate(sorted(scene.shapes(), key=lambda s: s.id())):
         bsdf = shape.bsdf()
         kind = bsdf_kind(bsdf)[0] if bsdf is not None else "none"
         known = bsdf is not None and spatially_uniform_parameters(bsdf) is not None
