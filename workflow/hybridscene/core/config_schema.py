@@ -28,13 +28,12 @@ import copy
 import dataclasses
 import importlib
 import sys
-import types
 import typing
 from pathlib import Path
 
 import yaml
 
-from .params import default_of
+from .params import default_of, is_union
 
 REPO = Path(__file__).resolve().parents[3]
 TEMPLATE = REPO / "config" / "schema.template.yaml"
@@ -59,7 +58,7 @@ def load_class(spec: str):
 def type_schema(tp) -> dict:
     """JSON-schema fragment (``type``, ``items``...) of a type annotation."""
     origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin is typing.Union or isinstance(tp, types.UnionType):
+    if is_union(tp):
         parts = [type_schema(a) for a in args]
         if all(set(p) == {"type"} and isinstance(p["type"], str) for p in parts):
             return {"type": [p["type"] for p in parts]}

@@ -61,14 +61,15 @@ def default_of(f: dataclasses.Field):
     raise ValueError(f"field {f.name} has no default")
 
 
-def _is_union(tp) -> bool:
+def is_union(tp) -> bool:
+    """Whether the annotation ``tp`` is ``Optional[X]``, ``Union[...]`` or ``X | Y``."""
     return typing.get_origin(tp) is typing.Union or isinstance(tp, types.UnionType)
 
 
 def _coerce(value, tp, where: str):
     """``value`` as type ``tp`` (int -> float, list -> tuple), or a PipelineError naming ``where``."""
     origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if _is_union(tp):
+    if is_union(tp):
         for option in args:
             try:
                 return _coerce(value, option, where)
@@ -150,7 +151,7 @@ def from_mapping(cls, values: dict | None, where: str):
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
-        raise PipelineError(f"unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; "
+        raise PipelineError(f"unknown parameter(s) {', '.join(f'{where}.{k}' for k in unknown)}; "
                             f"known: {', '.join(sorted(fields))}")
     hints = typing.get_type_hints(cls)
     obj = cls(**{k: _coerce(v, hints[k], f"{where}.{k}") for k, v in values.items()})

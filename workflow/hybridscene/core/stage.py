@@ -21,12 +21,12 @@ import dataclasses
 import logging
 import sys
 import time
-import types
 import typing
 from pathlib import Path
 from typing import Callable
 
 from .errors import PipelineError
+from .params import default_of, from_mapping, is_union
 from .threads import set_threads
 
 log = logging.getLogger("hybridscene")
@@ -43,13 +43,10 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
 
 
 def params_from_dict(params_cls, values: dict | None):
-    """Build the dataclass ``params_cls`` from a dict, rejecting unknown keys with a clear error."""
-    values = dict(values or {})
-    known = {f.name for f in dataclasses.fields(params_cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise PipelineError(f"unknown parameter(s) {unknown} for {params_cls.__name__}; known: {sorted(known)}")
-    return params_cls(**values)
+    """Build the dataclass ``params_cls`` from a dict (a stage's config section): unknown keys, wrong types
+    and values outside the declared bounds are a :class:`PipelineError` naming the key
+    (:func:`hybridscene.core.params.from_mapping`)."""
+    return from_mapping(params_cls, values, params_cls.__name__)
 
 
 def _guard(fn: Callable[[], None], name: str) -> None:
@@ -86,7 +83,7 @@ def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls) -> None:
     for f in dataclasses.fields(params_cls):
         tp = hints[f.name]
         flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore
+        default = default_of(f)
         help_text = (f.metadata.get("help", "") + f" (default: {default})").strip()
         origin = typing.get_origin(tp)
         if tp is bool:
@@ -96,7 +93,7 @@ def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls) -> None:
             (inner, *_) = typing.get_args(tp) or (str,)
             parser.add_argument(flag, dest=f.name, nargs="+", type=inner, default=argparse.SUPPRESS,
                                 help=help_text)
-        elif origin is typing.Union or origin is types.UnionType:  # Optional[X], X | None
+        elif is_union(tp):  # Optional[X], X | None
             inner = next(a for a in typing.get_args(tp) if a is not type(None))
             parser.add_argument(flag, dest=f.name, type=inner, default=argparse.SUPPRESS, help=help_text)
         else:
