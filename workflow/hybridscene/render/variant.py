@@ -33,10 +33,10 @@ import logging
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from ..core.errors import PipelineError
+from ..core.files import write_json
 
 log = logging.getLogger(__name__)
 
@@ -148,22 +148,14 @@ def _cached(variant: str) -> tuple[bool, str] | None:
 
 
 def _store(variant: str, result: tuple[bool, str]) -> None:
-    """Add ``result`` to the cache file (read, update, write to a temporary file, rename)."""
+    """Add ``result`` to the cache file (read, update, write atomically: core.files.write_json)."""
     path = cache_path()
     if path is None:
         return
     try:
         entries = _read_cache(path)
         entries.setdefault(cache_key(), {})[variant] = [bool(result[0]), result[1]]
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump({"entries": entries}, f, indent=1, sort_keys=True)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_json(path, {"entries": entries})
     except OSError as e:
         log.warning("cannot write the Mitsuba variant cache %s: %s", path, e)
 
