@@ -144,3 +144,12 @@ texture_mesh:
   chunk_texels: 1048576
 evaluate_texture:
   diff_gain: 4.0
+# Materials (rules/materials.smk).
+material_stats:
+  mesh: global
+  images: linear
+  max_views: 12
+  min_cos: 0.1
+  depth_tolerance: 0.01
+  border_px: 0.5
+  chunk_pixels: 524288

@@ -89,3 +89,6 @@ properties:
   evaluate_texture:
     description: Held-out view rendering of the textured mesh.
     x-params: hybridscene.eval.image_metrics:EvaluateTextureParams
+  material_stats:
+    description: Per-view multi-view statistics (min, median, max colour of the views that see each pixel).
+    x-params: hybridscene.appearance.view_statistics:StatsParams

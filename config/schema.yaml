@@ -522,3 +522,48 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 4.0
+  material_stats:
+    description: Per-view multi-view statistics (min, median, max colour of the views that see each pixel).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      mesh:
+        description: 'surface the pixels see (chosen by the rule): global = the MVS mesh (mvs/global_mesh.ply),
+          ground_truth = the true mesh of a synthetic scene (capture/gt/mesh.ply)'
+        type: string
+        enum: [global, ground_truth]
+        default: global
+      images:
+        description: 'colours (chosen by the rule): linear = mvs/images, harmonized = harmonize/images'
+        type: string
+        enum: [linear, harmonized]
+        default: linear
+      max_views:
+        description: per pixel, at most this many other views, those of lowest cost
+        type: integer
+        minimum: 1
+        default: 12
+      min_cos:
+        description: 'a view counts where -cos(alpha) exceeds this (alpha: normal vs the view''s ray; 0.1 = up to
+          84 degrees)'
+        type: number
+        minimum: 0.0
+        maximum: 1.0
+        default: 0.1
+      depth_tolerance:
+        description: 'depth test: |z - z_view| <= 1.5 (this + tan(alpha) / f) z at each pixel of the bilinear footprint
+          (relative; f: focal length in pixels)'
+        type: number
+        minimum: 0.0
+        default: 0.01
+      border_px:
+        description: a view counts where the point projects at least this many pixels inside it
+        type: number
+        minimum: 0.0
+        default: 0.5
+      chunk_pixels:
+        description: 'pixels processed together (memory: about 10 bytes x views x chunk)'
+        type: integer
+        minimum: 1
+        default: 524288

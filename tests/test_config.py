@@ -44,7 +44,8 @@ def test_schema_is_generated_from_the_dataclasses():
 def test_every_stage_section_is_generated():
     assert set(SECTIONS) == {"colour", "photos", "ground_truth",
                              "sfm", "select_views", "estimate_depth", "filter_depth",
-                             "fuse_depth", "mesh_points", "evaluate_mvs", "texture_mesh", "evaluate_texture"}
+                             "fuse_depth", "mesh_points", "evaluate_mvs", "texture_mesh", "evaluate_texture",
+                             "material_stats"}
 
 
 def test_config_validates(schema, config):

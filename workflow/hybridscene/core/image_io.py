@@ -453,13 +453,28 @@ def read_mask(path: str | Path, name: str = "mask", camera=None) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ViewStatistics:
-    """Per-pixel statistics of a view's colour over several observations (e.g. reprojected from other
-    views): ``min``, ``median``, ``max`` (H, W, 3) linear RGB float32 (channels ``min.R min.G min.B
-    median.R ... max.B``)."""
+    """Per-pixel statistics of a view's colour over several observations (``materials/stats/{view}.exr``:
+    the pixel itself and the other views that see its surface point, reprojected).
+
+    ``min``, ``median``, ``max`` (H, W, 3) linear RGB float32 (channels ``min.R min.G min.B median.R ...
+    max.B``); and, when known (the ``material_stats`` stage writes them): ``normals`` (H, W, 3) world-space
+    unit normals of the surface the pixel sees, facing the view's camera, 0 where no surface (``N.X N.Y
+    N.Z``); ``depth`` (H, W) z in metres, 0 where no surface (``Z``); ``valid`` (H, W) bool, the pixel sees
+    a surface (``valid``); ``count`` (H, W) int32, the number of other views in the statistics (``count``;
+    0: the statistics are the pixel's own colour).
+    """
 
     min: np.ndarray
     median: np.ndarray
     max: np.ndarray
+    normals: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    valid: np.ndarray | None = None
+    count: np.ndarray | None = None
+
+
+COUNT = "count"
+_STATS_GEOMETRY = NORMAL + DEPTH + (COUNT,)
 
 
 def _stat_channels(stat: str) -> tuple[str, ...]:
@@ -467,13 +482,33 @@ def _stat_channels(stat: str) -> tuple[str, ...]:
 
 
 def write_statistics(path: str | Path, stats: ViewStatistics) -> None:
+    """Write a :class:`ViewStatistics`; the geometry (normals, depth, valid, count) all or none; normals and
+    depth are zeroed where not ``valid``."""
     ch = {}
     for s in STAT_NAMES:
         ch.update(_split(_stat_channels(s), getattr(stats, s)))
+    geometry = (stats.normals, stats.depth, stats.valid, stats.count)
+    if any(g is not None for g in geometry):
+        if any(g is None for g in geometry):
+            raise ValueError("write_statistics: give normals, depth, valid and count together")
+        valid = np.asarray(stats.valid, bool)
+        ch.update(_split(NORMAL, stats.normals, valid))
+        ch[DEPTH[0]] = np.where(valid, stats.depth, 0.0)
+        ch[DEPTH[1]] = valid.astype(np.float32)
+        ch[COUNT] = np.asarray(stats.count, np.float32)
     write_exr(path, ch)
 
 
-def read_statistics(path: str | Path, camera=None) -> ViewStatistics:
+def read_statistics(path: str | Path, camera=None, geometry: bool | None = None) -> ViewStatistics:
+    """Read a :class:`ViewStatistics`; ``geometry``: True requires the normal, depth, valid and count
+    channels, None reads them when the file has them, False ignores them."""
     names = sum((_stat_channels(s) for s in STAT_NAMES), ())
-    p = _read_planes(path, names, camera=camera)
-    return ViewStatistics(*(_stack(p, _stat_channels(s)) for s in STAT_NAMES))
+    if geometry:
+        p = _read_planes(path, names + _STATS_GEOMETRY, camera=camera)
+    else:
+        p = _read_planes(path, names, _STATS_GEOMETRY if geometry is None else (), camera=camera)
+    stats = [_stack(p, _stat_channels(s)) for s in STAT_NAMES]
+    if not _has(p, _STATS_GEOMETRY):
+        return ViewStatistics(*stats)
+    valid = p[DEPTH[1]] > 0.5
+    return ViewStatistics(*stats, _stack(p, NORMAL), p[DEPTH[0]], valid, np.rint(p[COUNT]).astype(np.int32))

@@ -10,8 +10,9 @@ The stage runner (:mod:`.stage`) calls :func:`set_threads` with the job's thread
   by the stage script's own imports, before the call: under Snakemake it already got the same variables
   from the job's environment; on the command line set ``OMP_NUM_THREADS`` in the shell as well;
 - applies the value to torch (:func:`configure_torch`) and Dr.Jit (:func:`configure_drjit`) when they are
-  already imported. Neither is imported here: the call sites that import them (``geometry.plane_sweep.torch_device``,
-  ``render.variant.use_mitsuba``) call those functions, so a stage that needs neither starts without them.
+  already imported. Neither is imported here: the call sites that import them (:func:`torch_device`,
+  ``geometry.plane_sweep.torch_device``, ``render.variant.use_mitsuba``) call those functions, so a stage
+  that needs neither starts without them.
 
 Without a call to :func:`set_threads` (library use, tests), :func:`get_threads` is ``OMP_NUM_THREADS`` when
 it is a positive integer, else 1.
@@ -67,6 +68,13 @@ def get_threads() -> int:
         return _threads
     env = os.environ.get("OMP_NUM_THREADS", "").strip()
     return int(env) if env.isdigit() and int(env) > 0 else 1
+
+
+def torch_device():
+    """``cuda`` when torch sees a GPU, else ``cpu``: the device of the torch code of every package (the same
+    code runs on both). Imports torch through :func:`configure_torch`, so torch gets the job's threads."""
+    torch = configure_torch()
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
 def configure_torch():

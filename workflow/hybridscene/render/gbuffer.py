@@ -84,3 +84,23 @@ def render_gbuffer(scene, camera: Camera, offset=(0.5, 0.5)) -> dict:
         out[key] = v.reshape((h, w) + v.shape[1:])
     out["depth"] = out["depth"].reshape(h, w)
     return out
+
+
+def render_depth(scene, camera: Camera) -> np.ndarray:
+    """(H, W) float32 depth of ``camera`` through its pixel centres: z along the camera axis (m) of the first
+    surface, 0 where no hit. The ``depth`` of :func:`render_gbuffer` from a preliminary intersection only
+    (no surface interaction, no per-shape lookup): measured about 4x faster at 640x480."""
+    mi = use_mitsuba()
+    if not mi.variant().startswith(("llvm_", "cuda_")):
+        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
+                            f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
+    w, h = int(camera.width), int(camera.height)
+    dirs = camera.pixel_rays(pixel_grid(w, h))
+    d = np.ascontiguousarray(dirs, np.float32)
+    o = [float(c) for c in camera.center]
+    pi = scene.ray_intersect_preliminary(mi.Ray3f(mi.Point3f(*o), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2])),
+                                         coherent=True)
+    valid = np.array(pi.is_valid(), dtype=bool).reshape(-1)
+    t = np.array(pi.t, dtype=np.float64).reshape(-1)
+    depth = np.where(valid, np.nan_to_num(t, posinf=0.0) * (dirs @ camera.forward), 0.0)
+    return depth.astype(np.float32).reshape(h, w)

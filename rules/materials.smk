@@ -1,0 +1,50 @@
+# Materials: the reprojected multi-view statistics of each view (the inputs of the material networks).
+
+# Colours of the statistics by material_stats.images (folders under results/{scene}/).
+STATS_IMAGE_FOLDERS = {"linear": "mvs/images", "harmonized": "harmonize/images"}
+
+
+def stats_image_folder(w):
+    return f"results/{w.scene}/{STATS_IMAGE_FOLDERS[config['material_stats']['images']]}"
+
+
+def stats_images(w):
+    """The images of every registered view: each view's statistics read the views that see its pixels."""
+    return expand("{folder}/{view}.exr", folder=stats_image_folder(w), view=registered_views(w.scene))
+
+
+def stats_mesh(w):
+    """material_stats.mesh: the global MVS mesh, or the true mesh of a synthetic scene."""
+    if config["material_stats"]["mesh"] == "ground_truth":
+        if not is_synthetic(w.scene):
+            raise ValueError(f"material_stats.mesh: ground_truth needs a synthetic scene, {w.scene} is of kind "
+                             f"{scene_cfg(w.scene)['kind']}")
+        return f"results/{w.scene}/capture/gt/mesh.ply"
+    return f"results/{w.scene}/mvs/global_mesh.ply"
+
+
+rule material_stats:
+    input:
+        stats_images,
+        mesh=stats_mesh,
+        cameras=rules.metric_cameras.output.metric,
+    output:
+        stats="results/{scene}/materials/stats/{view}.exr",
+    params:
+        stage=lambda w: stage_params("material_stats"),
+        images=stats_image_folder,
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/material_stats/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/material_stats/{view}.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=10,
+        # gpu: the statistics run on CUDA through torch when torch sees a GPU, the ray casting with cuda_ad_rgb.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/material_stats.py"
