@@ -22,7 +22,8 @@ Only the front side reflects; the back side and directions below the horizon giv
 Sampling: with probability ``p_spec`` a Beckmann normal ``h`` visible from ``wi`` is drawn (Mitsuba's
 ``MicrofacetDistribution``, distribution of visible normals) and ``wi`` is reflected about it, otherwise ``wo``
 is drawn cosine-weighted. ``p_spec = s / (s + d)`` with
-``s = mean(Schlick F(cos_i))`` and ``d = mean(diffuse)``, clamped to [0.05, 0.95]; the pdf is the
+``s = mean(Schlick F(cos_i))`` and ``d = mean(diffuse)``, clamped to [0.05, 0.95] (``p_spec = 1`` where
+``d = 0``: a lobe that is exactly zero is not sampled); the pdf is the
 mixture ``(1 - p_spec) cos_o / pi + p_spec G1x(wi) D(h) / (4 cos_i)``, where ``G1x`` is the exact Smith G1 of
 Beckmann (erf form), which normalises the visible-normal density (the rational G1 used in ``f`` is within
 0.35% of it). Mitsuba's sampler clamps ``a`` to 1e-4; the pdf uses the same clamped value, so it stays
@@ -107,8 +108,10 @@ def _make_class(variant: str):
             fres = specular + (1.0 - specular) * dr.power(1.0 - dr.clip(cos_i, 0.0, 1.0), 5)
             s = (fres[0] + fres[1] + fres[2]) * (1.0 / 3.0)
             d = (diffuse[0] + diffuse[1] + diffuse[2]) * (1.0 / 3.0)
-            p = s / dr.maximum(s + d, 1e-12)
-            return dr.clip(dr.select(s + d > 0, p, 0.5), *P_SPEC_RANGE)
+            p = dr.clip(s / dr.maximum(s + d, 1e-12), *P_SPEC_RANGE)
+            # No diffuse albedo: the diffuse lobe is exactly 0, so it is not sampled (its samples would all have
+            # weight 0; Mitsuba's chi2 BSDFAdapter counts weight-0 samples as lost, and they waste 5% of the paths).
+            return dr.select(d > 0, p, 1.0)
 
         def _eval_pdf(self, ctx, si, wo, active):
             """(f * cos_o as Color3f, mixture pdf Float) for local ``wo``; zero outside the front hemisphere."""
