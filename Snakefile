@@ -17,6 +17,7 @@ include: "rules/capture.smk"
 include: "rules/sfm.smk"
 include: "rules/dense.smk"
 include: "rules/texture.smk"
+include: "rules/dataset.smk"
 include: "rules/materials.smk"
 
 

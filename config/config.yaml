@@ -144,6 +144,44 @@ texture_mesh:
   chunk_texels: 1048576
 evaluate_texture:
   diff_gain: 4.0
+# Synthetic training dataset (rules/dataset.smk): results/dataset/ (what training uses, about 30 min on 2 cores)
+# and results/dataset_tiny/ (CI, seconds). Evaluation configurations come from eval_rooms only.
+dataset:
+  count: 48
+  eval_count: 8
+  eval_rooms: [bedroom]
+  views: 40
+  width: 320
+  height: 192
+  spp: 4
+  max_depth: 5
+  denoise_quality: balanced
+  atlas_resolution: 1024
+  objects: [4, 10]
+  exposure_key: 0.18
+  exposure_ev: 0.5
+  white_balance: 0.04
+  a_min: 0.001
+  seed: 0
+  contact_sheet: 6
+dataset_tiny:
+  count: 2
+  eval_count: 1
+  eval_rooms: [bedroom]
+  views: 3
+  width: 64
+  height: 40
+  spp: 2
+  max_depth: 4
+  denoise_quality: fast
+  atlas_resolution: 256
+  objects: [2, 4]
+  exposure_key: 0.18
+  exposure_ev: 0.5
+  white_balance: 0.04
+  a_min: 0.001
+  seed: 0
+  contact_sheet: 3
 # Materials (rules/materials.smk).
 material_stats:
   mesh: global

@@ -89,6 +89,14 @@ properties:
   evaluate_texture:
     description: Held-out view rendering of the textured mesh.
     x-params: hybridscene.eval.image_metrics:EvaluateTextureParams
+  dataset:
+    description: >
+      The synthetic training dataset (rules/dataset.smk, results/dataset/): procedural room configurations,
+      their rendered views with ground truth, the report. Evaluation configurations use eval_rooms only.
+    x-params: hybridscene.data.dataset:DatasetParams
+  dataset_tiny:
+    description: The same for CI, in seconds (results/dataset_tiny/).
+    x-params: hybridscene.data.dataset:DatasetParams
   material_stats:
     description: Per-view multi-view statistics (min, median, max colour of the views that see each pixel).
     x-params: hybridscene.appearance.view_statistics:StatsParams

@@ -522,6 +522,203 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 4.0
+  dataset:
+    description: 'The synthetic training dataset (rules/dataset.smk, results/dataset/): procedural room configurations,
+      their rendered views with ground truth, the report. Evaluation configurations use eval_rooms only.'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      count:
+        description: training configurations (train_000 ...)
+        type: integer
+        minimum: 0
+        default: 48
+      eval_count:
+        description: evaluation configurations (eval_000 ...), from the eval_rooms only
+        type: integer
+        minimum: 0
+        default: 8
+      eval_rooms:
+        description: base rooms kept for evaluation, never used for training
+        type: array
+        items:
+          type: string
+        default: [bedroom]
+      views:
+        description: views per configuration, on one camera path
+        type: integer
+        minimum: 2
+        default: 40
+      width:
+        description: image width, pixels
+        type: integer
+        minimum: 8
+        default: 320
+      height:
+        description: image height, pixels
+        type: integer
+        minimum: 8
+        default: 192
+      spp:
+        description: samples per pixel (then OIDN, box filter)
+        type: integer
+        minimum: 1
+        default: 4
+      max_depth:
+        description: path depth of the path tracer
+        type: integer
+        minimum: 2
+        default: 5
+      denoise_quality:
+        description: OIDN quality
+        type: string
+        enum: [high, balanced, fast]
+        default: balanced
+      atlas_resolution:
+        description: material atlas texels per side (room texel density follows)
+        type: integer
+        minimum: 64
+        default: 1024
+      objects:
+        description: number of objects, [min, max] (uniform)
+        type: array
+        items:
+          type: integer
+          minimum: 0
+        minItems: 2
+        maxItems: 2
+        default: [4, 10]
+      exposure_key:
+        description: 'base exposure of a configuration: its views'' median luminance maps to this; 0: off (exposure
+          0 EV)'
+        type: number
+        minimum: 0
+        default: 0.18
+      exposure_ev:
+        description: plus a seeded uniform offset in [-exposure_ev, exposure_ev] EV per view
+        type: number
+        minimum: 0
+        default: 0.5
+      white_balance:
+        description: per-view channel gains 1 + uniform(-white_balance, white_balance)
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.04
+      a_min:
+        description: minimum Beckmann a of the BRDF (docs/conventions.md)
+        type: number
+        exclusiveMinimum: 0
+        default: 0.001
+      seed:
+        description: seed of every configuration (with its split and index)
+        type: integer
+        minimum: 0
+        default: 0
+      contact_sheet:
+        description: 'report: configurations shown in the contact sheet (one view each)'
+        type: integer
+        minimum: 1
+        default: 6
+  dataset_tiny:
+    description: The same for CI, in seconds (results/dataset_tiny/).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      count:
+        description: training configurations (train_000 ...)
+        type: integer
+        minimum: 0
+        default: 48
+      eval_count:
+        description: evaluation configurations (eval_000 ...), from the eval_rooms only
+        type: integer
+        minimum: 0
+        default: 8
+      eval_rooms:
+        description: base rooms kept for evaluation, never used for training
+        type: array
+        items:
+          type: string
+        default: [bedroom]
+      views:
+        description: views per configuration, on one camera path
+        type: integer
+        minimum: 2
+        default: 40
+      width:
+        description: image width, pixels
+        type: integer
+        minimum: 8
+        default: 320
+      height:
+        description: image height, pixels
+        type: integer
+        minimum: 8
+        default: 192
+      spp:
+        description: samples per pixel (then OIDN, box filter)
+        type: integer
+        minimum: 1
+        default: 4
+      max_depth:
+        description: path depth of the path tracer
+        type: integer
+        minimum: 2
+        default: 5
+      denoise_quality:
+        description: OIDN quality
+        type: string
+        enum: [high, balanced, fast]
+        default: balanced
+      atlas_resolution:
+        description: material atlas texels per side (room texel density follows)
+        type: integer
+        minimum: 64
+        default: 1024
+      objects:
+        description: number of objects, [min, max] (uniform)
+        type: array
+        items:
+          type: integer
+          minimum: 0
+        minItems: 2
+        maxItems: 2
+        default: [4, 10]
+      exposure_key:
+        description: 'base exposure of a configuration: its views'' median luminance maps to this; 0: off (exposure
+          0 EV)'
+        type: number
+        minimum: 0
+        default: 0.18
+      exposure_ev:
+        description: plus a seeded uniform offset in [-exposure_ev, exposure_ev] EV per view
+        type: number
+        minimum: 0
+        default: 0.5
+      white_balance:
+        description: per-view channel gains 1 + uniform(-white_balance, white_balance)
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+        default: 0.04
+      a_min:
+        description: minimum Beckmann a of the BRDF (docs/conventions.md)
+        type: number
+        exclusiveMinimum: 0
+        default: 0.001
+      seed:
+        description: seed of every configuration (with its split and index)
+        type: integer
+        minimum: 0
+        default: 0
+      contact_sheet:
+        description: 'report: configurations shown in the contact sheet (one view each)'
+        type: integer
+        minimum: 1
+        default: 6
   material_stats:
     description: Per-view multi-view statistics (min, median, max colour of the views that see each pixel).
     type: object

@@ -50,6 +50,7 @@ class RenderSettings:
                                          "Mitsuba XML: the scene file's integrator)")
     a_min: float = param(1e-3, "minimum Beckmann a (a = max(roughness^2, a_min)) of the project's BRDF",
                          exclusive_minimum=0)
+    denoise_quality: str = param("high", "OIDN quality (high, balanced, fast)", choices=("high", "balanced", "fast"))
 
 
 def capture_settings(description: dict) -> CaptureSettings:

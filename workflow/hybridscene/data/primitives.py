@@ -154,3 +154,90 @@ def cylinder_charts(part, center, radius, height, n_seg=48, density=1.0) -> list
         charts.append(Chart(name, part, (2 * r, 2 * r), cap, cverts, cnorm, cab,
                             orient_and_clean(cverts, cnorm, fan), density))
     return charts
+
+
+def masked_quad_chart(name, part, origin, u_vec, v_vec, normal, a_breaks, b_breaks, keep, density=1.0) -> Chart:
+    """Planar rectangle ``origin + a * u_vec + b * v_vec`` meshed as a grid whose cells are split at the chart
+    coordinates ``a_breaks`` / ``b_breaks`` (values in [0, 1]; 0 and 1 are added), keeping the cells whose
+    centre (a, b) passes ``keep(a, b) -> bool``: a wall with openings, a floor of a non-rectangular footprint.
+    The chart (and so its texels) spans the whole rectangle; ``normal`` is the side facing the air."""
+    o, U, V, n = (np.asarray(x, dtype=np.float64) for x in (origin, u_vec, v_vec, normal))
+    n = n / np.linalg.norm(n)
+    av = np.unique(np.clip(np.concatenate([[0.0, 1.0], np.asarray(a_breaks, float)]), 0, 1))
+    bv = np.unique(np.clip(np.concatenate([[0.0, 1.0], np.asarray(b_breaks, float)]), 0, 1))
+    b, a = np.meshgrid(bv, av, indexing="ij")
+    ab = np.stack([a.ravel(), b.ravel()], 1)
+    verts = o + ab[:, :1] * U + ab[:, 1:] * V
+    normals = np.repeat(n[None], len(verts), axis=0)
+    faces = grid_faces(len(av) - 1, len(bv) - 1)
+    na = len(av) - 1
+    cell = np.concatenate([np.arange(na * (len(bv) - 1))] * 2)  # grid_faces: all first triangles, then seconds
+    ca, cb = cell % na, cell // na
+    mid_a, mid_b = 0.5 * (av[ca] + av[ca + 1]), 0.5 * (bv[cb] + bv[cb + 1])
+    kept = np.array([bool(keep(x, y)) for x, y in zip(mid_a, mid_b)], bool)
+    if not kept.any():
+        raise ValueError(f"chart {name!r}: no cell is kept (openings cover the whole surface?)")
+    faces = orient_and_clean(verts, normals, faces[kept])
+    return Chart(name, part, (float(np.linalg.norm(U)), float(np.linalg.norm(V))),
+                 lambda a, b: o + a[:, None] * U + b[:, None] * V, verts, normals, ab, faces, density)
+
+
+def point_in_polygon(x: float, z: float, polygon: np.ndarray) -> bool:
+    """Whether (x, z) lies inside the simple polygon (P, 2) [(x, z), ...] (even-odd rule)."""
+    inside = False
+    for (x0, z0), (x1, z1) in zip(polygon, np.roll(polygon, -1, axis=0)):
+        if (z0 > z) != (z1 > z) and x < x0 + (z - z0) * (x1 - x0) / (z1 - z0):
+            inside = not inside
+    return inside
+
+
+def footprint_room_charts(footprint, height: float, openings=()) -> list[Chart]:
+    """Floor, ceiling and walls of a room with a rectilinear or any simple polygonal ``footprint`` (P, 2)
+    [(x, z), ...] m (either winding) from y = 0 to ``height``, normals inwards. Wall k (part ``wall_k``) runs
+    from vertex k to vertex k + 1; ``openings`` [{"wall": k, "a": [a0, a1], "y": [y0, y1]}, ...] cut
+    rectangular holes into walls (``a``: metres along the wall from vertex k, ``y``: heights, m), through
+    which the environment is seen. Chart b runs from the ceiling down on walls, as in :func:`room_charts`."""
+    P = np.asarray(footprint, dtype=np.float64).reshape(-1, 2)
+    Y = float(height)
+    if len(P) < 3 or Y <= 0:
+        raise ValueError(f"room footprint needs >= 3 vertices and a height > 0, got {len(P)} and {height}")
+    (x0, z0), (x1, z1) = P.min(0), P.max(0)
+    X, Z = x1 - x0, z1 - z0
+
+    def floor_keep(a, b):
+        return point_in_polygon(x0 + a * X, z0 + b * Z, P)
+
+    a_br, b_br = (P[:, 0] - x0) / X, (P[:, 1] - z0) / Z
+    charts = [masked_quad_chart("floor", "floor", (x0, 0, z0), (X, 0, 0), (0, 0, Z), (0, 1, 0), a_br, b_br,
+                                floor_keep),
+              masked_quad_chart("ceiling", "ceiling", (x0, Y, z0), (X, 0, 0), (0, 0, Z), (0, -1, 0), a_br, b_br,
+                                floor_keep)]
+    by_wall: dict[int, list] = {}
+    for op in openings:
+        by_wall.setdefault(int(op["wall"]), []).append(op)
+    unknown = sorted(set(by_wall) - set(range(len(P))))
+    if unknown:
+        raise ValueError(f"openings name wall(s) {unknown}; the footprint has walls 0..{len(P) - 1}")
+    for k, (p, q) in enumerate(zip(P, np.roll(P, -1, axis=0))):
+        edge = q - p
+        length = float(np.linalg.norm(edge))
+        if length <= 0:
+            raise ValueError(f"room footprint: wall {k} has zero length")
+        normal = np.array([-edge[1], 0.0, edge[0]]) / length  # one of the two horizontal perpendiculars
+        mid = 0.5 * (p + q) + 1e-3 * normal[[0, 2]]
+        if not point_in_polygon(mid[0], mid[1], P):
+            normal = -normal
+        holes = []
+        for op in by_wall.get(k, []):
+            (a0, a1), (y0, y1) = op["a"], op["y"]
+            if not (0 <= a0 < a1 <= length and 0 <= y0 < y1 <= Y):
+                raise ValueError(f"opening {op} does not fit wall {k} ({length:.2f} m long, {Y:.2f} m high)")
+            holes.append((a0 / length, a1 / length, (Y - y1) / Y, (Y - y0) / Y))
+
+        def keep(a, b, holes=holes):
+            return not any(ha0 < a < ha1 and hb0 < b < hb1 for ha0, ha1, hb0, hb1 in holes)
+
+        charts.append(masked_quad_chart(f"wall_{k}", f"wall_{k}", (p[0], Y, p[1]), (edge[0], 0, edge[1]),
+                                        (0, -Y, 0), normal, [h[i] for h in holes for i in (0, 1)],
+                                        [h[i] for h in holes for i in (2, 3)], keep))
+    return charts

@@ -23,7 +23,13 @@ def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, seed: int) -> np.nda
     """Integer lattice points (int64 arrays) -> pseudo-random float64 in [0, 1), a 64-bit mix per point."""
     with np.errstate(over="ignore"):
         h = (ix.astype(np.uint64) * _P[0]) ^ (iy.astype(np.uint64) * _P[1]) ^ (iz.astype(np.uint64) * _P[2])
-        h ^= np.uint64(seed & 0xFFFFFFFF) * _M2
+    return _mix01(h, seed)
+
+
+def _mix01(h: np.ndarray, seed: int) -> np.ndarray:
+    """The 64-bit mix of :func:`_hash01` on a combined lattice hash (uint64) -> float64 in [0, 1)."""
+    with np.errstate(over="ignore"):
+        h = h ^ (np.uint64(seed & 0xFFFFFFFF) * _M2)
         h ^= h >> np.uint64(33)
         h *= _M1
         h ^= h >> np.uint64(33)
@@ -33,19 +39,24 @@ def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, seed: int) -> np.nda
 
 
 def value_noise3(p: np.ndarray, seed: int) -> np.ndarray:
-    """(N, 3) points (lattice units) -> (N,) smooth value noise in [0, 1] (trilinear, smoothstep weights)."""
+    """(N, 3) points (lattice units) -> (N,) smooth value noise in [0, 1] (trilinear, smoothstep weights).
+
+    Equal to summing ``_hash01`` at the 8 lattice corners (the per-axis products are computed once)."""
     i = np.floor(p)
     f = p - i
     w = f * f * (3.0 - 2.0 * f)
     i = i.astype(np.int64)
+    with np.errstate(over="ignore"):
+        axes = [[(i[:, k] + d).astype(np.uint64) * _P[k] for d in (0, 1)] for k in range(3)]
     out = np.zeros(len(p))
     for dx in (0, 1):
         wx = w[:, 0] if dx else 1.0 - w[:, 0]
         for dy in (0, 1):
             wy = w[:, 1] if dy else 1.0 - w[:, 1]
+            hxy = axes[0][dx] ^ axes[1][dy]
             for dz in (0, 1):
                 wz = w[:, 2] if dz else 1.0 - w[:, 2]
-                out += wx * wy * wz * _hash01(i[:, 0] + dx, i[:, 1] + dy, i[:, 2] + dz, seed)
+                out += wx * wy * wz * _mix01(hxy ^ axes[2][dz], seed)
     return out
 
 
@@ -143,3 +154,50 @@ def texture_image(spec: dict, chart, seed: int) -> np.ndarray:
     if "tint" in spec:
         img = img * rgb_value(spec["tint"], "texture tint")
     return np.clip(img, 0.0, 1.0)
+
+
+def environment_image(spec: dict, width: int = 512) -> np.ndarray:
+    """Procedural outdoor environment (seen through windows and doors) -> (width / 2, width, 3) float32 linear
+    RGB radiance, latitude-longitude: row 0 is the zenith (+Y), the middle row the horizon; column j is at
+    azimuth ``phi = 2 pi (j + 0.5) / width`` about +Y, direction ``(sin(phi) sin(theta), cos(theta),
+    -cos(phi) sin(theta))`` (Mitsuba's ``envmap`` convention; ``theta`` from the zenith).
+
+    ``spec`` keys: ``zenith``, ``horizon`` (sky colours), ``ground`` (colour below the horizon), ``sun_direction``
+    (unit vector towards the sun, world), ``sun_radiance`` (RGB), ``sun_radius_deg``, ``clouds`` (cover in
+    [0, 1]), ``skyline`` (height of a band of dark buildings/trees above the horizon, degrees), ``seed``.
+    """
+    h = width // 2
+    theta = (np.arange(h) + 0.5) / h * np.pi
+    phi = (np.arange(width) + 0.5) / width * 2 * np.pi
+    th, ph = np.meshgrid(theta, phi, indexing="ij")
+    d = np.stack([np.sin(ph) * np.sin(th), np.cos(th), -np.cos(ph) * np.sin(th)], -1).reshape(-1, 3)
+    seed = int(spec.get("seed", 0))
+    zen, hor, gnd = (np.asarray(spec.get(k, v), np.float64) for k, v in
+                     (("zenith", [0.25, 0.45, 0.9]), ("horizon", [0.8, 0.85, 0.9]), ("ground", [0.2, 0.18, 0.15])))
+    up = d[:, 1]
+    t = np.clip(up, 0, 1) ** 0.5
+    sky = hor * (1 - t[:, None]) + zen * t[:, None]
+    cover = float(spec.get("clouds", 0.3))
+    if cover > 0:  # clouds: noise on the sky dome, projected from a plane above the viewer
+        q = d / np.maximum(up[:, None], 0.05) * 2.0
+        cl = np.clip((fbm3(q, 5, seed) - (1.0 - cover)) * 4.0, 0, 1) * (up > 0)
+        sky = sky * (1 - cl[:, None]) + np.mean(hor) * 1.2 * cl[:, None]
+    ground = gnd * (0.6 + 0.8 * fbm3(d * 8.0, 4, seed + 1))[:, None]
+    img = np.where((up > 0)[:, None], sky, ground)
+    band = np.radians(float(spec.get("skyline", 0.0)))
+    if band > 0:  # a band of dark silhouettes (buildings, trees) of random height above the horizon
+        az = np.arctan2(d[:, 0], -d[:, 2])
+        ring = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], 1) * 3.0
+        top = band * (0.3 + 0.7 * fbm3(ring, 4, seed + 2))
+        elev = np.arcsin(np.clip(up, -1, 1))
+        sil = (elev > 0) & (elev < top)
+        img[sil] = gnd * 0.5
+    sun = spec.get("sun_direction")
+    if sun is not None:
+        s = np.asarray(sun, np.float64)
+        s = s / np.linalg.norm(s)
+        radius = np.radians(float(spec.get("sun_radius_deg", 2.0)))
+        ang = np.arccos(np.clip(d @ s, -1, 1))
+        disc = np.clip((radius - ang) / (0.2 * radius) + 0.5, 0, 1) * (up > 0)
+        img = img + disc[:, None] * np.asarray(spec.get("sun_radiance", [50.0, 45.0, 40.0]), np.float64)
+    return np.maximum(img, 0).reshape(h, width, 3).astype(np.float32)

@@ -19,8 +19,16 @@ maps to atlas pixel coordinates ``x = x0 + a * w``, ``y = y0 + b * h`` (pixel ce
 texture coordinates ``s = x / W``, ``t = 1 - y / H`` (t up, as in PLY; :mod:`hybridscene.render.scene` is the
 one place that flips t for Mitsuba).
 
-Textures are procedural and seeded (:mod:`hybridscene.data.textures`). The camera rig is
-:mod:`hybridscene.data.camera_rig`.
+Textures are procedural and seeded (:mod:`hybridscene.data.textures`); a part's material is either the toy
+form (``diffuse``: RGB or ``{texture: name}``, uniform ``specular`` and ``roughness``) or a library material
+(``library: <kind>``, :mod:`hybridscene.data.material_library`: spatially varying diffuse, specular and
+roughness). The camera rig is :mod:`hybridscene.data.camera_rig`.
+
+The same builder makes the toy scene and the procedural rooms of the training dataset
+(:mod:`hybridscene.data.dataset`), in three steps: geometry (:func:`scene_charts`: the room, from ``room.size``
+or from a polygonal ``room.footprint`` with ``room.height`` and window / door ``room.openings``, and the
+objects), materials (:func:`fill_atlas`) and lights (:func:`scene_lights`: ``light``, a list ``lights`` of
+area and point lights, an ``environment`` seen through the openings).
 """
 
 from __future__ import annotations
@@ -34,7 +42,8 @@ from ..core.material_classes import GroundTruthParams, class_index, classify_mat
 from ..core.mesh_io import Mesh
 from ..core.params import param
 from .chart_packing import pack_charts
-from .primitives import Chart, box_charts, cylinder_charts, room_charts, sphere_chart
+from .material_library import material_maps
+from .primitives import Chart, box_charts, cylinder_charts, footprint_room_charts, room_charts, sphere_chart
 from .textures import rgb_value, texture_image
 
 ROOM_SURFACES = ("floor", "ceiling", "wall_back", "wall_front", "wall_left", "wall_right")
@@ -82,7 +91,10 @@ class ToyScene:
     ``atlas``: {"diffuse": (H, W, 3), "specular": (H, W, 3), "roughness": (H, W)} float32 linear;
     ``face_part`` (F,) int32 index into ``parts`` (surface / object name of each face);
     ``charts``: per chart {"name", "part", "rect": [x0, y0, w, h] (interior, atlas pixels)};
-    ``light``: {"center", "size", "radiance"}; ``texel_density``: px/m of room charts.
+    ``light``: the description's ``light`` {"center", "size", "radiance"} or None; ``texel_density``: px/m of
+    room charts; ``materials``: per part {"specular" (3,), "roughness", "diffuse" (3,) or None when textured}
+    (means over the part's texels for library materials, which also have "library": kind); ``lights``: every
+    light (:func:`scene_lights`); ``environment``: the description's ``environment`` spec or None.
     """
 
     mesh: Mesh
@@ -90,16 +102,27 @@ class ToyScene:
     face_part: np.ndarray
     parts: list[str]
     charts: list[dict]
-    light: dict
+    light: dict | None
     texel_density: float
     materials: dict = field(default_factory=dict)
+    lights: list[dict] = field(default_factory=list)
+    environment: dict | None = None
 
 
-def _all_charts(description: dict, obj_density: float) -> list[Chart]:
+def scene_charts(description: dict, obj_density: float) -> list[Chart]:
+    """Geometry: the charts of the room (``room.size``, or ``room.footprint`` + ``room.height`` +
+    ``room.openings``: :func:`hybridscene.data.primitives.footprint_room_charts`) and of the objects."""
     room = description.get("room")
-    if not isinstance(room, dict) or "size" not in room:
-        raise PipelineError("scene description: 'room.size' [X, Y, Z] (m) is required")
-    charts = room_charts(room["size"])
+    if isinstance(room, dict) and "footprint" in room:
+        try:
+            charts = footprint_room_charts(room["footprint"], float(room.get("height", 0)), room.get("openings", []))
+        except (ValueError, TypeError, KeyError) as e:
+            raise PipelineError(f"scene description: room: {e}") from None
+    elif isinstance(room, dict) and "size" in room:
+        charts = room_charts(room["size"])
+    else:
+        raise PipelineError("scene description: 'room.size' [X, Y, Z] (m) or 'room.footprint' [[x, z], ...] "
+                            "with 'room.height' (m) is required")
     for obj in description.get("objects", []):
         kind, name = obj.get("type"), obj.get("name")
         if not name:
@@ -121,40 +144,98 @@ def _all_charts(description: dict, obj_density: float) -> list[Chart]:
     return charts
 
 
+def fill_atlas(description: dict, charts: list[Chart], parts: list[str], res: int, pad: int,
+               seed: int) -> tuple[dict[str, np.ndarray], dict]:
+    """Materials: the (res, res) atlas of packed ``charts`` (``diffuse``, ``specular`` (H, W, 3), ``roughness``
+    (H, W), float32 linear, each chart with ``pad`` texels of edge-replicated border) and the per-part material
+    summary of :class:`ToyScene`. Deterministic in (``description``, ``seed``)."""
+    diffuse = np.zeros((res, res, 3), np.float32)
+    specular = np.zeros((res, res, 3), np.float32)
+    roughness = np.zeros((res, res), np.float32)
+    materials, sums = {}, {}
+    for ci, chart in enumerate(charts):
+        mat = _material_of(description, chart.part)
+        pi = parts.index(chart.part)
+        x0, y0, w, h = chart.rect
+        chart_seed = seed * 1009 + 31 * pi + ci
+        if "library" in mat:
+            img, spec, rough = material_maps(mat, chart, chart_seed)
+            acc = sums.setdefault(chart.part, [np.zeros(3), 0.0, 0])
+            acc[0] += spec.reshape(-1, 3).sum(0)
+            acc[1] += float(rough.sum())
+            acc[2] += rough.size
+            materials[chart.part] = {"library": mat["library"], "specular": (acc[0] / acc[2]).tolist(),
+                                     "roughness": acc[1] / acc[2], "diffuse": None}
+        else:
+            d = mat.get("diffuse", 0.5)
+            if isinstance(d, dict):
+                img = texture_image(_resolve_texture(description, d), chart, chart_seed)
+            else:
+                img = np.broadcast_to(rgb_value(d, f"{chart.part} diffuse"), (h, w, 3))
+            spec = rgb_value(mat.get("specular", 0.0), f"{chart.part} specular")
+            rough = float(mat.get("roughness", 1.0))
+            if not 0 <= rough <= 1:
+                raise PipelineError(f"scene description: {chart.part} roughness must be in [0, 1], got {rough}")
+            materials[chart.part] = {"specular": spec.tolist(), "roughness": rough,
+                                     "diffuse": None if isinstance(d, dict) else rgb_value(d, "").tolist()}
+        # Interior plus edge-replicated padding.
+        ys, xs = slice(y0 - pad, y0 + h + pad), slice(x0 - pad, x0 + w + pad)
+        diffuse[ys, xs] = np.pad(np.asarray(img, np.float32), ((pad, pad), (pad, pad), (0, 0)), mode="edge")
+        if np.ndim(spec) == 3:
+            specular[ys, xs] = np.pad(np.asarray(spec, np.float32), ((pad, pad), (pad, pad), (0, 0)), mode="edge")
+            roughness[ys, xs] = np.pad(np.asarray(rough, np.float32), pad, mode="edge")
+        else:
+            specular[ys, xs] = spec
+            roughness[ys, xs] = rough
+    return {"diffuse": diffuse, "specular": specular, "roughness": roughness}, materials
+
+
+def _vector(value, n: int, what: str) -> list[float]:
+    v = np.asarray(value, dtype=np.float64).reshape(-1)
+    if v.size != n or not np.all(np.isfinite(v)):
+        raise PipelineError(f"scene description: {what} must be {n} numbers, got {value}")
+    return v.tolist()
+
+
+def scene_lights(description: dict) -> list[dict]:
+    """Lights: the toy form ``light`` {"center", "size" [sx, sz], "radiance"} (a horizontal rectangle facing
+    down) and the list ``lights`` of {"type": "area", "center", "size", "radiance"} and {"type": "point",
+    "position", "intensity" (RGB, W/sr-like)} -> one list of such dicts with their "type". A description needs
+    at least one light, or an ``environment`` or ``ambient`` radiance."""
+    out = []
+    light = description.get("light")
+    if light is not None:
+        if not isinstance(light, dict) or not {"center", "size", "radiance"} <= set(light):
+            raise PipelineError("scene description: 'light' needs center [x, y, z], size [sx, sz] and "
+                                "radiance [r, g, b]")
+        out.append({"type": "area", **{k: light[k] for k in ("center", "size", "radiance")}})
+    for i, item in enumerate(description.get("lights", []) or []):
+        kind = item.get("type") if isinstance(item, dict) else None
+        if kind == "area":
+            out.append({"type": "area", "center": _vector(item.get("center"), 3, f"lights[{i}].center"),
+                        "size": _vector(item.get("size"), 2, f"lights[{i}].size"),
+                        "radiance": _vector(item.get("radiance"), 3, f"lights[{i}].radiance")})
+        elif kind == "point":
+            out.append({"type": "point", "position": _vector(item.get("position"), 3, f"lights[{i}].position"),
+                        "intensity": _vector(item.get("intensity"), 3, f"lights[{i}].intensity")})
+        else:
+            raise PipelineError(f"scene description: lights[{i}] must have type area or point, got {item!r}")
+    if not out and not description.get("environment") and not np.any(np.asarray(description.get("ambient", 0)) > 0):
+        raise PipelineError("scene description: no light ('light', 'lights', 'environment' or 'ambient')")
+    return out
+
+
 def build_toy_scene(description: dict, seed: int) -> ToyScene:
     """Mesh + true material atlas of the described room (see the module docstring). Deterministic in
     (``description``, ``seed``); the seed drives all texture randomness."""
     atlas_cfg = description.get("atlas", {})
     res = int(atlas_cfg.get("resolution", 2048))
     pad = int(atlas_cfg.get("padding_px", 8))
-    charts = _all_charts(description, float(atlas_cfg.get("object_density", 2.0)))
+    charts = scene_charts(description, float(atlas_cfg.get("object_density", 2.0)))
+    lights = scene_lights(description)
     density = pack_charts(charts, res, pad)
     parts = list(dict.fromkeys(c.part for c in charts))
-
-    diffuse = np.zeros((res, res, 3), np.float32)
-    specular = np.zeros((res, res, 3), np.float32)
-    roughness = np.zeros((res, res), np.float32)
-    materials = {}
-    for ci, chart in enumerate(charts):
-        mat = _material_of(description, chart.part)
-        pi = parts.index(chart.part)
-        x0, y0, w, h = chart.rect
-        d = mat.get("diffuse", 0.5)
-        if isinstance(d, dict):
-            img = texture_image(_resolve_texture(description, d), chart, seed * 1009 + 31 * pi + ci)
-        else:
-            img = np.broadcast_to(rgb_value(d, f"{chart.part} diffuse"), (h, w, 3))
-        spec = rgb_value(mat.get("specular", 0.0), f"{chart.part} specular")
-        rough = float(mat.get("roughness", 1.0))
-        if not 0 <= rough <= 1:
-            raise PipelineError(f"scene description: {chart.part} roughness must be in [0, 1], got {rough}")
-        materials[chart.part] = {"specular": spec.tolist(), "roughness": rough,
-                                 "diffuse": None if isinstance(d, dict) else rgb_value(d, "").tolist()}
-        # Interior plus edge-replicated padding.
-        ys, xs = slice(y0 - pad, y0 + h + pad), slice(x0 - pad, x0 + w + pad)
-        diffuse[ys, xs] = np.pad(np.asarray(img, np.float32), ((pad, pad), (pad, pad), (0, 0)), mode="edge")
-        specular[ys, xs] = spec
-        roughness[ys, xs] = rough
+    atlas, materials = fill_atlas(description, charts, parts, res, pad, seed)
 
     verts, norms, uvs, faces, fpart = [], [], [], [], []
     offset = 0
@@ -175,15 +256,12 @@ def build_toy_scene(description: dict, seed: int) -> ToyScene:
     remap = np.cumsum(used) - 1
     mesh = Mesh(np.concatenate(verts)[used].astype(np.float32), remap[faces_all].astype(np.int32),
                 np.concatenate(norms)[used].astype(np.float32), None, np.concatenate(uvs)[used].astype(np.float32))
-
     light = description.get("light")
-    if not isinstance(light, dict) or not {"center", "size", "radiance"} <= set(light):
-        raise PipelineError("scene description: 'light' needs center [x, y, z], size [sx, sz] and radiance [r, g, b]")
-    return ToyScene(mesh=mesh, atlas={"diffuse": diffuse, "specular": specular, "roughness": roughness},
-                    face_part=np.concatenate(fpart).astype(np.int32), parts=parts,
+    return ToyScene(mesh=mesh, atlas=atlas, face_part=np.concatenate(fpart).astype(np.int32), parts=parts,
                     charts=[{"name": c.name, "part": c.part, "rect": list(c.rect)} for c in charts],
-                    light={k: light[k] for k in ("center", "size", "radiance")}, texel_density=density,
-                    materials=materials)
+                    light=None if light is None else {k: light[k] for k in ("center", "size", "radiance")},
+                    texel_density=density, materials=materials, lights=lights,
+                    environment=description.get("environment"))
 
 
 def part_material_classes(scene: ToyScene, params: GroundTruthParams) -> dict[str, dict]:

@@ -14,10 +14,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.cameras import Camera
+from ..core.image_io import GroundTruthView
+from ..core.pixels import pixel_grid
 from .scene import denoise, sensor_dict
 from .variant import use_mitsuba
 
 log = logging.getLogger(__name__)
+
+# 2 x 2 stratified sub-pixel offsets: the denoiser's albedo / normal guides are box-filtered like the image.
+AUX_OFFSETS = ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))
 
 
 @dataclass(frozen=True)
@@ -31,13 +36,14 @@ class RenderedRadiance:
 
 
 def render_radiance(scene, camera: Camera, spp: int, integrator, seed: int,
-                    guides: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None) -> RenderedRadiance:
+                    guides: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None,
+                    quality: str = "high") -> RenderedRadiance:
     """Path-trace ``camera``'s view of the Mitsuba ``scene`` with ``integrator`` at ``spp`` samples and ``seed``.
 
     ``guides``: None renders with Mitsuba's default gaussian filter and no denoiser; otherwise a function
     returning the denoiser's noise-free (albedo (H, W, 3) in [0, 1], normal (H, W, 3) world) guides, and the
-    view is rendered with the ``box`` filter (uncorrelated pixel noise, which OIDN needs) and denoised.
-    Non-finite radiance values are set to 0 and counted in the log.
+    view is rendered with the ``box`` filter (uncorrelated pixel noise, which OIDN needs) and denoised
+    (OIDN ``quality``: high, balanced or fast). Non-finite radiance values are set to 0 and counted in the log.
     """
     mi = use_mitsuba()
     rfilter = "gaussian" if guides is None else "box"
@@ -55,7 +61,94 @@ def render_radiance(scene, camera: Camera, spp: int, integrator, seed: int,
     if guides is not None:
         t1 = time.perf_counter()
         albedo, normal = guides()
-        rgb = denoise(rgb, albedo, normal)
+        rgb = denoise(rgb, albedo, normal, quality)
         t_denoise = time.perf_counter() - t1
         log.info("denoised (OIDN, albedo + normal guides) in %.2f s", t_denoise)
     return RenderedRadiance(rgb, rfilter, t_render, t_denoise)
+
+
+@dataclass(frozen=True)
+class MeshViewMaps:
+    """What one view of a textured-mesh scene sees, from ray casting (no path tracing).
+
+    Through the pixel centres: ``depth`` (H, W) z (m), ``valid`` (H, W) bool (the pixel sees the mesh, not an
+    emitter or the environment), ``normals`` (H, W, 3) world shading normals, ``diffuse``, ``specular``
+    (H, W, 3) and ``roughness`` (H, W) of the mesh's BSDF textures (linear), ``triangle`` (H, W) int32 (-1
+    where not valid); all 0 where not valid. Denoiser guides, box-filtered like the image (mean over
+    :data:`AUX_OFFSETS`): ``guide_albedo`` (H, W, 3) diffuse + specular clipped to [0, 1], 1 on other shapes
+    (emitters: OIDN keeps their colour), 0 where nothing is hit; ``guide_normal`` (H, W, 3).
+    """
+
+    depth: np.ndarray
+    valid: np.ndarray
+    normals: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+    triangle: np.ndarray
+    guide_albedo: np.ndarray
+    guide_normal: np.ndarray
+
+    def ground_truth(self, radiance: np.ndarray) -> GroundTruthView:
+        """The view's :class:`GroundTruthView` with ``radiance`` (H, W, 3) linear RGB."""
+        return GroundTruthView(radiance, self.depth, self.valid, self.normals, self.diffuse, self.specular,
+                               self.roughness)
+
+
+def mesh_view_maps(scene, camera: Camera, mesh_index: int) -> MeshViewMaps:
+    """:class:`MeshViewMaps` of ``camera`` in the Mitsuba ``scene`` whose shape ``mesh_index`` (in
+    ``scene.shapes()``) is the material mesh with the project's ``cook_torrance`` BSDF. One ray cast of the
+    pixel centres and the 2 x 2 sub-pixel offsets together; the material values are the BSDF's own textures
+    evaluated at the hits (Mitsuba's bilinear bitmap lookup, the twin of :func:`sample_atlas`)."""
+    import drjit as dr
+
+    mi = use_mitsuba()
+    if not mi.variant().startswith(("llvm_", "cuda_")):
+        from ..core.errors import PipelineError
+
+        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
+                            f"got {mi.variant()}")
+    shape = scene.shapes()[mesh_index]
+    bsdf = shape.bsdf()
+    if not hasattr(bsdf, "m_diffuse"):
+        raise ValueError(f"shape {mesh_index} ({shape.id()}) does not have the project's cook_torrance BSDF")
+    w, h = int(camera.width), int(camera.height)
+    offsets = ((0.5, 0.5),) + AUX_OFFSETS
+    dirs = np.concatenate([camera.pixel_rays(pixel_grid(w, h, off)) for off in offsets]).astype(np.float32)
+    n = len(dirs)
+    o = [float(c) for c in camera.center]
+    ray = mi.Ray3f(mi.Point3f(*o), mi.Vector3f(*np.ascontiguousarray(dirs.T)))
+    si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=True)
+    hit = si.is_valid()
+    on_mesh = hit & (si.shape == mi.ShapePtr(shape))
+    diffuse = dr.select(on_mesh, bsdf.m_diffuse.eval(si, on_mesh), 0.0)
+    specular = dr.select(on_mesh, bsdf.m_specular.eval(si, on_mesh), 0.0)
+    rough = bsdf.m_roughness.eval(si, on_mesh)
+    roughness = dr.select(on_mesh, (rough[0] + rough[1] + rough[2]) * (1.0 / 3.0), 0.0)
+    normal = dr.select(hit, si.sh_frame.n, 0.0)
+    t = dr.select(hit, si.t, 0.0)
+    prim = dr.select(on_mesh, mi.Int32(si.prim_index), -1)
+    dr.eval(hit, on_mesh, diffuse, specular, roughness, normal, t, prim)
+
+    def rgb(x):
+        return np.nan_to_num(np.stack([np.asarray(x[i], np.float32).reshape(n) for i in range(3)], 1))
+
+    hit_np, mesh_np = np.asarray(hit, bool).reshape(n), np.asarray(on_mesh, bool).reshape(n)
+    d_np, s_np, n_np = rgb(diffuse), rgb(specular), rgb(normal)
+    r_np = np.nan_to_num(np.asarray(roughness, np.float32).reshape(n))
+    depth = np.where(mesh_np, np.asarray(t, np.float64).reshape(n) * (dirs @ camera.forward), 0.0)
+    tri = np.asarray(prim, np.int32).reshape(n)
+    k = len(offsets)
+    albedo = np.where(mesh_np[:, None], np.clip(d_np + s_np, 0, 1), hit_np[:, None].astype(np.float32))
+    centre = slice(0, h * w)
+
+    def img(a):
+        return a[centre].reshape((h, w) + a.shape[1:])
+
+    valid = img(mesh_np)
+    return MeshViewMaps(depth=np.nan_to_num(img(depth)).astype(np.float32), valid=valid,
+                        normals=np.where(valid[..., None], img(n_np), 0.0).astype(np.float32),
+                        diffuse=np.clip(img(d_np), 0, 1), specular=np.clip(img(s_np), 0, 1),
+                        roughness=np.clip(img(r_np), 0, 1), triangle=np.where(valid, img(tri), -1).astype(np.int32),
+                        guide_albedo=albedo[h * w:].reshape(k - 1, h, w, 3).mean(0).astype(np.float32),
+                        guide_normal=n_np[h * w:].reshape(k - 1, h, w, 3).mean(0).astype(np.float32))

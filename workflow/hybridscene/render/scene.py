@@ -101,14 +101,44 @@ def area_light(center, size, radiance) -> dict:
             "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [float(r) for r in radiance]}}}
 
 
+def point_light(position, intensity) -> dict:
+    """Isotropic point light at ``position`` (m) with linear RGB radiant ``intensity`` (per steradian)."""
+    return {"type": "point", "position": [float(c) for c in position],
+            "intensity": {"type": "rgb", "value": [float(i) for i in intensity]}}
+
+
+def environment_emitter(image: np.ndarray) -> dict:
+    """Mitsuba ``envmap`` of an (H, 2H, 3) linear RGB latitude-longitude radiance image, +Y up (row 0 the
+    zenith; the direction of each column: :func:`hybridscene.data.textures.environment_image`)."""
+    mi = use_mitsuba()
+    img = np.ascontiguousarray(np.asarray(image, dtype=np.float32))
+    if img.ndim != 3 or img.shape[2] != 3 or img.shape[1] != 2 * img.shape[0]:
+        raise ValueError(f"environment image must be (H, 2H, 3), got {img.shape}")
+    return {"type": "envmap", "bitmap": mi.Bitmap(img)}
+
+
 def scene_dict(mesh: Mesh, atlas: dict[str, np.ndarray], a_min: float, light: dict | None = None,
-               ambient=None, integrator: dict | None = None, sensor: dict | None = None) -> dict:
+               ambient=None, integrator: dict | None = None, sensor: dict | None = None,
+               lights: list[dict] | None = None, environment: np.ndarray | None = None) -> dict:
     """Mitsuba scene dict: ``mesh`` (key "mesh", cook_torrance with the atlas), the optional area
-    ``light`` ({"center", "size", "radiance"}, key "light"), an optional constant environment ``ambient``
-    (linear RGB), an optional integrator and sensor dict."""
+    ``light`` ({"center", "size", "radiance"}, key "light"), further ``lights`` (keys "light_<i>":
+    {"type": "area", "center", "size", "radiance"} or {"type": "point", "position", "intensity"}), an optional
+    constant environment ``ambient`` (linear RGB) or ``environment`` image (:func:`environment_emitter`, key
+    "environment"), an optional integrator and sensor dict."""
     d = {"type": "scene", "mesh": mesh_to_mitsuba(mesh, "mesh", atlas_bsdf(atlas, a_min))}
     if light is not None:
         d["light"] = area_light(light["center"], light["size"], light["radiance"])
+    for i, item in enumerate(lights or []):
+        if item["type"] == "area":
+            d[f"light_{i}"] = area_light(item["center"], item["size"], item["radiance"])
+        elif item["type"] == "point":
+            d[f"light_{i}"] = point_light(item["position"], item["intensity"])
+        else:
+            raise ValueError(f"light {i}: unknown type {item['type']!r} (area, point)")
+    if environment is not None and ambient is not None:
+        raise ValueError("scene_dict: give an environment image or an ambient radiance, not both")
+    if environment is not None:
+        d["environment"] = environment_emitter(environment)
     if ambient is not None and np.any(np.asarray(ambient, float) > 0):
         d["ambient"] = {"type": "constant", "radiance": {"type": "rgb", "value": [float(a) for a in ambient]}}
     if integrator is not None:
@@ -199,9 +229,11 @@ def auto_max_depth(scene, origins: np.ndarray, atlas: dict[str, np.ndarray], tol
     return depth, why
 
 
-def denoise(color: np.ndarray, albedo: np.ndarray | None = None, normal: np.ndarray | None = None) -> np.ndarray:
-    """OIDN (``pyoidn``, RT filter, HDR, high quality) on an (H, W, 3) linear image; ``albedo`` in [0, 1] and
-    ``normal`` in [-1, 1] are optional noise-free guides of the same shape. Returns float32 (H, W, 3) >= 0."""
+def denoise(color: np.ndarray, albedo: np.ndarray | None = None, normal: np.ndarray | None = None,
+            quality: str = "high") -> np.ndarray:
+    """OIDN (``pyoidn``, RT filter, HDR, ``quality`` high, balanced or fast) on an (H, W, 3) linear image;
+    ``albedo`` in [0, 1] and ``normal`` in [-1, 1] are optional noise-free guides of the same shape. Returns
+    float32 (H, W, 3) >= 0. Measured at 320x192 on 2 busy cores: high 0.33 s, balanced 0.15 s, fast 0.09 s."""
     import pyoidn
 
     c = np.ascontiguousarray(np.maximum(color, 0).astype(np.float32))
@@ -209,7 +241,7 @@ def denoise(color: np.ndarray, albedo: np.ndarray | None = None, normal: np.ndar
     n = None if normal is None else np.ascontiguousarray(np.clip(normal, -1, 1).astype(np.float32))
     if n is not None and a is None:
         raise ValueError("denoise: OIDN needs an albedo image when a normal image is given")
-    out = pyoidn.denoise(c, a, n, hdr=True, clean_aux=a is not None, quality="high")
+    out = pyoidn.denoise(c, a, n, hdr=True, clean_aux=a is not None, quality=quality)
     return np.maximum(np.nan_to_num(np.asarray(out, np.float32), nan=0.0, posinf=0.0), 0.0)
 
 
