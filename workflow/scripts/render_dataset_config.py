@@ -15,6 +15,7 @@ offsets of the capture section come on top.
 
 import logging
 import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -46,7 +47,7 @@ def main(configuration: str, mesh: str, cameras: str, stats: str, capture: str, 
     from hybridscene.render.scene import auto_max_depth, mesh_shape_index, scene_dict
     from hybridscene.render.variant import use_mitsuba
 
-    t_start = time.perf_counter()
+    t_start, cpu_start, load_start = time.perf_counter(), time.process_time(), os.getloadavg()[0]
     desc = resolve_description(configuration, None)
     try:
         info = configuration_info(desc)
@@ -84,7 +85,7 @@ def main(configuration: str, mesh: str, cameras: str, stats: str, capture: str, 
 
     tally = ViewTally()
     shots, per_view = [], {"render": 0.0, "denoise": 0.0, "ground_truth": 0.0, "write": 0.0}
-    t_views = time.perf_counter()
+    t_views, cpu_views = time.perf_counter(), time.process_time()
     for index, cam in enumerate(cams):
         seed = render_seed(cap.seed, index)
         t0 = time.perf_counter()
@@ -121,16 +122,21 @@ def main(configuration: str, mesh: str, cameras: str, stats: str, capture: str, 
                     "render_seconds": shot.render_seconds, "denoise_seconds": shot.denoise_seconds,
                     "render_seed": seed, "variant": mi.variant()})
     per_view["write"] = time.perf_counter() - t0
-    t_views = time.perf_counter() - t_views
+    t_views, cpu_views = time.perf_counter() - t_views, time.process_time() - cpu_views
     n = len(cams)
-    total = time.perf_counter() - t_start
-    log.info("%d views in %.1f s (%.2f views/s; %.2f views/s with build and set-up)", n, t_views, n / t_views,
-             n / total)
+    total, cpu_total = time.perf_counter() - t_start, time.process_time() - cpu_start
+    load = 0.5 * (load_start + os.getloadavg()[0])
+    log.info("%d views in %.1f s (%.2f views/s; %.2f views/s with build and set-up; %.2f CPU s per view; "
+             "load average %.1f on %d cores)", n, t_views, n / t_views, n / total, cpu_views / n, load,
+             os.cpu_count())
     write_json(stats, {"configuration": info["configuration"], "split": info["split"],
                        "base_room": info["base_room"], "views": n, "width": cams[0].width,
                        "height": cams[0].height, "spp": spp, "max_depth": max_depth, "base_exposure_ev": base_ev,
                        "seconds": {"total": total, "build_and_setup": total - t_views, "scene_load": t_load,
                                    "views": t_views, "per_view": {k: v / n for k, v in per_view.items()}},
+                       # CPU time of all threads (the machine is shared: wall time depends on the other jobs).
+                       "cpu_seconds": {"total": cpu_total, "views": cpu_views}, "load_average": load,
+                       "cores": os.cpu_count(),
                        "variant": mi.variant(), "tally": tally.as_dict()})
 
 

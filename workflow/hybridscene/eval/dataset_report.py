@@ -77,6 +77,7 @@ def summarize(stats: list[dict]) -> dict:
         rooms[s["base_room"]] = rooms.get(s["base_room"], 0) + 1
         splits.setdefault(s["split"], []).append(s["configuration"])
     total_s = float(sum(seconds))
+    cpu = float(sum(s.get("cpu_seconds", {}).get("total", 0.0) for s in stats))
     first = stats[0]
     return {
         "configurations": len(stats), "views": views, "width": first["width"], "height": first["height"],
@@ -89,6 +90,10 @@ def summarize(stats: list[dict]) -> dict:
                                       "max": round(float(np.max(seconds)), 2), "total": round(total_s, 1)},
         "seconds_per_view": {k: round(float(np.mean([s["seconds"]["per_view"][k] for s in stats])), 4)
                              for k in first["seconds"]["per_view"]},
+        # CPU seconds of the render jobs (all threads, build and set-up included) per view, and the load average
+        # the jobs saw: on a shared machine wall time depends on the other jobs, CPU time much less.
+        "cpu_seconds_per_view": round(cpu / views, 4) if views else None,
+        "load_average": round(float(np.mean([s.get("load_average", 0.0) for s in stats])), 2),
         "material_mix": {"kinds": _shares(kinds), "classes": _shares(classes)},
         "histograms": {"bins": HIST_BINS, "range": [0.0, 1.0],
                        "diffuse_luminance": hist["D"].tolist(), "specular_luminance": hist["S"].tolist(),
