@@ -755,12 +755,13 @@ properties:
         minimum: 0.0
         default: 0.01
       border_px:
-        description: a view counts where the point projects at least this many pixels inside it
+        description: 'a view counts where the point projects at least this many pixels inside it (0.5: the whole
+          bilinear footprint)'
         type: number
-        minimum: 0.0
+        minimum: 0.5
         default: 0.5
       chunk_pixels:
-        description: 'pixels processed together (memory: about 10 bytes x views x chunk)'
+        description: 'pixels processed together (memory: about 100 bytes per pixel and other view that sees it)'
         type: integer
         minimum: 1
         default: 524288

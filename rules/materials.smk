@@ -1,4 +1,6 @@
-# Materials: the reprojected multi-view statistics of each view (the inputs of the material networks).
+# Materials: the reprojected multi-view statistics of each view (the inputs of the material networks): the mesh
+# is ray cast once per view (render_mesh_depth), each view's statistics read the depth maps of the views that may
+# see it (material_stats).
 
 # Colours of the statistics by material_stats.images (folders under results/{scene}/).
 STATS_IMAGE_FOLDERS = {"linear": "mvs/images", "harmonized": "harmonize/images"}
@@ -23,26 +25,57 @@ def stats_mesh(w):
     return f"results/{w.scene}/mvs/global_mesh.ply"
 
 
+def stats_surfaces(w):
+    return expand("results/{scene}/materials/surface/{view}.exr", scene=w.scene, view=registered_views(w.scene))
+
+
+rule render_mesh_depth:
+    input:
+        mesh=stats_mesh,
+        cameras=rules.metric_cameras.output.metric,
+    output:
+        surface="results/{scene}/materials/surface/{view}.exr",
+    params:
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/render_mesh_depth/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/render_mesh_depth/{view}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+        # gpu: ray cast with Mitsuba's cuda_ad_rgb when a GPU is usable.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/render_mesh_depth.py"
+
+
 rule material_stats:
     input:
         stats_images,
-        mesh=stats_mesh,
+        stats_surfaces,
         cameras=rules.metric_cameras.output.metric,
     output:
         stats="results/{scene}/materials/stats/{view}.exr",
     params:
         stage=lambda w: stage_params("material_stats"),
+        surfaces=lambda w: f"results/{w.scene}/materials/surface",
         images=stats_image_folder,
         view=lambda w: w.view,
     log:
         "results/{scene}/logs/material_stats/{view}.log",
     benchmark:
         "results/{scene}/benchmarks/material_stats/{view}.tsv"
-    threads: 2
+    # One thread: the statistics are many small torch kernels; with 2 threads on 2 busy cores they ran 3-8x
+    # slower than with 1 (OpenMP threads waiting on each other, measured with other jobs beside).
+    threads: 1
     resources:
         mem_mb=4000,
         runtime=10,
-        # gpu: the statistics run on CUDA through torch when torch sees a GPU, the ray casting with cuda_ad_rgb.
+        # gpu: the statistics run on CUDA through torch when torch sees a GPU.
         gpu=1,
     conda:
         "../envs/dense.yaml"

@@ -287,21 +287,34 @@ def test_mesh_with_a_hole():
 
 
 @pytest.mark.requires_vectorized
-def test_stage_writes_statistics_and_names_a_bad_file(tmp_path, load_stage):
+def test_stages_write_statistics_and_name_a_bad_file(tmp_path, load_stage):
+    """render_mesh_depth per view, then material_stats: the same statistics as in one process; a NaN in an image
+    is a PipelineError naming the file."""
     mesh, colours = holed_scene()
     cams = holed_views()[:4]
-    images = gbuffer_images(mesh, colours, cams, {c.name: 1.0 for c in cams})
+    images = gbuffer_images(mesh, colours, cams, {c.name: 1.0 + 0.2 * k for k, c in enumerate(cams)})
     write_ply(tmp_path / "mesh.ply", mesh)
     save_cameras(tmp_path / "cameras.json", cams)
-    (tmp_path / "images").mkdir()
     for name, im in images.items():
         write_rgb(tmp_path / "images" / f"{name}.exr", im)
-    stage = load_stage("material_stats")
+    render, stats_stage = load_stage("render_mesh_depth"), load_stage("material_stats")
+    for c in cams:
+        render.main(str(tmp_path / "mesh.ply"), str(tmp_path / "cameras.json"),
+                    str(tmp_path / "surface" / f"{c.name}.exr"), c.name, render.Params())
     out = tmp_path / "stats" / "v0.exr"
-    stage.main(str(tmp_path / "mesh.ply"), str(tmp_path / "cameras.json"), str(tmp_path / "images"), str(out),
-               "v0", StatsParams(max_views=2))
+    params = StatsParams(max_views=2)
+
+    def run(view, path):
+        stats_stage.main(str(tmp_path / "cameras.json"), str(tmp_path / "surface"), str(tmp_path / "images"),
+                         str(path), view, params)
+
+    run("v0", out)
     got = read_statistics(out, cams[0], geometry=True)
+    direct, _ = view_statistics(mesh, cams, "v0", images.__getitem__, params)
     assert got.count.max() == 2 and (got.count[~got.valid] == 0).all()
+    np.testing.assert_array_equal(got.count, direct.count)
+    for key in ("min", "median", "max", "normals", "depth"):
+        np.testing.assert_allclose(getattr(got, key), getattr(direct, key), rtol=1e-5, atol=1e-6)
     bad = images["v2"].copy()
     bad[5, 5] = np.nan
     import OpenImageIO as oiio  # write_exr refuses NaN: write the file directly
@@ -313,5 +326,25 @@ def test_stage_writes_statistics_and_names_a_bad_file(tmp_path, load_stage):
     o.write_image(np.ascontiguousarray(bad))
     o.close()
     with pytest.raises(PipelineError, match=r"v2\.exr.*NaN"):
-        stage.main(str(tmp_path / "mesh.ply"), str(tmp_path / "cameras.json"), str(tmp_path / "images"),
-                   str(tmp_path / "stats" / "v1.exr"), "v1", StatsParams())
+        run("v1", tmp_path / "stats" / "v1.exr")
+    with pytest.raises(PipelineError, match="no faces"):
+        write_ply(tmp_path / "empty.ply", Mesh(mesh.vertices))
+        render.main(str(tmp_path / "empty.ply"), str(tmp_path / "cameras.json"), str(tmp_path / "e.exr"), "v0",
+                    render.Params())
+
+
+def test_cpu_kernels_agree_with_torch():
+    """The NumPy kernels used on the CPU give what the torch ones (used on CUDA) give."""
+    import torch
+    from hybridscene.appearance.view_statistics import _nonzero, _smallest_k, _sort_rows
+
+    g = torch.Generator().manual_seed(0)
+    t = torch.rand((500, 13), generator=g)
+    t[t < 0.2] = float("inf")
+    assert torch.equal(_sort_rows(torch, t), t.sort(dim=1).values)
+    cost = torch.rand((500, 9), generator=g)
+    for k in (1, 4, 9):
+        got = _smallest_k(torch, cost, k).sort(dim=1).values
+        assert torch.equal(got, torch.topk(cost, k, dim=1, largest=False).indices.sort(dim=1).values)
+    mask = torch.rand(1000, generator=g) < 0.3
+    assert torch.equal(_nonzero(torch, mask), torch.nonzero(mask).squeeze(1))

@@ -18,8 +18,10 @@ A pixel no other view sees gets its own colour as min, median and max and a coun
 surface (background, a hole of the mesh) the same, with ``valid`` 0, depth and normal 0. Black and saturated
 values are ordinary observations (no value is a sentinel). The statistics are torch, vectorized over the
 pixels, and run unchanged on the CPU and on CUDA (:func:`hybridscene.core.threads.torch_device`); the other
-views are a loop. :func:`view_statistics` adds the ray casting (Mitsuba G-buffer of view i, a depth buffer
-of each other view that may see it) to :func:`reproject_statistics`.
+views are a loop. On the CPU three kernels go through NumPy, which is several times faster there (nonzero,
+the sort of short rows, argpartition: :func:`_nonzero`, :func:`_sort_rows`, :func:`_smallest_k`); on CUDA they
+are torch's. :func:`view_statistics` adds the ray casting (Mitsuba G-buffer of view i, a depth buffer of each
+other view that may see it) to :func:`reproject_statistics`.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
-from ..core.image_io import ViewStatistics
+from ..core.image_io import DepthMap, ViewStatistics
 from ..core.mesh_io import Mesh
 from ..core.params import param
 
@@ -58,10 +60,10 @@ class StatsParams:
     depth_tolerance: float = param(0.01, "depth test: |z - z_view| <= 1.5 (this + tan(alpha) / f) z at each "
                                    "pixel of the bilinear footprint (relative; f: focal length in pixels)",
                                    minimum=0.0)
-    border_px: float = param(0.5, "a view counts where the point projects at least this many pixels inside it",
-                             minimum=0.0)
-    chunk_pixels: int = param(1 << 19, "pixels processed together (memory: about 10 bytes x views x chunk)",
-                              minimum=1)
+    border_px: float = param(0.5, "a view counts where the point projects at least this many pixels inside it "
+                             "(0.5: the whole bilinear footprint)", minimum=0.5)
+    chunk_pixels: int = param(1 << 19, "pixels processed together (memory: about 100 bytes per pixel and other "
+                              "view that sees it)", minimum=1)
 
 
 @dataclass
@@ -83,7 +85,9 @@ def _check_image(image: np.ndarray, camera: Camera, what: str) -> None:
 
 
 class _Source:
-    """One other view on the device: camera matrices as float32 tensors, flattened depth and image."""
+    """One other view on the device: the (5, 9) matrix that maps a point's features (:func:`_features`) to
+    (u, v, z) = K [R | t] P (pixel coordinates times z), n . (P - C) and |P - C|^2; the minimum and maximum depth
+    over each 2 x 2 bilinear footprint of its depth buffer, and its image (both flattened)."""
 
     def __init__(self, torch, src: SourceView, dev):
         cam = src.camera
@@ -92,69 +96,120 @@ class _Source:
             raise ValueError(f"depth of view {cam.name}: expected ({cam.height}, {cam.width}), got {depth.shape}")
         _check_image(np.asarray(src.image), cam, "image")
         self.name, self.w, self.h, self.f = cam.name, cam.width, cam.height, float(cam.K[0, 0])
-        f32 = dict(dtype=torch.float32, device=dev)
-        self.R, self.t = torch.tensor(cam.R, **f32), torch.tensor(cam.t, **f32)
-        self.K, self.C = torch.tensor(cam.K, **f32), torch.tensor(cam.center, **f32)
-        self.depth = torch.as_tensor(depth, device=dev).reshape(-1)
+        c = cam.center
+        B = np.zeros((9, 5))
+        B[:4, :3] = (cam.K @ np.hstack([cam.R, cam.t[:, None]])).T
+        B[4:7, 3], B[7, 3] = -c, 1.0
+        B[:3, 4], B[3, 4], B[8, 4] = -2.0 * c, c @ c, 1.0
+        self.B = torch.tensor(B.T, dtype=torch.float32, device=dev)  # (5, 9)
+        # Footprint of a point at pixel coordinates (x, y): pixels (x0, y0) .. (x0 + 1, y0 + 1) with
+        # x0 = floor(x - 0.5), clamped to the image (the last row and column repeated).
+        d = torch.as_tensor(depth, device=dev)
+        d = torch.cat([d, d[:, -1:]], dim=1)
+        d = torch.cat([d, d[-1:]], dim=0)
+        lo = torch.minimum(torch.minimum(d[:-1, :-1], d[:-1, 1:]), torch.minimum(d[1:, :-1], d[1:, 1:]))
+        hi = torch.maximum(torch.maximum(d[:-1, :-1], d[:-1, 1:]), torch.maximum(d[1:, :-1], d[1:, 1:]))
+        self.depth_range = torch.stack([lo, hi], dim=-1).reshape(-1, 2)  # (H * W, 2)
         self.image = torch.as_tensor(np.asarray(src.image, np.float32), device=dev).reshape(-1, 3)
 
-    def pixel(self, P):
-        """(N, 3) world points -> pixel coordinates x, y (N,) and camera depth z (N,)."""
-        cam = P @ self.R.T + self.t
-        z = cam[:, 2]
-        uvw = cam @ self.K.T
-        zs = z.clamp_min(1e-9)
-        return uvw[:, 0] / zs, uvw[:, 1] / zs, z
-
-    def footprint(self, x, y):
-        """The 4 flat pixel indices of the bilinear footprint of (x, y) and the weights of pixel (x0+1, y0+1)."""
-        xf, yf = x - 0.5, y - 0.5
-        x0, y0 = xf.floor(), yf.floor()
-        fx, fy = xf - x0, yf - y0
-        x0, y0 = x0.long(), y0.long()
-        xa, xb = x0.clamp(0, self.w - 1), (x0 + 1).clamp(0, self.w - 1)
-        ya, yb = y0.clamp(0, self.h - 1), (y0 + 1).clamp(0, self.h - 1)
-        return (ya * self.w + xa, ya * self.w + xb, yb * self.w + xa, yb * self.w + xb), fx, fy
-
-    def observe(self, P, n, params: StatsParams):
-        """Which of the (N, 3) points P with unit normals n this view sees -> (visible (N,) bool,
-        cos(alpha) (N,), distance d (N,) m)."""
-        x, y, z = self.pixel(P)
-        ray = P - self.C
-        dist = ray.norm(dim=1)
-        cos = (ray * n).sum(dim=1) / dist.clamp_min(1e-12)
-        m = params.border_px
-        ok = (z > 1e-6) & (x >= m) & (x <= self.w - m) & (y >= m) & (y <= self.h - m) & (cos < -params.min_cos)
+    def observe(self, torch, feats, params: StatsParams):
+        """Which of the N points (``feats`` (9, N), :func:`_features`) this view sees -> (indices (V,) into the
+        N points, cos(alpha) (V,), distance (V,) m, and where: the flat index (V,) of the top-left pixel of the
+        bilinear footprint and the weights fx, fy (V,) of its right column and bottom row)."""
+        q = self.B @ feats  # (5, N); 6x faster than (N, 9) @ (9, 5) on the CPU (measured)
+        u, v, z, s = q[0], q[1], q[2], q[3]
+        m = params.border_px  # >= 0.5: the footprint's top-left pixel is inside the image
+        ok = (z > 1e-6) & (u >= m * z) & (u <= (self.w - m) * z) & (v >= m * z) & (v <= (self.h - m) * z) & (s < 0)
+        idx = _nonzero(torch, ok)
+        pick = torch.index_select  # much faster than advanced indexing on the CPU (3-4x, measured)
+        u, v, z, s, d2 = pick(q, 1, idx).unbind(dim=0)
+        dist = d2.clamp_min(1e-12).sqrt()
+        cos = s / dist
         # The surface may change depth by z tan(alpha) / f over a pixel; the footprint pixels are up to 1.5 px away.
         c = (-cos).clamp(min=max(params.min_cos, 1e-3), max=1.0)
         tol = 1.5 * z * (params.depth_tolerance + (1.0 - c * c).sqrt() / c / self.f)
-        for idx in self.footprint(x, y)[0]:
-            d = self.depth[idx]
-            ok &= (d > 0) & ((d - z).abs() <= tol)
-        return ok, cos, dist
+        xf, yf = u / z - 0.5, v / z - 0.5
+        x0, y0 = xf.floor(), yf.floor()
+        flat = (y0 * self.w + x0).long().clamp(0, self.w * self.h - 1)
+        rng = pick(self.depth_range, 0, flat)
+        keep = (cos < -params.min_cos) & (rng[:, 0] > 0) & (rng[:, 0] >= z - tol) & (rng[:, 1] <= z + tol)
+        keep = _nonzero(torch, keep)
+        return (pick(idx, 0, keep), pick(cos, 0, keep), pick(dist, 0, keep), pick(flat, 0, keep),
+                pick(xf - x0, 0, keep), pick(yf - y0, 0, keep))
 
-    def colour(self, P):
-        """Bilinear linear RGB (N, 3) at the projections of the points P (N, 3)."""
-        x, y, _ = self.pixel(P)
-        (aa, ab, ba, bb), fx, fy = self.footprint(x, y)
+    def colour(self, torch, flat, fx, fy):
+        """Bilinear linear RGB (V, 3) of the footprints :meth:`observe` returned (as core.pixels.bilinear: the
+        second column and row are the first at the image border)."""
+        pick, im = torch.index_select, self.image
+        x1 = torch.where(flat % self.w < self.w - 1, 1, 0)
+        y1 = torch.where(flat < (self.h - 1) * self.w, self.w, 0)
         fx, fy = fx[:, None], fy[:, None]
-        im = self.image
-        return (im[aa] * (1 - fx) * (1 - fy) + im[ab] * fx * (1 - fy) + im[ba] * (1 - fx) * fy
-                + im[bb] * fx * fy)
+        return ((pick(im, 0, flat) * (1 - fx) + pick(im, 0, flat + x1) * fx) * (1 - fy)
+                + (pick(im, 0, flat + y1) * (1 - fx) + pick(im, 0, flat + y1 + x1) * fx) * fy)
 
 
-def _stats_of(torch, values, ok):
-    """Per channel min, median, max over the valid entries: ``values`` (S, N, 3), ``ok`` (S, N) bool with at
-    least one valid entry per column -> three (N, 3)."""
-    inf = torch.tensor(float("inf"), dtype=values.dtype, device=values.device)
-    ordered = torch.where(ok[..., None], values, inf).sort(dim=0).values
-    n = ok.sum(dim=0)
+def _features(torch, P, n):
+    """(9, N) per point: P (3), 1, n (3), n . P, |P|^2 (what :class:`_Source` maps linearly)."""
+    return torch.cat([P, torch.ones_like(P[:, :1]), n, (n * P).sum(dim=1, keepdim=True),
+                      (P * P).sum(dim=1, keepdim=True)], dim=1).T.contiguous()
+
+
+def _nonzero(torch, mask):
+    """Indices (V,) of the True entries of a 1-D ``mask``; on the CPU through NumPy (8x faster, measured)."""
+    if mask.device.type == "cpu":
+        return torch.from_numpy(np.flatnonzero(mask.numpy()))
+    return torch.nonzero(mask).squeeze(1)
+
+
+def _sort_rows(torch, t):
+    """``t`` (R, S) sorted along S. On the CPU through NumPy: torch's CPU sort of many short rows is about 6x
+    slower (0.46 s against 0.074 s for 921600 rows of 13, measured on 2 cores)."""
+    if t.device.type == "cpu":
+        return torch.from_numpy(np.sort(t.numpy(), axis=1))
+    return t.sort(dim=1).values
+
+
+def _smallest_k(torch, t, k: int):
+    """Column indices (R, k) of the k smallest values of each row of ``t`` (R, M), in no particular order. On
+    the CPU through NumPy's argpartition (torch's CPU topk: 0.34 s against 0.14 s for 307200 rows of 41)."""
+    if t.device.type == "cpu":
+        return torch.from_numpy(np.argpartition(t.numpy(), k - 1, axis=1)[:, :k])
+    return torch.topk(t, k, dim=1, largest=False, sorted=False).indices
+
+
+def _select(torch, pix, view, rank, cost, n_pix: int, n_views: int, k: int):
+    """Of the visible (pixel, view) entries (ragged (V,): ``pix``, ``view``, ``rank`` (the entry's order among
+    its pixel's entries), ``cost``), the k of lowest cost per pixel -> (entry indices (E,), their slot 0..k-1
+    within the pixel (E,), entries per pixel (n_pix,), at most k)."""
+    pick, dev = torch.index_select, pix.device
+    count = torch.bincount(pix, minlength=n_pix)
+    few = pick(count, 0, pix) <= k  # pixels with at most k visible views keep them all, in the slot of their rank
+    kept = _nonzero(torch, few)
+    entries, slots = [kept], [pick(rank, 0, kept)]
+    many = _nonzero(torch, count > k)
+    if len(many):  # the others: the k smallest of a dense (pixels, views) cost table
+        row = torch.full((n_pix,), -1, dtype=torch.long, device=dev)
+        row[many] = torch.arange(len(many), device=dev)
+        e = _nonzero(torch, ~few)
+        cell = pick(row, 0, pick(pix, 0, e)) * n_views + pick(view, 0, e)
+        table = torch.full((len(many) * n_views,), float("inf"), device=dev).index_copy_(0, cell, pick(cost, 0, e))
+        entry = torch.zeros(len(many) * n_views, dtype=torch.long, device=dev).index_copy_(0, cell, e)
+        best = _smallest_k(torch, table.reshape(len(many), n_views), k)
+        entries.append(entry.reshape(len(many), n_views).gather(1, best).reshape(-1))
+        slots.append(torch.arange(k, device=dev).repeat(len(many)))
+    return torch.cat(entries), torch.cat(slots), count.clamp(max=k)
+
+
+def _stats_of(torch, values, n):
+    """Per row the min, median (of an even count the mean of the two middle values) and max of the first
+    ``n`` (R,) entries (>= 1) of ``values`` (R, S) whose other entries are +inf -> three (R,)."""
+    ordered = _sort_rows(torch, values)
 
     def rank(r):
-        return ordered.gather(0, r.reshape(1, -1, 1).expand(1, -1, 3))[0]
+        return ordered.gather(1, r[:, None])[:, 0]
 
     median = 0.5 * rank((n - 1) // 2) + 0.5 * rank(n // 2)  # halves first: no overflow for huge values
-    return ordered[0], median, rank(n - 1)
+    return ordered[:, 0], median, rank(n - 1)
 
 
 def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray, normal: np.ndarray,
@@ -171,9 +226,9 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
     pixels no other view sees), ``mean_count``, ``selected`` {source name: pixels it contributed to}).
     Raises ``ValueError`` for shapes that do not match the camera and for NaN or Inf in an image.
     """
-    from ..core.threads import torch_device
-
     import torch
+
+    from ..core.threads import torch_device
 
     dev = device if device is not None else torch_device()
     h, w = camera.height, camera.width
@@ -197,36 +252,51 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
 
     out = [own.clone() for _ in range(3)]  # min, median, max; the own colour where nothing else is known
     count = torch.zeros(h * w, dtype=torch.int32, device=dev)
-    selected = torch.zeros(len(srcs), dtype=torch.int64, device=dev)
+    selected = [0] * len(srcs)
     k = min(params.max_views, len(srcs))
+    pick = torch.index_select  # much faster than advanced indexing on the CPU (3-4x, measured)
     for a in range(0, len(idx) if k else 0, params.chunk_pixels):
         P, n, pix = P_all[a:a + params.chunk_pixels], n_all[a:a + params.chunk_pixels], idx[a:a + params.chunk_pixels]
-        seen = [s.observe(P, n, params) for s in srcs]
-        vis = torch.stack([v for v, _, _ in seen])  # (M, N)
-        dist = torch.stack([d for _, _, d in seen])
-        cos = torch.stack([c for _, c, _ in seen])
-        del seen
-        d_max = torch.where(vis, dist, torch.zeros_like(dist)).amax(dim=0).clamp_min(1e-12)
-        cost = torch.where(vis, cos + dist / d_max, torch.full_like(dist, float("inf")))
-        best, which = torch.topk(cost, k, dim=0, largest=False)  # (k, N), lowest cost first
-        chosen = torch.isfinite(best)
-        colours = torch.zeros((k, len(P), 3), dtype=torch.float32, device=dev)
-        slot, col = torch.nonzero(chosen, as_tuple=True)
-        src = which[slot, col]
-        order = torch.argsort(src)  # the chosen (slot, pixel) pairs grouped by view
-        slot, col = slot[order], col[order]
-        per_view = torch.bincount(src, minlength=len(srcs))
-        selected += per_view
-        start = 0
-        for s, c in zip(srcs, per_view.tolist()):
-            if c:
-                colours[slot[start:start + c], col[start:start + c]] = s.colour(P[col[start:start + c]])
-                start += c
-        values = torch.cat([own[pix][None], colours])
-        ok = torch.cat([torch.ones((1, len(P)), dtype=torch.bool, device=dev), chosen])
-        for o, v in zip(out, _stats_of(torch, values, ok)):
-            o[pix] = v
-        count[pix] = chosen.sum(dim=0).to(torch.int32)
+        feats = _features(torch, P, n)
+        seen, ranks = [], []
+        n_seen = torch.zeros(len(P), dtype=torch.long, device=dev)  # views seen so far per pixel
+        for s in srcs:
+            seen.append(s.observe(torch, feats, params))
+            ranks.append(pick(n_seen, 0, seen[-1][0]))
+            n_seen.index_add_(0, seen[-1][0], torch.ones_like(seen[-1][0]))
+        ends = np.cumsum([len(e[0]) for e in seen])  # the entries of view j are [ends[j - 1], ends[j])
+        e_pix, e_rank = torch.cat([e[0] for e in seen]), torch.cat(ranks)
+        e_view = torch.cat([torch.full_like(e[0], j) for j, e in enumerate(seen)])
+        e_cos, e_dist, e_flat, e_fx, e_fy = (torch.cat([e[i] for e in seen]) for i in range(1, 6))
+        del seen, ranks
+        if not len(e_pix):
+            continue
+        # cost_j = cos(alpha_j) + d_j / max_j d_j, the maximum over the views that see the point
+        d_max = torch.zeros(len(P), device=dev).scatter_reduce(0, e_pix, e_dist, "amax")
+        cost = e_cos + e_dist / pick(d_max, 0, e_pix).clamp_min(1e-12)
+        chosen, slot, n_obs = _select(torch, e_pix, e_view, e_rank, cost, len(P), len(srcs), k)
+        has = _nonzero(torch, n_obs > 0)  # the pixels with other views; the rest keep the own colour
+        row = torch.full((len(P),), -1, dtype=torch.long, device=dev)
+        row[has] = torch.arange(len(has), device=dev)
+        # values (pixels, channel, slot), +inf in the unused slots; the own colour in the last slot
+        s_max = int(n_obs.max()) + 1
+        values = torch.full((len(has), 3, s_max), float("inf"), device=dev)
+        values[:, :, s_max - 1] = pick(own, 0, pick(pix, 0, has))
+        slot_of = torch.full((len(e_pix),), -1, dtype=torch.long, device=dev).index_copy_(0, chosen, slot)
+        channel = s_max * torch.arange(3, device=dev)
+        for j, s in enumerate(srcs):  # the colours of the chosen entries only, view by view
+            start = int(ends[j - 1]) if j else 0
+            e = _nonzero(torch, slot_of[start:int(ends[j])] >= 0) + start
+            selected[j] += len(e)
+            if len(e):
+                at = (pick(row, 0, pick(e_pix, 0, e)) * (3 * s_max) + pick(slot_of, 0, e))[:, None] + channel
+                colour = s.colour(torch, pick(e_flat, 0, e), pick(e_fx, 0, e), pick(e_fy, 0, e))
+                values.view(-1).index_copy_(0, at.reshape(-1), colour.reshape(-1))
+        m = pick(n_obs, 0, has) + 1
+        where = pick(pix, 0, has)
+        for o, v in zip(out, _stats_of(torch, values.reshape(-1, s_max), m.repeat_interleave(3))):
+            o.index_copy_(0, where, v.reshape(-1, 3))
+        count.index_copy_(0, pix, n_obs.to(torch.int32))
 
     cnt = count.cpu().numpy().reshape(h, w)
     pos = np.where(valid[..., None], np.asarray(position, np.float64), 0.0)
@@ -239,7 +309,7 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
     n_valid = int(valid.sum())
     info = {"seconds": time.perf_counter() - t0, "pixels": n_valid, "unseen": int((valid & (cnt == 0)).sum()),
             "mean_count": float(cnt[valid].mean()) if n_valid else 0.0,
-            "selected": {s.name: int(c) for s, c in zip(srcs, selected.cpu().tolist())}}
+            "selected": {s.name: c for s, c in zip(srcs, selected)}}
     return stats, info
 
 
@@ -256,16 +326,45 @@ def may_see(camera: Camera, points: np.ndarray, normals: np.ndarray, params: Sta
                        & (xy[:, 1] <= camera.height - m) & (cos < -params.min_cos)))
 
 
+def surface_points(camera: Camera, z: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float64 world points at depth ``z`` (H, W) (m, along the camera axis) through the pixel centres
+    of ``camera`` (meaningless where z is 0)."""
+    from ..core.pixels import pixel_grid
+
+    pts = camera.unproject(pixel_grid(camera.width, camera.height), np.asarray(z, np.float64).ravel())
+    return pts.reshape(camera.height, camera.width, 3)
+
+
+def candidate_views(camera: Camera, surface: DepthMap, cameras: list[Camera], params: StatsParams) -> list[Camera]:
+    """The cameras other than ``camera`` that :func:`may_see` the surface of ``surface`` (its depth map with
+    normals facing it), tested on up to about 20000 of its points."""
+    P = surface_points(camera, surface.z)[surface.valid]
+    n = np.asarray(surface.normals, np.float64)[surface.valid]
+    probe = slice(None, None, max(1, len(P) // 20000))
+    return [c for c in cameras if c.name != camera.name and may_see(c, P[probe], n[probe], params)]
+
+
+def render_surface(scene, camera: Camera) -> DepthMap:
+    """Depth and normals of a mesh in ``camera`` (stage ``render_mesh_depth``), ray cast with Mitsuba: ``scene``
+    from :func:`~hybridscene.render.scene.mesh_scene` (no vertex normals: face normals). z (m), valid, world
+    normals turned to face the camera (0 where no surface)."""
+    from ..render.gbuffer import render_gbuffer
+
+    g = render_gbuffer(scene, camera)
+    n = g["normal"].astype(np.float32)
+    back = np.einsum("hwc,hwc->hw", camera.center - g["position"].astype(np.float64), n) < 0
+    n[back] *= -1
+    return DepthMap(g["depth"], g["valid"], np.where(g["valid"][..., None], n, 0.0).astype(np.float32))
+
+
 def view_statistics(mesh: Mesh, cameras: list[Camera], view: str, load_image: Callable[[str], np.ndarray],
                     params: StatsParams, device=None) -> tuple[ViewStatistics, dict]:
-    """:func:`reproject_statistics` of ``view`` on ``mesh`` (metres, the frame of ``cameras``): the G-buffer of
-    the view (face normals) and the depth buffer of each other camera that :func:`may_see` its surface are ray
-    cast with Mitsuba. ``load_image(name)`` -> (H, W, 3) linear float32 of that camera's size.
-
-    info adds to that of :func:`reproject_statistics`: ``candidates`` (other views used), ``skipped`` (other
-    views that cannot see the view's surface), ``render_seconds`` (ray casting).
-    """
-    from ..render.gbuffer import render_depth, render_gbuffer
+    """The whole computation in one process (the stages split it: ``render_mesh_depth`` renders each view once,
+    ``material_stats`` reads them): :func:`render_surface` of ``view`` on ``mesh`` (metres, the frame of
+    ``cameras``), the depth buffer of each of its :func:`candidate_views`, :func:`reproject_statistics`.
+    ``load_image(name)`` -> (H, W, 3) linear float32 of that camera's size. info adds ``candidates``,
+    ``skipped`` (names) and ``render_seconds`` (ray casting) to that of :func:`reproject_statistics`."""
+    from ..render.gbuffer import render_depth
     from ..render.scene import mesh_scene
 
     by_name = {c.name: c for c in cameras}
@@ -273,20 +372,14 @@ def view_statistics(mesh: Mesh, cameras: list[Camera], view: str, load_image: Ca
         raise PipelineError(f"view {view!r} is not among the {len(cameras)} cameras")
     ref = by_name[view]
     t0 = time.perf_counter()
-    scene = mesh_scene(mesh)  # no vertex normals: the G-buffer normals are face normals
-    g = render_gbuffer(scene, ref)
-    valid = g["valid"]
-    P, n = g["position"][valid].astype(np.float64), g["normal"][valid].astype(np.float64)
-    n = np.where(np.einsum("ij,ij->i", ref.center - P, n)[:, None] < 0, -n, n)
-    probe = slice(None, None, max(1, len(P) // 20000))  # enough points to tell whether a view overlaps
-    others = [c for c in cameras if c.name != view]
-    candidates = [c for c in others if may_see(c, P[probe], n[probe], params)]
-    depths = [render_depth(scene, c) for c in candidates]
+    scene = mesh_scene(mesh)
+    surface = render_surface(scene, ref)
+    candidates = candidate_views(ref, surface, cameras, params)
+    sources = [SourceView(c, render_depth(scene, c), load_image(c.name)) for c in candidates]
     render_seconds = time.perf_counter() - t0
-    sources = [SourceView(c, d, load_image(c.name)) for c, d in zip(candidates, depths)]
-    stats, info = reproject_statistics(ref, load_image(view), g["position"], g["normal"], valid, sources, params,
-                                       depth=g["depth"], device=device)
+    stats, info = reproject_statistics(ref, load_image(view), surface_points(ref, surface.z), surface.normals,
+                                       surface.valid, sources, params, depth=surface.z, device=device)
     used = {c.name for c in candidates}
-    info.update(candidates=sorted(used), skipped=[c.name for c in others if c.name not in used],
+    info.update(candidates=sorted(used), skipped=[c.name for c in cameras if c.name not in used | {view}],
                 render_seconds=render_seconds)
     return stats, info
