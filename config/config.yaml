@@ -92,6 +92,27 @@ estimate_depth:
   refine_range: 1.5
   edge_rel_depth: 0.02
   normal_radius: 2
+  propagation_iterations: 3
+  propagation_distances: [2, 8]
+  propagation_delta: 0.02
+  propagation_margin: 0.05
+refine_depth:
+  iterations: 2
+  geom_weight: 0.3
+  geom_max_px: 2.0
+  downscale: 2
+  window: 5
+  top_k: 3
+  max_neighbours: 8
+  distances: [2, 8]
+  delta: 0.01
+  margin: 0.05
+  max_cost: 0.5
+  min_support: 2
+  min_rel_std: 0.01
+  plane_chunk: 16
+  edge_rel_depth: 0.02
+  normal_radius: 2
 filter_depth:
   max_rel_depth: 0.01
   max_reproj_px: 1.0

@@ -69,8 +69,11 @@ properties:
     description: Neighbour views and depth ranges for MVS.
     x-params: hybridscene.geometry.view_selection:SelectParams
   estimate_depth:
-    description: Per-view depth estimation (plane sweep, ZNCC).
+    description: Per-view depth estimation (plane sweep, ZNCC, PatchMatch propagation of slanted planes).
     x-params: hybridscene.geometry.plane_sweep:DepthParams
+  refine_depth:
+    description: Geometric refinement of the depth maps (PatchMatch with a reprojection-error cost).
+    x-params: hybridscene.geometry.depth_refinement:RefineParams
   filter_depth:
     description: Multi-view geometric consistency filter of the depth maps.
     x-params: hybridscene.geometry.depth_filter:FilterParams

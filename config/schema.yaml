@@ -231,7 +231,7 @@ properties:
         minimum: 0
         default: 20
   estimate_depth:
-    description: Per-view depth estimation (plane sweep, ZNCC).
+    description: Per-view depth estimation (plane sweep, ZNCC, PatchMatch propagation of slanted planes).
     type: object
     additionalProperties: false
     default: {}
@@ -298,6 +298,113 @@ properties:
         default: 0.02
       normal_radius:
         description: normals from depth differences over +-this many working pixels (box-smoothed)
+        type: integer
+        minimum: 1
+        default: 2
+      propagation_iterations:
+        description: PatchMatch iterations at the working level after the refinement (0 = plane sweep only)
+        type: integer
+        minimum: 0
+        default: 3
+      propagation_distances:
+        description: 'PatchMatch: planes propagate from pixels this far in 4 directions (working pixels)'
+        type: array
+        items:
+          type: integer
+        default: [2, 8]
+      propagation_delta:
+        description: 'PatchMatch: first relative inverse-depth perturbation (halves per iteration)'
+        type: number
+        minimum: 0.0
+        default: 0.02
+      propagation_margin:
+        description: 'PatchMatch: a pixel takes a new hypothesis only when it lowers its cost by more than this
+          (keeps the sweep''s sub-plane precision where it holds)'
+        type: number
+        minimum: 0.0
+        default: 0.05
+  refine_depth:
+    description: Geometric refinement of the depth maps (PatchMatch with a reprojection-error cost).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      iterations:
+        description: PatchMatch iterations with the geometric term (0 = pass the photometric map on)
+        type: integer
+        minimum: 0
+        default: 2
+      geom_weight:
+        description: weight of the reprojection error term (cost per working pixel of error)
+        type: number
+        minimum: 0.0
+        default: 0.3
+      geom_max_px:
+        description: the reprojection error term is capped at this (working pixels)
+        type: number
+        minimum: 0.0
+        default: 2.0
+      downscale:
+        description: works at 1/downscale of the image size
+        type: integer
+        minimum: 1
+        default: 2
+      window:
+        description: ZNCC window side (working pixels, odd, >= 3)
+        type: integer
+        minimum: 3
+        default: 5
+      top_k:
+        description: per pixel, the mean of the best top_k neighbour costs is the cost
+        type: integer
+        minimum: 1
+        default: 3
+      max_neighbours:
+        description: at most this many of the selected neighbours are used
+        type: integer
+        minimum: 1
+        default: 8
+      distances:
+        description: planes propagate from pixels this far in 4 directions (working pixels)
+        type: array
+        items:
+          type: integer
+        default: [2, 8]
+      delta:
+        description: first relative inverse-depth perturbation (halves per iteration)
+        type: number
+        minimum: 0.0
+        default: 0.01
+      margin:
+        description: a pixel takes a new hypothesis only when it lowers its cost by more than this
+        type: number
+        minimum: 0.0
+        default: 0.05
+      max_cost:
+        description: valid only where the photometric cost 1 - ZNCC is below this
+        type: number
+        default: 0.5
+      min_support:
+        description: a pixel invalid in the photometric map becomes valid only if this many neighbours' maps agree
+          with it within 1 working pixel
+        type: integer
+        minimum: 0
+        default: 2
+      min_rel_std:
+        description: valid only where local std / local mean of the luminance exceeds this
+        type: number
+        default: 0.01
+      plane_chunk:
+        description: hypothesis layers processed together (memory / speed trade-off)
+        type: integer
+        minimum: 1
+        default: 16
+      edge_rel_depth:
+        description: 'upsampling and normals: neighbours differing by more are a depth edge'
+        type: number
+        default: 0.02
+      normal_radius:
+        description: normals from depth differences over +-this many working pixels
         type: integer
         minimum: 1
         default: 2

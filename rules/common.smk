@@ -64,7 +64,7 @@ def dense_images(w):
 
 
 def dense_depths(kind):
-    """Input function: the depth maps of kind "depth_raw" or "depth" of all registered views."""
+    """Input function: the depth maps of kind "depth_raw", "depth_geom" or "depth" of all registered views."""
     def inputs(w):
         return expand("results/{scene}/mvs/{kind}/{view}.exr", scene=w.scene, kind=kind,
                       view=registered_views(w.scene))

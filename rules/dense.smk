@@ -98,16 +98,45 @@ rule estimate_depth:
         "../workflow/scripts/estimate_depth.py"
 
 
-rule filter_depth:
+rule refine_depth:
     input:
         dense_depths("depth_raw"),
+        dense_images,
+        cameras=rules.metric_cameras.output.metric,
+        neighbours=rules.select_views.output.neighbours,
+    output:
+        refined="results/{scene}/mvs/depth_geom/{view}.exr",
+    params:
+        stage=lambda w: stage_params("refine_depth"),
+        images=lambda w: f"results/{w.scene}/mvs/images",
+        depths=lambda w: f"results/{w.scene}/mvs/depth_raw",
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/refine_depth/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/refine_depth/{view}.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=10,
+        # gpu: PatchMatch runs on CUDA through torch when torch sees a GPU, else on the CPU.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/refine_depth.py"
+
+
+rule filter_depth:
+    input:
+        dense_depths("depth_geom"),
         cameras=rules.metric_cameras.output.metric,
         neighbours=rules.select_views.output.neighbours,
     output:
         filtered="results/{scene}/mvs/depth/{view}.exr",
     params:
         stage=lambda w: stage_params("filter_depth"),
-        depths=lambda w: f"results/{w.scene}/mvs/depth_raw",
+        depths=lambda w: f"results/{w.scene}/mvs/depth_geom",
         view=lambda w: w.view,
     log:
         "results/{scene}/logs/filter_depth/{view}.log",

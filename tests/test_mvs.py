@@ -187,7 +187,8 @@ def test_select_neighbours_prefers_good_angles():
 
 @pytest.mark.requires_vectorized
 def test_stages_end_to_end(synth, tmp_path, load_stage):
-    """select_views -> estimate_depth (all views) -> filter_depth -> fuse_depth; fused points near the mesh."""
+    """select_views -> estimate_depth (all views) -> refine_depth -> filter_depth -> fuse_depth; the refined
+    maps at least as complete and as accurate as the photometric ones; fused points near the mesh."""
     from scipy.spatial import cKDTree
 
     cams, images = synth["cams"], synth["images"]
@@ -212,11 +213,25 @@ def test_stages_end_to_end(synth, tmp_path, load_stage):
     for c in cams:
         est.main(str(tmp_path / "cameras.json"), str(img_dir), str(tmp_path / "neighbours.json"),
                  str(tmp_path / "depth" / f"{c.name}.exr"), c.name, est.Params(downscale=1, num_planes=32, top_k=2))
+    ref = load_stage("refine_depth")
+    for c in cams:
+        ref.main(str(tmp_path / "cameras.json"), str(img_dir), str(tmp_path / "neighbours.json"),
+                 str(tmp_path / "depth"), c.name, str(tmp_path / "geom" / f"{c.name}.exr"),
+                 ref.Params(downscale=1, top_k=2))
+    geom = read_exr(tmp_path / "geom" / "view_001.exr", DEPTH)
+    photo = read_exr(tmp_path / "depth" / "view_001.exr", DEPTH)
+
+    def good(m):  # valid and within 1% of the truth
+        return (m[..., 1] > 0) & (np.abs(m[..., 0] - gt1) < 0.01 * np.maximum(gt1, 1e-6))
+
+    # Measured: 4762 of 5700 valid pixels within 1% after refinement, 4615 of 5631 before.
+    n_good, n_valid = good(geom).sum(), (geom[..., 1] > 0).sum()
+    assert n_good >= good(photo).sum() and n_good / n_valid >= good(photo).sum() / (photo[..., 1] > 0).sum()
     flt = load_stage("filter_depth")
     for c in cams:
-        flt.main(str(tmp_path / "cameras.json"), str(tmp_path / "neighbours.json"), str(tmp_path / "depth"), c.name,
+        flt.main(str(tmp_path / "cameras.json"), str(tmp_path / "neighbours.json"), str(tmp_path / "geom"), c.name,
                  str(tmp_path / "filtered" / f"{c.name}.exr"), flt.Params(min_consistent=1))
-    raw = read_exr(tmp_path / "depth" / "view_001.exr", DEPTH)
+    raw = geom
     filt = read_exr(tmp_path / "filtered" / "view_001.exr", DEPTH + ("consistent",))
     assert filt[..., 1].sum() <= raw[..., 1].sum() and filt[..., 1].sum() > 0.3 * raw[..., 1].sum()
     rel = np.abs(filt[..., 0] - gt1) / np.maximum(gt1, 1e-6)

@@ -87,3 +87,17 @@ def upsample_depth(depth: np.ndarray, valid: np.ndarray, width: int, height: int
     out = np.where(smooth, bil, np.where(near_v, near_d, 0.0))
     out_valid = smooth | near_v
     return out.astype(np.float32), out_valid, near_idx
+
+
+def maps_at_camera_size(depth: np.ndarray, valid: np.ndarray, cost: np.ndarray, work_cam: Camera, cam: Camera,
+                        edge_rel: float, normal_radius: int) -> dict:
+    """Working-resolution maps of a depth estimator -> the camera's size: ``depth`` (H, W) float32 z in metres
+    (0 where invalid), ``valid`` bool, ``normal`` (H, W, 3) float32 world-space normals facing the camera (0 where
+    unknown), ``cost`` (H, W) float32 (2 where not finite). ``depth``/``valid``/``cost``: (h, w) at the size of
+    ``work_cam`` (the same camera scaled); depth is upsampled by :func:`upsample_depth`, the rest by nearest."""
+    n_w, n_ok = normals_from_depth(depth, valid, work_cam, edge_rel, normal_radius)
+    full_d, full_v, near = upsample_depth(depth, valid, cam.width, cam.height, edge_rel)
+    ny, nx = near[..., 0], near[..., 1]
+    full_n = np.where((full_v & n_ok[ny, nx])[..., None], n_w[ny, nx], 0.0)
+    full_c = np.where(np.isfinite(cost), cost, 2.0)[ny, nx]
+    return {"depth": full_d, "valid": full_v, "normal": full_n.astype(np.float32), "cost": full_c.astype(np.float32)}

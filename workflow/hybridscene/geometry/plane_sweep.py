@@ -40,11 +40,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.cameras import Camera
-from ..core.colour import luminance
 from ..core.errors import PipelineError
 from ..core.params import param
-from ..core.pixels import pixel_grid
-from .depth_maps import normals_from_depth, upsample_depth
+from .depth_maps import maps_at_camera_size
+from .matching_cost import MatchLevel, parabola_min
+from .patch_match import propagate
 
 log = logging.getLogger(__name__)
 
@@ -79,15 +79,15 @@ class DepthParams:
     edge_rel_depth: float = param(0.02, "upsampling and normals: neighbours differing by more are a depth edge")
     normal_radius: int = param(2, "normals from depth differences over +-this many working pixels (box-smoothed)",
                                minimum=1)
-
-
-def _box(x, k: int):
-    """Mean over a k x k window (separable, borders averaged over the pixels inside). x: (B, C, H, W)."""
-    import torch.nn.functional as F
-
-    r = k // 2
-    x = F.avg_pool2d(x, (1, k), stride=1, padding=(0, r), count_include_pad=False)
-    return F.avg_pool2d(x, (k, 1), stride=1, padding=(r, 0), count_include_pad=False)
+    propagation_iterations: int = param(3, "PatchMatch iterations at the working level after the refinement "
+                                        "(0 = plane sweep only)", minimum=0)
+    propagation_distances: list[int] = param([2, 8], "PatchMatch: planes propagate from pixels this far in 4 "
+                                             "directions (working pixels)")
+    propagation_delta: float = param(0.02, "PatchMatch: first relative inverse-depth perturbation (halves per "
+                                     "iteration)", minimum=0.0)
+    propagation_margin: float = param(0.05, "PatchMatch: a pixel takes a new hypothesis only when it lowers its cost "
+                                      "by more than this (keeps the sweep's sub-plane precision where it holds)",
+                                      minimum=0.0)
 
 
 def _plane_normals(slant_deg: float) -> np.ndarray:
@@ -97,101 +97,6 @@ def _plane_normals(slant_deg: float) -> np.ndarray:
         s, c = math.sin(math.radians(slant_deg)), math.cos(math.radians(slant_deg))
         ns += [np.array([s, 0, -c]), np.array([-s, 0, -c]), np.array([0, s, -c]), np.array([0, -s, -c])]
     return np.stack(ns)
-
-
-class _Level:
-    """Reference and source luminance at one working resolution, with the per-pixel warp terms."""
-
-    def __init__(self, ref_image, ref_cam, src_images, src_cams, downscale: int, window: int, dev):
-        import torch
-
-        from ..core.image_io import resize_linear
-
-        def lum_at(img, cam):
-            img = np.asarray(img, np.float32)
-            lum = luminance(img) if img.ndim == 3 else img
-            wc = cam.scaled(downscale)
-            if downscale != 1:
-                lum = resize_linear(lum[..., None], wc.width, wc.height)[..., 0]
-            return torch.from_numpy(np.ascontiguousarray(lum)).to(dev), wc
-
-        self.dev, self.kw = dev, window
-        self.ref, self.cam = lum_at(ref_image, ref_cam)
-        h, w = self.h, self.w = self.ref.shape
-        ref4 = self.ref[None, None]
-        mu = _box(ref4, window)
-        var = (_box(ref4 * ref4, window) - mu * mu).clamp_min(0)
-        self.mu_r, self.var_r = mu[0, 0], var[0, 0]
-        self.rel_std = (var.sqrt() / mu.abs().clamp_min(1e-6))[0, 0].cpu().numpy()
-        centres = torch.from_numpy(pixel_grid(w, h).T.copy()).to(dev)  # (2, N) pixel centres (x, y), row-major
-        pix = torch.cat([centres, torch.ones((1, h * w), device=dev, dtype=torch.float64)])
-        self.rays = torch.from_numpy(np.linalg.inv(self.cam.K)).to(dev) @ pix  # (3, N), z = 1
-        self.r_c = np.linalg.inv(self.cam.K) @ np.array([w / 2, h / 2, 1.0])
-        self.srcs = []
-        for img, cam in zip(src_images, src_cams):
-            sl, sc = lum_at(img, cam)
-            R_rel = sc.R @ ref_cam.R.T
-            t_rel = sc.t - R_rel @ ref_cam.t
-            Kt = torch.from_numpy(sc.K).to(dev)
-            A = (Kt @ torch.from_numpy(R_rel).to(dev) @ self.rays).float()  # (3, N)
-            b = (Kt @ torch.from_numpy(t_rel).to(dev)).float()  # (3,)
-            self.srcs.append((sl[None, None], A, b, sc.width, sc.height))
-
-    def sweep(self, lam, k_top: int, min_rel_std: float):
-        """(nd, N) z depth hypotheses per pixel -> (nd, h, w) aggregated cost (top-k mean of 1 - ZNCC)."""
-        import torch
-        import torch.nn.functional as F
-
-        nd, h, w, dev = lam.shape[0], self.h, self.w, self.dev
-        # Running sorted top-k (smallest first) by insertion: 2k elementwise ops per source, no sort.
-        best = [torch.full((nd, h, w), 2.0, device=dev) for _ in range(k_top)]
-        buf = torch.empty((nd, 3, h, w), device=dev)
-        two = torch.tensor(2.0, device=dev)
-        for s_img, A, b, sw, sh in self.srcs:
-            P = torch.addcmul(b[None, :, None], lam[:, None, :], A[None])  # (nd, 3, N) homogeneous pixels
-            z = P[:, 2]
-            front = z > 1e-6
-            zs = torch.where(front, z, torch.ones_like(z))
-            u, v = P[:, 0] / zs, P[:, 1] / zs
-            inside = (front & (u >= 0) & (v >= 0) & (u <= sw) & (v <= sh)).view(nd, h, w)
-            grid = torch.stack([u.mul_(2.0 / sw).sub_(1.0), v.mul_(2.0 / sh).sub_(1.0)], dim=-1).view(nd, h, w, 2)
-            smp = F.grid_sample(s_img.expand(nd, 1, -1, -1), grid, mode="bilinear",
-                                padding_mode="border", align_corners=False)[:, 0]  # (nd, h, w)
-            buf[:, 0] = smp
-            torch.mul(smp, smp, out=buf[:, 1])
-            torch.mul(smp, self.ref, out=buf[:, 2])
-            stats = _box(buf, self.kw)
-            mu_s = stats[:, 0]
-            var_s = stats[:, 1].addcmul_(mu_s, mu_s, value=-1.0).clamp_min_(0)
-            cov = stats[:, 2].addcmul_(mu_s, self.mu_r, value=-1.0)
-            textured = var_s > (min_rel_std * 0.5) ** 2 * mu_s * mu_s
-            cost = (1.0 - cov / torch.sqrt(var_s * self.var_r + 1e-20)).clamp_(0, 2)
-            cost = torch.where(inside & textured, cost, two)
-            prev = None
-            for j in range(k_top):  # insert cost into the sorted list best[0] <= best[1] <= ...
-                cj = cost if prev is None else torch.maximum(prev, cost)
-                prev = best[j]
-                best[j] = torch.minimum(best[j], cj)
-        agg = best[0]
-        for j in range(1, k_top):
-            agg = agg + best[j]
-        return agg / k_top
-
-
-def _parabola(volume):
-    """(D, h, w) costs -> (best cost, fractional index (float64), winner strictly inside)."""
-    import torch
-
-    nd = volume.shape[0]
-    cmin, idx = volume.min(0)
-    inner = (idx > 0) & (idx < nd - 1)
-    i0 = idx.clamp(1, nd - 2)
-    cm = volume.gather(0, (i0 - 1)[None])[0]
-    cp = volume.gather(0, (i0 + 1)[None])[0]
-    denom = cm - 2 * cmin + cp
-    delta = torch.where(inner & (denom > 1e-9), 0.5 * (cm - cp) / denom.clamp_min(1e-9),
-                        torch.zeros_like(denom)).clamp(-0.5, 0.5)
-    return cmin, idx.double() + delta.double(), inner
 
 
 def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.ndarray],
@@ -227,8 +132,8 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
     src_cams, src_images = list(src_cams)[: p.max_neighbours], list(src_images)[: p.max_neighbours]
     k_top = max(1, min(p.top_k, len(src_cams)))
     coarse_f = max(1, int(p.coarse_factor))
-    fine = _Level(ref_image, ref_cam, src_images, src_cams, p.downscale, p.window, dev)
-    coarse = fine if coarse_f == 1 else _Level(ref_image, ref_cam, src_images, src_cams, p.downscale * coarse_f,
+    fine = MatchLevel(ref_image, ref_cam, src_images, src_cams, p.downscale, p.window, dev)
+    coarse = fine if coarse_f == 1 else MatchLevel(ref_image, ref_cam, src_images, src_cams, p.downscale * coarse_f,
                                                p.window, dev)
 
     # 1. Plane sweep at the coarse level.
@@ -247,9 +152,9 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         for c0 in range(0, p.num_planes, p.plane_chunk):
             lam = (1.0 / inv[c0: c0 + p.plane_chunk])[:, None] * ratio[None]  # (nd, N)
             in_range = ((lam >= depth_min * 0.999) & (lam <= depth_max * 1.001)).view(-1, h, w)
-            agg = lv.sweep(lam.float(), k_top, p.min_rel_std)
+            agg = lv.cost(lam.float(), k_top, p.min_rel_std)
             volume[c0: c0 + len(lam)] = torch.where(in_range, agg, torch.full_like(agg, 2.0))
-        cmin, fidx, inner = _parabola(volume)
+        cmin, fidx, inner = parabola_min(volume)
         del volume
         depth = (1.0 / (inv[0] + fidx * step)) * ratio.view(h, w)
         better = cmin < best_cost
@@ -257,13 +162,15 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         best_depth = torch.where(better, depth, best_depth)
         best_inner = torch.where(better, inner, best_inner)
 
-    # 2. Upsample (inverse depth, bilinear) to the fine level and refine with per-pixel hypotheses.
+    # 2. Upsample inverse depth to the fine level, weighted by the coarse confidence (a low-cost coarse pixel
+    # outweighs a high-cost neighbour: edges and weak texture take the better side), then refine with
+    # per-pixel hypotheses around it.
     if fine is not coarse:
         def up(x, mode):
-            return F.interpolate(x[None, None].double(),
-                                 size=(fine.h, fine.w), mode=mode,
+            return F.interpolate(x[None, None].double(), size=(fine.h, fine.w), mode=mode,
                                  **({"align_corners": False} if mode == "bilinear" else {}))[0, 0]
-        inv_d = up(1.0 / best_depth, "bilinear")
+        conf = torch.exp(-best_cost.double() / 0.1) + 1e-6
+        inv_d = up(conf / best_depth, "bilinear") / up(conf, "bilinear")
         best_inner = up(best_inner, "nearest") > 0.5
         best_cost = up(best_cost, "nearest").float()
     else:
@@ -274,14 +181,25 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         spacing = abs(step) * p.refine_range / r_n
         offs = torch.arange(-r_n, r_n + 1, device=dev, dtype=torch.float64) * spacing
         inv_h = (inv_d.view(1, -1) + offs[:, None]).clamp_min(1e-9)  # (2R+1, N)
-        vol = torch.cat([fine.sweep((1.0 / inv_h[i: i + p.plane_chunk]).float(), k_top, p.min_rel_std)
+        vol = torch.cat([fine.cost((1.0 / inv_h[i: i + p.plane_chunk]).float(), k_top, p.min_rel_std)
                          for i in range(0, len(offs), p.plane_chunk)]).view(len(offs), h, w)
-        cmin, fidx, inner = _parabola(vol)
+        cmin, fidx, inner = parabola_min(vol)
         del vol
         inv_d = (inv_d + (fidx - r_n) * spacing).clamp_min(1e-9)
         best_cost = cmin
         best_inner = best_inner & inner  # no minimum inside the refinement span: unreliable
     best_depth = 1.0 / inv_d
+
+    # 3. PatchMatch propagation of slanted planes (patch_match.py): pixels left at a bound of the sweep or
+    # of the refinement become valid when a propagated or perturbed plane scores better.
+    if p.propagation_iterations > 0:
+        best_depth = best_depth.clamp(depth_min, depth_max)
+        best_depth, best_cost, moved = propagate(
+            fine, best_depth, depth_min, depth_max, iterations=p.propagation_iterations,
+            distances=tuple(int(d) for d in p.propagation_distances), delta=p.propagation_delta,
+            normal_radius=p.normal_radius, k_top=k_top, min_rel_std=p.min_rel_std, margin=p.propagation_margin,
+            chunk=p.plane_chunk)
+        best_inner = best_inner | moved
 
     cost = best_cost.cpu().numpy()
     depth = best_depth.cpu().numpy()
@@ -294,11 +212,6 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
              "high_cost": int((textured & ~ok_cost).sum()),
              "at_bound": int((textured & ok_cost & ~(inner & in_range)).sum()),
              "valid": int(valid.sum()), "working_size": [w, h], "sweep_size": [coarse.w, coarse.h]}
-    depth = np.where(valid, depth, 0.0)
-    n_w, n_ok = normals_from_depth(depth, valid, fine.cam, p.edge_rel_depth, p.normal_radius)
-    full_d, full_v, near = upsample_depth(depth, valid, ref_cam.width, ref_cam.height, p.edge_rel_depth)
-    ny, nx = near[..., 0], near[..., 1]
-    full_n = np.where((full_v & n_ok[ny, nx])[..., None], n_w[ny, nx], 0.0)
-    full_c = np.where(np.isfinite(cost), cost, 2.0)[ny, nx]
-    return {"depth": full_d, "valid": full_v, "normal": full_n.astype(np.float32),
-            "cost": full_c.astype(np.float32), "stats": stats}
+    full = maps_at_camera_size(np.where(valid, depth, 0.0), valid, cost, fine.cam, ref_cam, p.edge_rel_depth,
+                               p.normal_radius)
+    return {**full, "stats": stats}
