@@ -14,6 +14,12 @@ else the ground truth of a synthetic scene (``capture/gt/mesh.ply``, ``capture/g
 captured photos decoded to linear (``--source`` forces one). Writes
 ``results/<scene>/report/benchmark_material_stats.{json,md,png}``.
 Usage: ``python benchmarks/material_stats.py [--scene toy] [--views 3] [--repeats 2] [--source auto|mvs|gt]``.
+
+Measured on the toy scene (true mesh, 3 views of 640x480, 41 candidate views each, CPU, one torch thread, on 2
+cores shared with other jobs at a load average of about 13): statistics only 2.9-3.1 s wall, 1.8-2.0 s CPU per
+view for 1, 4 and 12 views (2.3 s CPU with all 14.4 visible views per pixel); the median with 12 views is within
+3% of the median over all views, with 1 view 13%; render_mesh_depth 0.5 s per view, a material_stats job
+3.5 s. The issue's goal (0.15 s per 640x480 view) is not reached on this CPU; CUDA was not available to measure.
 """
 
 import argparse
@@ -163,21 +169,23 @@ def main(argv=None) -> None:
 
         every, _ = run(len(sources))
         for k in SELECTED + (len(sources),):
-            seconds = []
+            seconds, cpu = [], []
             for _ in range(args.repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 stats, more = run(k)
                 seconds.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
             label = k if k in SELECTED else "all"
-            per_setting.setdefault(label, []).append({"seconds": min(seconds), "mean_count": more["mean_count"],
-                                                      **disagreement(stats, every)})
+            per_setting.setdefault(label, []).append({"seconds": min(seconds), "cpu_seconds": min(cpu),
+                                                      "mean_count": more["mean_count"], **disagreement(stats, every)})
         context.append({"view": ref.name, "pixels": int(surface.valid.sum()), "candidates": len(sources),
                         "render_seconds": render_seconds})
         print(context[-1], {k: v[-1]["seconds"] for k, v in per_setting.items()}, flush=True)
     render_job_seconds, job_seconds = stage_jobs(cams, load_image, mesh, refs[0].name, base)
     rows = []
     for label, runs in per_setting.items():
-        row = {"max_views": label, "seconds_per_view": float(np.mean([r["seconds"] for r in runs]))}
+        row = {"max_views": label, "seconds_per_view": float(np.mean([r["seconds"] for r in runs])),
+               "cpu_seconds_per_view": float(np.mean([r["cpu_seconds"] for r in runs]))}
         for key in ("mean_count", "min_diff_pct", "median_diff_pct", "max_diff_pct"):
             row[key] = float(np.mean([r[key] for r in runs]))
         rows.append(row)
@@ -188,10 +196,12 @@ def main(argv=None) -> None:
             "mean_candidates": float(np.mean([c["candidates"] for c in context])),
             "ray_cast_seconds_per_view": float(np.mean([c["render_seconds"] for c in context])),
             "render_mesh_depth_job_seconds": render_job_seconds, "material_stats_job_seconds": job_seconds,
-            "note": "seconds_per_view: reproject_statistics only (depth, normals, depth buffers, images in "
-                    "memory); ray_cast_seconds_per_view: in one process, the depth and normals of the view and the "
-                    "depth buffers of its candidate views (Mitsuba); render_mesh_depth_job_seconds: one job of that "
-                    "stage (once per view); material_stats_job_seconds: one job (EXR reads and write included)"}
+            "note": "seconds_per_view (wall) and cpu_seconds_per_view (process CPU time: with one thread the "
+                    "wall time of an otherwise idle machine): reproject_statistics only (depth, normals, depth "
+                    "buffers, images in memory); ray_cast_seconds_per_view: in one process, the depth and normals of "
+                    "the view and the depth buffers of its candidate views (Mitsuba); render_mesh_depth_job_seconds: "
+                    "one job of that stage (once per view); material_stats_job_seconds: one job (EXR reads and write "
+                    "included)"}
     (report / "benchmark_material_stats.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     write_table(report / "benchmark_material_stats.md", rows, list(rows[0]),
                 f"Reprojected statistics of {len(refs)} {w}x{h} views of {args.scene} ({described}; "

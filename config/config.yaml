@@ -205,8 +205,8 @@ dataset_tiny:
   contact_sheet: 3
 # Materials (rules/materials.smk).
 material_stats:
-  mesh: global
-  images: linear
+  mesh_source: global
+  image_source: linear
   max_views: 12
   min_cos: 0.1
   depth_tolerance: 0.01

@@ -832,13 +832,13 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      mesh:
-        description: 'surface the pixels see (chosen by the rule): global = the MVS mesh (mvs/global_mesh.ply),
+      mesh_source:
+        description: 'surface the pixels see (chosen by the rules): global = the MVS mesh (mvs/global_mesh.ply),
           ground_truth = the true mesh of a synthetic scene (capture/gt/mesh.ply)'
         type: string
         enum: [global, ground_truth]
         default: global
-      images:
+      image_source:
         description: 'colours (chosen by the rule): linear = mvs/images, harmonized = harmonize/images'
         type: string
         enum: [linear, harmonized]

@@ -2,12 +2,12 @@
 # is ray cast once per view (render_mesh_depth), each view's statistics read the depth maps of the views that may
 # see it (material_stats).
 
-# Colours of the statistics by material_stats.images (folders under results/{scene}/).
+# Colours of the statistics by material_stats.image_source (folders under results/{scene}/).
 STATS_IMAGE_FOLDERS = {"linear": "mvs/images", "harmonized": "harmonize/images"}
 
 
 def stats_image_folder(w):
-    return f"results/{w.scene}/{STATS_IMAGE_FOLDERS[config['material_stats']['images']]}"
+    return f"results/{w.scene}/{STATS_IMAGE_FOLDERS[config['material_stats']['image_source']]}"
 
 
 def stats_images(w):
@@ -16,10 +16,10 @@ def stats_images(w):
 
 
 def stats_mesh(w):
-    """material_stats.mesh: the global MVS mesh, or the true mesh of a synthetic scene."""
-    if config["material_stats"]["mesh"] == "ground_truth":
+    """material_stats.mesh_source: the global MVS mesh, or the true mesh of a synthetic scene."""
+    if config["material_stats"]["mesh_source"] == "ground_truth":
         if not is_synthetic(w.scene):
-            raise ValueError(f"material_stats.mesh: ground_truth needs a synthetic scene, {w.scene} is of kind "
+            raise ValueError(f"material_stats.mesh_source: ground_truth needs a synthetic scene, {w.scene} is of kind "
                              f"{scene_cfg(w.scene)['kind']}")
         return f"results/{w.scene}/capture/gt/mesh.ply"
     return f"results/{w.scene}/mvs/global_mesh.ply"

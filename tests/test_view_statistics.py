@@ -348,3 +348,14 @@ def test_cpu_kernels_agree_with_torch():
         assert torch.equal(got, torch.topk(cost, k, dim=1, largest=False).indices.sort(dim=1).values)
     mask = torch.rand(1000, generator=g) < 0.3
     assert torch.equal(_nonzero(torch, mask), torch.nonzero(mask).squeeze(1))
+
+
+def test_stage_command_lines(repo):
+    """Both stages run from the command line (no flag of a parameter collides with an input's)."""
+    import subprocess
+    import sys
+
+    for script in ("render_mesh_depth", "material_stats"):
+        res = subprocess.run([sys.executable, str(repo / "workflow" / "scripts" / f"{script}.py"), "--help"],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0 and "--view" in res.stdout, res.stderr

@@ -25,7 +25,7 @@ def main(cameras: str, surfaces: str, images: str, stats: str, view: str, params
     own = read_depth(surfaces / f"{view}.exr", ref, normals=True)
     candidates = candidate_views(ref, own, cams, params)
     log.info("%s: %s mesh, %s images in %s, device %s; %d of %d other views may see its %d surface pixels: %s",
-             view, params.mesh, params.images, images, torch_device(), len(candidates), len(cams) - 1,
+             view, params.mesh_source, params.image_source, images, torch_device(), len(candidates), len(cams) - 1,
              int(own.valid.sum()), ", ".join(c.name for c in candidates) or "-")
     # read_rgb / read_depth: a PipelineError naming the file for NaN or Inf, a missing channel or a wrong size
     sources = [SourceView(c, read_depth(surfaces / f"{c.name}.exr", c).z, read_rgb(images / f"{c.name}.exr", c))

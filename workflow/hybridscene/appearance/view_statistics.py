@@ -49,11 +49,11 @@ IMAGE_SOURCES = ("linear", "harmonized")
 class StatsParams:
     """Parameters of the ``material_stats`` stage (:func:`view_statistics`)."""
 
-    mesh: str = param("global", "surface the pixels see (chosen by the rule): global = the MVS mesh "
-                      "(mvs/global_mesh.ply), ground_truth = the true mesh of a synthetic scene (capture/gt/mesh.ply)",
-                      choices=MESHES)
-    images: str = param("linear", "colours (chosen by the rule): linear = mvs/images, harmonized = harmonize/images",
-                        choices=IMAGE_SOURCES)
+    mesh_source: str = param("global", "surface the pixels see (chosen by the rules): global = the MVS mesh "
+                             "(mvs/global_mesh.ply), ground_truth = the true mesh of a synthetic scene "
+                             "(capture/gt/mesh.ply)", choices=MESHES)
+    image_source: str = param("linear", "colours (chosen by the rule): linear = mvs/images, harmonized = "
+                              "harmonize/images", choices=IMAGE_SOURCES)
     max_views: int = param(12, "per pixel, at most this many other views, those of lowest cost", minimum=1)
     min_cos: float = param(0.1, "a view counts where -cos(alpha) exceeds this (alpha: normal vs the view's ray; "
                            "0.1 = up to 84 degrees)", minimum=0.0, maximum=1.0)
