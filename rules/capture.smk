@@ -51,34 +51,44 @@ rule build_toy_scene:
         "../workflow/scripts/build_toy_scene.py"
 
 
-rule render_toy_view:
-    input:
-        mesh=rules.build_toy_scene.output.mesh,
-        atlas=rules.build_toy_scene.output.atlas,
-        cameras=rules.build_toy_scene.output.cameras,
-        description=rules.write_scene_description.output.resolved,
-    output:
-        image="results/{scene}/capture/images/{view}.png",
-        gt="results/{scene}/capture/gt/{view}.exr",
-        meta="results/{scene}/capture/meta/{view}.json",
-    params:
-        view=lambda w: w.view,
-    log:
-        "results/{scene}/logs/render_toy_view/{view}.log",
-    benchmark:
-        "results/{scene}/benchmarks/render_toy_view/{view}.tsv"
-    wildcard_constraints:
-        scene=TOY_SCENES,
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=20,
-        # gpu: Mitsuba renders with cuda_ad_rgb when a GPU is usable, else on the CPU (render/variant.py).
-        gpu=1,
-    conda:
-        "../envs/capture.yaml"
-    script:
-        "../workflow/scripts/render_view.py"
+# Toy views are rendered in batches of the description's render.views_per_job views (in name order), one job per
+# batch: the scene is loaded, the path depth chosen and the kernels compiled once per batch. Each view's files
+# (and their content: seeds come from the capture seed and the view index) are as with one job per view. A
+# batch's outputs are concrete files, so there is one rule per (toy scene, batch).
+for _scene in [n for n, s in config["scenes"].items() if s["kind"] == "toy"]:
+    _views = sorted(all_views(_scene))
+    _per_job = _scenes.views_per_job(scene_cfg(_scene))
+    for _first in range(0, len(_views), _per_job):
+        _batch = _views[_first:_first + _per_job]
+
+        rule:
+            name:
+                "render_toy_views_" + "".join(c if c.isalnum() else "_" for c in _scene) + f"_{_first // _per_job:03d}"
+            input:
+                mesh=f"results/{_scene}/capture/gt/mesh.ply",
+                atlas=f"results/{_scene}/capture/gt/atlas.exr",
+                cameras=f"results/{_scene}/capture/gt/cameras.json",
+                description=f"results/{_scene}/capture/description.yaml",
+            output:
+                image=[f"results/{_scene}/capture/images/{v}.png" for v in _batch],
+                gt=[f"results/{_scene}/capture/gt/{v}.exr" for v in _batch],
+                meta=[f"results/{_scene}/capture/meta/{v}.json" for v in _batch],
+            params:
+                view=_batch,
+            log:
+                f"results/{_scene}/logs/render_toy_views/{_batch[0]}-{_batch[-1]}.log",
+            benchmark:
+                f"results/{_scene}/benchmarks/render_toy_views/{_batch[0]}-{_batch[-1]}.tsv"
+            threads: 1
+            resources:
+                mem_mb=4000,
+                runtime=20 * len(_batch),
+                # gpu: Mitsuba renders with cuda_ad_rgb when a GPU is usable, else on the CPU (render/variant.py).
+                gpu=1,
+            conda:
+                "../envs/capture.yaml"
+            script:
+                "../workflow/scripts/render_view.py"
 
 
 rule prepare_mitsuba_scene:

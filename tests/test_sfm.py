@@ -358,10 +358,10 @@ def lowtex_arc(tmp_path_factory):
                                                  ("cameras", "cameras.json"))}
     build.main(description=str(desc_path), views=str(root / "views.json"), params=build.Params(), **gt)
     assert set(LOWTEX_ARC) <= set(json.loads((root / "views.json").read_text())["train"])
-    for view in LOWTEX_ARC:
-        render.main(description=str(desc_path), view=view, params=render.Params(), **gt,
-                    image=str(root / "images" / f"{view}.png"), gt=str(root / "gt" / f"{view}.exr"),
-                    meta=str(root / "meta" / f"{view}.json"))
+    render.main(description=str(desc_path), view=list(LOWTEX_ARC), params=render.Params(), **gt,  # one batch
+                image=[str(root / "images" / f"{v}.png") for v in LOWTEX_ARC],
+                gt=[str(root / "gt" / f"{v}.exr") for v in LOWTEX_ARC],
+                meta=[str(root / "meta" / f"{v}.json") for v in LOWTEX_ARC])
     truth = {c.name: c for c in load_cameras(gt["cameras"])}
     return root, [truth[v] for v in LOWTEX_ARC]
 

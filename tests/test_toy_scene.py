@@ -276,3 +276,29 @@ def test_auto_max_depth(small_scene):
     floor = Mesh(m.vertices, m.faces[keep], m.normals, None, m.uv)
     depth_open, why_open = auto_max_depth(mi.load_dict(scene_dict(floor, scene.atlas, 1e-3)), origins, scene.atlas)
     assert depth_open == 3 and "open" in why_open
+
+
+@pytest.mark.requires_vectorized
+def test_render_view_batch_equals_one_job_per_view(tiny_capture, tmp_path):
+    """A batch job (rules/capture.smk renders render.views_per_job views per job) writes, for every view, the
+    same files as a job of that view alone: each view's seeds come from the capture seed and its index."""
+    from conftest import load_stage_module
+
+    from hybridscene.core.image_io import RGB, read_exr, read_photo
+
+    root, runs = tiny_capture
+    render = load_stage_module("render_view")
+    gt = {k: str(root / "gt" / f) for k, f in (("mesh", "mesh.ply"), ("atlas", "atlas.exr"),
+                                                 ("cameras", "cameras.json"))}
+    views = ["view_000", "view_001"]
+    out = {k: [str(tmp_path / f"{v}.{ext}") for v in views] for k, ext in (("image", "png"), ("gt", "exr"),
+                                                                           ("meta", "json"))}
+    render.main(description=str(root / "description.yaml"), view=views, params=render.Params(), **gt, **out)
+    single = runs["a"]
+    np.testing.assert_array_equal(read_photo(out["image"][1]), read_photo(single["image"]))
+    np.testing.assert_array_equal(read_exr(out["gt"][1], RGB), read_exr(single["gt"], RGB))
+    batch_meta, single_meta = (json.loads(Path(p).read_text()) for p in (out["meta"][1], single["meta"]))
+    assert batch_meta["render_seed"] == single_meta["render_seed"] and batch_meta["view"] == "view_001"
+    with pytest.raises(PipelineError, match="2 views but 1 images"):
+        render.main(description=str(root / "description.yaml"), view=views, params=render.Params(), **gt,
+                    image=out["image"][:1], gt=out["gt"], meta=out["meta"])

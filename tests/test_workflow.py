@@ -62,11 +62,14 @@ def test_unknown_config_key_is_an_error(tmp_path):
     assert "max_num_feature" in res.stdout + res.stderr
 
 
-def test_dry_run_plans_one_job_per_view(tmp_path):
+def test_dry_run_plans_one_job_per_batch_of_views(tmp_path):
     res = snakemake(tmp_path, "-n", TARGET)
     jobs = planned_jobs(res)
-    # 16 views, every 8th held out: SfM needs the 14 training views only.
-    assert jobs["render_toy_view"] == 14 and jobs["run_sfm"] == 1 and jobs["evaluate_sfm"] == 1, jobs
+    # 16 views, every 8th held out: SfM needs the 14 training views, rendered 8 per job (render.views_per_job):
+    # view_000-view_007 and view_008-view_015.
+    renders = {k: v for k, v in jobs.items() if k.startswith("render_toy_views_")}
+    assert renders == {"render_toy_views_toy_tiny_000": 1, "render_toy_views_toy_tiny_001": 1}, jobs
+    assert jobs["run_sfm"] == 1 and jobs["evaluate_sfm"] == 1, jobs
 
 
 @pytest.fixture(scope="session")

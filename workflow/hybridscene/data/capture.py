@@ -51,6 +51,8 @@ class RenderSettings:
     a_min: float = param(1e-3, "minimum Beckmann a (a = max(roughness^2, a_min)) of the project's BRDF",
                          exclusive_minimum=0)
     denoise_quality: str = param("high", "OIDN quality (high, balanced, fast)", choices=("high", "balanced", "fast"))
+    views_per_job: int = param(8, "toy scenes: views one render job renders (one scene load and kernel compile)",
+                               minimum=1)
 
 
 def capture_settings(description: dict) -> CaptureSettings:

@@ -125,6 +125,18 @@ def scene_views(scene_cfg: dict) -> tuple[list[str], list[str]]:
     raise PipelineError(f"unknown scene kind {kind!r}")
 
 
+def views_per_job(scene_cfg: dict) -> int:
+    """How many views one render job of a toy scene renders: the description's ``render.views_per_job``
+    (:class:`hybridscene.data.capture.RenderSettings`) after the scene's config overrides."""
+    from .capture import render_settings
+
+    description = resolve_description(scene_cfg["description"], scene_cfg.get("overrides"))
+    try:
+        return render_settings(description).views_per_job
+    except PipelineError as e:
+        raise PipelineError(e.problem, scene_cfg["description"]) from None
+
+
 def read_views(path: str | Path) -> dict[str, list[str]]:
     """``views.json`` -> {"train": [stems], "heldout": [stems]}, with a clear error when malformed."""
     data = read_json(path)
