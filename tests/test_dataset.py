@@ -345,3 +345,19 @@ def test_snakemake_dataset_tiny_end_to_end_and_resumable(tmp_path):
     res = snakemake(tmp_path, "-n", "results/dataset_tiny/report/dataset.json", "--configfile",
                     str(REPO / "config/config.yaml"), str(more))
     assert planned_jobs(res) == {"dataset_config": 1, "render_dataset_tiny_config": 1, "report_dataset": 1}
+
+
+def test_render_needs_a_dataset_configuration(tmp_path, load_stage):
+    """A scene description that is not a dataset configuration (no 'dataset' section) is a clear error naming
+    the file, before anything is rendered."""
+    from hybridscene.core.material_classes import GroundTruthParams
+
+    render = load_stage("render_dataset_config")
+    desc = D.make_configuration(TINY, "train_000")
+    del desc["dataset"]
+    path = tmp_path / "not_a_configuration.yaml"
+    path.write_text(yaml.safe_dump(desc))
+    with pytest.raises(PipelineError, match="not_a_configuration.yaml: configuration: the 'dataset' section needs"):
+        render.main(configuration=str(path), mesh=str(tmp_path / "m.ply"), cameras=str(tmp_path / "c.json"),
+                    stats=str(tmp_path / "s.json"), capture=str(tmp_path / "capture"), params=GroundTruthParams())
+    assert not (tmp_path / "capture").exists()
