@@ -1,13 +1,16 @@
-"""What accuracy costs in time, for depth estimation, meshing and texturing on the toy scene.
+"""What accuracy costs in time, for depth estimation, meshing and texturing on a synthetic scene.
 
-1. Depth: estimate raw depth maps for a subset of the registered views with several working resolutions
-   (``downscale``), neighbour counts and numbers of depth planes; accuracy against depth ray-cast from the
-   true mesh for the same cameras (fraction within 1% / 5%, completeness) against seconds per view.
+1. Depth: estimate photometric depth maps for a subset of the registered views with PatchMatch propagation
+   iterations, slanted plane families or not, numbers of depth planes, one or two scales and working
+   resolutions (``DEPTH_SETTINGS``); accuracy against depth ray-cast from the true mesh for the same cameras
+   (fraction within 1% / 5%, completeness) against seconds per view; then the pipeline's own maps of those
+   views after each depth stage (photometric, geometric refinement, consistency filter).
 2. Mesh: mesh the pipeline's fused points with several face budgets; F-score at 1% of the scene extent
    (recall over the GT surface the cameras see), then texture each mesh and measure the held-out PSNR.
 
-Reads the outputs of ``snakemake results/toy/report/texture.json``; writes
-``results/toy/report/benchmark_mvs.{json,md,png}`` and ``benchmark_mesh.{json,md,png}``.
+Reads the outputs of ``snakemake results/<scene>/report/texture.json``; writes
+``results/<scene>/report/benchmark_mvs.{json,md,png}``, ``benchmark_mvs_stages.md`` and
+``benchmark_mesh.{json,md,png}``.
 Usage: ``python benchmarks/mvs_mesh.py [--scene toy] [--part depth|mesh|all] [--quick]``.
 """
 
@@ -53,7 +56,34 @@ def _plot(path: Path, rows: list[dict], x: str, ys: list[str], label: str, xlabe
     fig.savefig(path, dpi=120)
 
 
+def _depth_row(label: str, maps: dict, truth: dict, seconds: list[float] | None) -> dict:
+    """Mean accuracy of {view: DepthMap} against {view: (gt depth, gt valid)}."""
+    accs = [depth_accuracy(d.z, d.valid, *truth[name]) for name, d in maps.items()]
+    row = {"setting": label, "views": len(accs)}
+    for k in ("within_1pct", "within_5pct", "completeness", "complete_within_1pct"):
+        row[k] = float(np.mean([a[k] for a in accs]))
+    row["seconds_per_view"] = float(np.mean(seconds)) if seconds else float("nan")
+    return row
+
+
+# (label, change of the estimate_depth parameters): the axes of issue 7 part 4 around the defaults.
+DEPTH_SETTINGS = [
+    ("default", {}),
+    ("sweep only (no propagation)", {"propagation_iterations": 0}),
+    ("propagation x1", {"propagation_iterations": 1}),
+    ("propagation x6", {"propagation_iterations": 6}),
+    ("slanted families 20 deg", {"slant_deg": 20.0}),
+    ("slanted 20 deg, no propagation", {"slant_deg": 20.0, "propagation_iterations": 0}),
+    ("planes=32", {"num_planes": 32}),
+    ("planes=128", {"num_planes": 128}),
+    ("one scale (coarse_factor=1)", {"coarse_factor": 1}),
+    ("downscale=1", {"downscale": 1}),
+]
+
+
 def bench_depth(scene_dir: Path, report: Path, quick: bool) -> None:
+    """Photometric depth (estimate_depth) of a subset of views per setting, then the pipeline's own maps of the
+    same views after each depth stage (depth_raw -> depth_geom -> depth), all against GT-mesh depth."""
     estimate = load_stage_module("estimate_depth")
     mvs = scene_dir / "mvs"
     cams = load_cameras(mvs / "cameras.json")
@@ -61,34 +91,33 @@ def bench_depth(scene_dir: Path, report: Path, quick: bool) -> None:
     gt = mesh_scene(read_ply(scene_dir / "capture" / "gt" / "mesh.ply"), "gt")
     truth = {c.name: gt_depth_for_camera(gt, c) for c in subset}
     base = estimate.Params()
-    settings = [("default", {})]
-    settings += [(f"downscale={d}", {"downscale": d}) for d in (1, 4) if d != base.downscale]
-    settings += [(f"planes={n}", {"num_planes": n}) for n in (32, 128) if n != base.num_planes]
-    settings += [(f"neighbours={k}", {"max_neighbours": k}) for k in (4,) if k != base.max_neighbours]
-    if quick:
-        settings = settings[:3]
+    settings = DEPTH_SETTINGS[:3] if quick else DEPTH_SETTINGS
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, change in settings:
             params = replace(base, **change)
-            seconds, accs = [], []
+            seconds, maps = [], {}
             for cam in subset:
-                out = Path(tmp) / f"{label}_{cam.name}.exr"
+                out = Path(tmp) / f"{len(rows)}_{cam.name}.exr"
                 t0 = time.perf_counter()
                 estimate.main(str(mvs / "cameras.json"), str(mvs / "images"), str(mvs / "neighbours.json"),
                               str(out), cam.name, params)
                 seconds.append(time.perf_counter() - t0)
-                d = read_depth(out)
-                accs.append(depth_accuracy(d.z, d.valid, *truth[cam.name]))
-            rows.append({"setting": label, "views": len(subset),
-                         "within_1pct": float(np.mean([a["within_1pct"] for a in accs])),
-                         "within_5pct": float(np.mean([a["within_5pct"] for a in accs])),
-                         "completeness": float(np.mean([a["completeness"] for a in accs])),
-                         "seconds_per_view": float(np.mean(seconds))})
+                maps[cam.name] = read_depth(out)
+            rows.append(_depth_row(label, maps, truth, seconds))
             print(rows[-1], flush=True)
-    (report / "benchmark_mvs.json").write_text(json.dumps(rows, indent=1))
+    stages = []
+    for kind, label in (("depth_raw", "estimate_depth (photometric)"), ("depth_geom", "refine_depth (geometric)"),
+                        ("depth", "filter_depth (consistent)")):
+        if all((mvs / kind / f"{c.name}.exr").exists() for c in subset):
+            stages.append(_depth_row(label, {c.name: read_depth(mvs / kind / f"{c.name}.exr") for c in subset},
+                                     truth, None))
+    (report / "benchmark_mvs.json").write_text(json.dumps({"settings": rows, "stages": stages}, indent=1))
     write_table(report / "benchmark_mvs.md", rows, list(rows[0]),
-                f"Raw depth maps (before the geometric filter) of {len(subset)} views vs GT-mesh depth")
+                f"{scene_dir.name}: photometric depth maps (estimate_depth) of {len(subset)} views vs GT-mesh depth")
+    if stages:
+        write_table(report / "benchmark_mvs_stages.md", stages, list(stages[0]),
+                    f"{scene_dir.name}: the pipeline's depth maps of the same views after each stage")
     _plot(report / "benchmark_mvs.png", rows, "seconds_per_view", ["within_1pct", "completeness"], "setting",
           "seconds per view")
 

@@ -302,12 +302,13 @@ properties:
         minimum: 1
         default: 2
       propagation_iterations:
-        description: PatchMatch iterations at the working level after the refinement (0 = plane sweep only)
+        description: PatchMatch iterations at the sweep's level, before the refinement (0 = plane sweep only)
         type: integer
         minimum: 0
         default: 3
       propagation_distances:
-        description: 'PatchMatch: planes propagate from pixels this far in 4 directions (working pixels)'
+        description: 'PatchMatch: planes propagate from pixels this far in 4 directions (pixels of the sweep''s
+          level)'
         type: array
         items:
           type: integer

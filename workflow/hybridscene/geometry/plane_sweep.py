@@ -79,10 +79,10 @@ class DepthParams:
     edge_rel_depth: float = param(0.02, "upsampling and normals: neighbours differing by more are a depth edge")
     normal_radius: int = param(2, "normals from depth differences over +-this many working pixels (box-smoothed)",
                                minimum=1)
-    propagation_iterations: int = param(3, "PatchMatch iterations at the working level after the refinement "
+    propagation_iterations: int = param(3, "PatchMatch iterations at the sweep's level, before the refinement "
                                         "(0 = plane sweep only)", minimum=0)
     propagation_distances: list[int] = param([2, 8], "PatchMatch: planes propagate from pixels this far in 4 "
-                                             "directions (working pixels)")
+                                             "directions (pixels of the sweep's level)")
     propagation_delta: float = param(0.02, "PatchMatch: first relative inverse-depth perturbation (halves per "
                                      "iteration)", minimum=0.0)
     propagation_margin: float = param(0.05, "PatchMatch: a pixel takes a new hypothesis only when it lowers its cost "
@@ -162,7 +162,18 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         best_depth = torch.where(better, depth, best_depth)
         best_inner = torch.where(better, inner, best_inner)
 
-    # 2. Upsample inverse depth to the fine level, weighted by the coarse confidence (a low-cost coarse pixel
+    # 2. PatchMatch propagation of slanted planes (patch_match.py) at the sweep's level: pixels left at a bound
+    # of the sweep become valid when a propagated or perturbed plane scores better.
+    if p.propagation_iterations > 0:
+        best_depth = best_depth.clamp(depth_min, depth_max)
+        best_depth, best_cost, moved = propagate(
+            coarse, best_depth, depth_min, depth_max, iterations=p.propagation_iterations,
+            distances=tuple(int(d) for d in p.propagation_distances), delta=p.propagation_delta,
+            normal_radius=p.normal_radius, k_top=k_top, min_rel_std=p.min_rel_std, margin=p.propagation_margin,
+            chunk=p.plane_chunk)
+        best_inner = best_inner | moved
+
+    # 3. Upsample inverse depth to the fine level, weighted by the coarse confidence (a low-cost coarse pixel
     # outweighs a high-cost neighbour: edges and weak texture take the better side), then refine with
     # per-pixel hypotheses around it.
     if fine is not coarse:
@@ -189,17 +200,6 @@ def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.n
         best_cost = cmin
         best_inner = best_inner & inner  # no minimum inside the refinement span: unreliable
     best_depth = 1.0 / inv_d
-
-    # 3. PatchMatch propagation of slanted planes (patch_match.py): pixels left at a bound of the sweep or
-    # of the refinement become valid when a propagated or perturbed plane scores better.
-    if p.propagation_iterations > 0:
-        best_depth = best_depth.clamp(depth_min, depth_max)
-        best_depth, best_cost, moved = propagate(
-            fine, best_depth, depth_min, depth_max, iterations=p.propagation_iterations,
-            distances=tuple(int(d) for d in p.propagation_distances), delta=p.propagation_delta,
-            normal_radius=p.normal_radius, k_top=k_top, min_rel_std=p.min_rel_std, margin=p.propagation_margin,
-            chunk=p.plane_chunk)
-        best_inner = best_inner | moved
 
     cost = best_cost.cpu().numpy()
     depth = best_depth.cpu().numpy()
