@@ -312,11 +312,13 @@ properties:
         type: array
         items:
           type: integer
+          minimum: 1
         default: [2, 8]
       propagation_delta:
         description: 'PatchMatch: first relative inverse-depth perturbation (halves per iteration)'
         type: number
         minimum: 0.0
+        maximum: 0.5
         default: 0.02
       propagation_margin:
         description: 'PatchMatch: a pixel takes a new hypothesis only when it lowers its cost by more than this
@@ -370,11 +372,13 @@ properties:
         type: array
         items:
           type: integer
+          minimum: 1
         default: [2, 8]
       delta:
         description: first relative inverse-depth perturbation (halves per iteration)
         type: number
         minimum: 0.0
+        maximum: 0.5
         default: 0.01
       margin:
         description: a pixel takes a new hypothesis only when it lowers its cost by more than this

@@ -33,8 +33,10 @@ class RefineParams:
     window: int = param(5, "ZNCC window side (working pixels, odd, >= 3)", minimum=3)
     top_k: int = param(3, "per pixel, the mean of the best top_k neighbour costs is the cost", minimum=1)
     max_neighbours: int = param(8, "at most this many of the selected neighbours are used", minimum=1)
-    distances: list[int] = param([2, 8], "planes propagate from pixels this far in 4 directions (working pixels)")
-    delta: float = param(0.01, "first relative inverse-depth perturbation (halves per iteration)", minimum=0.0)
+    distances: list[int] = param([2, 8], "planes propagate from pixels this far in 4 directions (working pixels)",
+                                 items={"minimum": 1})
+    delta: float = param(0.01, "first relative inverse-depth perturbation (halves per iteration)", minimum=0.0,
+                         maximum=0.5)
     margin: float = param(0.05, "a pixel takes a new hypothesis only when it lowers its cost by more than this",
                           minimum=0.0)
     max_cost: float = param(0.5, "valid only where the photometric cost 1 - ZNCC is below this")

@@ -1,26 +1,25 @@
-"""Plane-sweep depth of one view, on the CPU (or CUDA when torch sees one).
+"""Photometric depth of one view (the ``estimate_depth`` stage), on the CPU (or CUDA when torch sees one).
 
-The multi-view stereo stages: view selection (:mod:`.view_selection`), this depth estimator, depth-map
-utilities (:mod:`.depth_maps`: normals, upsampling), geometric consistency filtering (:mod:`.depth_filter`),
-fusion (:mod:`.colmap_dense`).
+The multi-view stereo stages: view selection (:mod:`.view_selection`), this depth estimator, geometric
+refinement (:mod:`.depth_refinement`), depth-map utilities (:mod:`.depth_maps`: normals, upsampling), geometric
+consistency filtering (:mod:`.depth_filter`), fusion (:mod:`.colmap_dense`). The matching cost is in
+:mod:`.matching_cost`, PatchMatch propagation in :mod:`.patch_match`.
 
 Everything here works in the metric frame of a ``cameras.json`` (metres, docs/conventions.md cameras) on linear
-float32 images. The depth estimator is a vectorized torch plane sweep:
+float32 images. Steps (torch, vectorized):
 
-* hypotheses: planes sampled uniformly in inverse depth between the view's ``depth_min`` and
-  ``depth_max``; the fronto-parallel family, plus optionally four families tilted by ``slant_deg`` (about the
-  camera x and y axes), each swept the same way (Gallup et al. 2007);
-* matching cost: ``1 - ZNCC`` over a ``window`` x ``window`` box (separable ``avg_pool2d``) on Rec. 709
-  luminance, which is invariant to per-view gain and offset (exposure, and nearly to white balance);
-* aggregation: mean of the best ``top_k`` of the neighbours' costs per pixel and plane (robust to
-  occlusion and to neighbours that do not see the pixel); a running top-k buffer keeps memory independent of
-  the number of neighbours;
-* winner-take-all per pixel, then a parabola through the costs of the neighbouring planes (sub-plane
-  refinement in inverse depth);
-* coarse to fine: the sweep over all planes runs at ``1 / (downscale * coarse_factor)`` of the image size;
-  its inverse depth is upsampled to ``1 / downscale`` and refined there with ``2 * refine_steps + 1``
-  per-pixel hypotheses over +-``refine_range`` coarse plane steps, then a parabola again;
-* invalid: cost above ``max_cost``, low relative local contrast (textureless), winner at a bound of the range.
+1. plane sweep at ``1 / (downscale * coarse_factor)`` of the image size: planes uniform in inverse depth
+   between the view's ``depth_min`` and ``depth_max``; the fronto-parallel family, plus optionally four families
+   tilted by ``slant_deg`` about the camera x and y axes (Gallup et al. 2007); cost ``1 - ZNCC`` aggregated over
+   the best ``top_k`` neighbours (:mod:`.matching_cost`); winner-take-all, then a parabola through the costs of
+   the neighbouring planes (sub-plane refinement in inverse depth);
+2. PatchMatch at the same level (:mod:`.patch_match`): ``propagation_iterations`` rounds of slanted planes
+   propagated from pixels ``propagation_distances`` away and coherent perturbations; a pixel changes only when
+   its cost drops by more than ``propagation_margin``;
+3. inverse depth upsampled to ``1 / downscale``, weighted by the coarse confidence, and refined there with
+   ``2 * refine_steps + 1`` per-pixel hypotheses over +-``refine_range`` coarse plane steps, then a parabola;
+4. invalid: cost above ``max_cost``, low relative local contrast (textureless), winner at a bound of the
+   range (unless propagation moved the pixel).
 
 Depth is brought back to the camera size (bilinear inside smooth regions, nearest across depth edges).
 Memory per view is about ``num_planes * h * w`` floats for one plane family's cost volume plus
@@ -82,9 +81,10 @@ class DepthParams:
     propagation_iterations: int = param(3, "PatchMatch iterations at the sweep's level, before the refinement "
                                         "(0 = plane sweep only)", minimum=0)
     propagation_distances: list[int] = param([2, 8], "PatchMatch: planes propagate from pixels this far in 4 "
-                                             "directions (pixels of the sweep's level)")
+                                             "directions (pixels of the sweep's level)",
+                                             items={"minimum": 1})
     propagation_delta: float = param(0.02, "PatchMatch: first relative inverse-depth perturbation (halves per "
-                                     "iteration)", minimum=0.0)
+                                     "iteration)", minimum=0.0, maximum=0.5)
     propagation_margin: float = param(0.05, "PatchMatch: a pixel takes a new hypothesis only when it lowers its cost "
                                       "by more than this (keeps the sweep's sub-plane precision where it holds)",
                                       minimum=0.0)
@@ -101,11 +101,7 @@ def _plane_normals(slant_deg: float) -> np.ndarray:
 
 def estimate_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.ndarray],
                    src_cams: list[Camera], depth_min: float, depth_max: float, p: DepthParams) -> dict:
-    """Plane-sweep depth of one reference view (module doc).
-
-    The sweep over all planes runs at ``1 / (downscale * coarse_factor)`` of the image size; its depth is
-    upsampled to ``1 / downscale`` and refined there with ``2 * refine_steps + 1`` per-pixel hypotheses over
-    +-``refine_range`` coarse plane steps (inverse depth), then a parabola.
+    """Photometric depth of one reference view: sweep, PatchMatch, upsampling, refinement (module doc).
 
     ``ref_image``/``src_images``: (H, W, 3) linear RGB (or (H, W) luminance) of the cameras' sizes;
     depth range in metres (z). Returns maps of the reference camera size: ``depth`` (H, W) float32 z in
