@@ -2,33 +2,6 @@
 # is ray cast once per view (render_mesh_depth), each view's statistics read the depth maps of the views that may
 # see it (material_stats).
 
-# Colours of the statistics by material_stats.image_source (folders under results/{scene}/).
-STATS_IMAGE_FOLDERS = {"linear": "mvs/images", "harmonized": "harmonize/images"}
-
-
-def stats_image_folder(w):
-    return f"results/{w.scene}/{STATS_IMAGE_FOLDERS[config['material_stats']['image_source']]}"
-
-
-def stats_images(w):
-    """The images of every registered view: each view's statistics read the views that see its pixels."""
-    return expand("{folder}/{view}.exr", folder=stats_image_folder(w), view=registered_views(w.scene))
-
-
-def stats_mesh(w):
-    """material_stats.mesh_source: the global MVS mesh, or the true mesh of a synthetic scene."""
-    if config["material_stats"]["mesh_source"] == "ground_truth":
-        if not is_synthetic(w.scene):
-            raise ValueError(f"material_stats.mesh_source: ground_truth needs a synthetic scene, {w.scene} is of kind "
-                             f"{scene_cfg(w.scene)['kind']}")
-        return f"results/{w.scene}/capture/gt/mesh.ply"
-    return f"results/{w.scene}/mvs/global_mesh.ply"
-
-
-def stats_surfaces(w):
-    return expand("results/{scene}/materials/surface/{view}.exr", scene=w.scene, view=registered_views(w.scene))
-
-
 rule render_mesh_depth:
     input:
         mesh=stats_mesh,
