@@ -261,13 +261,18 @@ def _rules() -> dict[str, dict]:
     rules = {}
     for path in sorted((REPO / "rules").glob("*.smk")):
         text = path.read_text()
-        heads = list(re.finditer(r"^(?:rule|checkpoint) (\w+):", text, re.M))
+        # A named rule, or a rule made in a loop (``rule:`` + ``name:``, named by its first string literal); a
+        # ``for`` at the top level also ends the block before it.
+        heads = list(re.finditer(r"^(?:(?:rule|checkpoint) (\w+):|\s+rule:\s*\n\s+name:\s*\n\s+\"(\w+)\"|for )",
+                                 text, re.M))
         for i, h in enumerate(heads):
+            if not (h.group(1) or h.group(2)):
+                continue
             block = text[h.end(): heads[i + 1].start() if i + 1 < len(heads) else len(text)]
             script = re.search(r"^\s+script:\s*\n\s+\"[^\"]*/workflow/scripts/(\w+)\.py\"", block, re.M)
             gpu = re.search(r"^\s+gpu\s*=\s*(\w+)", block, re.M)
-            rules[h.group(1)] = {"script": script.group(1) if script else None,
-                                 "gpu": gpu.group(1) if gpu else None}
+            rules[h.group(1) or h.group(2)] = {"script": script.group(1) if script else None,
+                                               "gpu": gpu.group(1) if gpu else None}
     return rules
 
 
@@ -281,7 +286,7 @@ def test_gpu_use_is_found_statically():
 
 def test_rules_declare_gpu_exactly_when_their_code_uses_one():
     rules = _rules()
-    assert len(rules) > 15 and "estimate_depth" in rules
+    assert len(rules) > 15 and "estimate_depth" in rules and "render_toy_views_" in rules
     wrong = []
     for name, r in sorted(rules.items()):
         if r["script"] is None:
