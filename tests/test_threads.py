@@ -44,7 +44,7 @@ def _sphere_cloud(path, n=3000, seed=0):
 
 def _libraries_report() -> dict:
     """What each library reports now, after the call sites that configure them."""
-    from hybridscene.geometry.plane_sweep import torch_device
+    from hybridscene.core.threads import torch_device
     from hybridscene.render.variant import use_mitsuba
 
     torch_device()  # the torch entry of the pipeline (estimate_depth)

@@ -9,8 +9,9 @@ from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json
 from hybridscene.core.image_io import DepthMap, read_rgb, write_depth
+from hybridscene.core.threads import torch_device
 from hybridscene.geometry.plane_sweep import DepthParams as Params
-from hybridscene.geometry.plane_sweep import estimate_depth, torch_device
+from hybridscene.geometry.plane_sweep import estimate_depth
 
 log = logging.getLogger(__name__)
 

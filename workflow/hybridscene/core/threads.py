@@ -10,8 +10,8 @@ The stage runner (:mod:`.stage`) calls :func:`set_threads` with the job's thread
   by the stage script's own imports, before the call: under Snakemake it already got the same variables
   from the job's environment; on the command line set ``OMP_NUM_THREADS`` in the shell as well;
 - applies the value to torch (:func:`configure_torch`) and Dr.Jit (:func:`configure_drjit`) when they are
-  already imported. Neither is imported here: the call sites that import them (:func:`torch_device`,
-  ``geometry.plane_sweep.torch_device``, ``render.variant.use_mitsuba``) call those functions, so a stage
+  already imported. Neither is imported here: the call sites that import them (:func:`torch_device`, used by
+  every torch stage, and ``render.variant.use_mitsuba``) call those functions, so a stage
   that needs neither starts without them.
 
 Without a call to :func:`set_threads` (library use, tests), :func:`get_threads` is ``OMP_NUM_THREADS`` when

@@ -67,13 +67,14 @@ def refine_depth(ref_image: np.ndarray, ref_cam: Camera, src_images: list[np.nda
     ``ref_image``/``src_images``: (H, W, 3) linear RGB of the cameras' sizes; ``src_depths``: the sources'
     photometric (H, W) z maps (0 = invalid). Returns the maps of :func:`.depth_maps.maps_at_camera_size` (cost:
     the photometric 1 - ZNCC of the refined depth) and ``stats``."""
-    from ..core.threads import configure_torch
+    from ..core.threads import torch_device
 
     if len(src_cams) != len(src_images) or len(src_cams) != len(src_depths) or not src_cams:
         raise PipelineError(f"view {ref_cam.name}: {len(src_cams)} source cameras, {len(src_images)} images, "
                             f"{len(src_depths)} depth maps")
-    torch = configure_torch()
-    dev = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    import torch
+
+    dev = torch_device()
     n = min(p.max_neighbours, len(src_cams))
     level = MatchLevel(ref_image, ref_cam, src_images[:n], src_cams[:n], p.downscale, p.window, dev,
                        src_depths=src_depths[:n])

@@ -41,20 +41,12 @@ import numpy as np
 from ..core.cameras import Camera
 from ..core.errors import PipelineError
 from ..core.params import param
+from ..core.threads import torch_device
 from .depth_maps import maps_at_camera_size
 from .matching_cost import MatchLevel, parabola_min
 from .patch_match import propagate
 
 log = logging.getLogger(__name__)
-
-
-def torch_device():
-    """``cuda`` when torch sees a GPU, else ``cpu``. The entry of the torch code here: it also gives torch
-    the job's thread count (:func:`hybridscene.core.threads.configure_torch`)."""
-    from ..core.threads import configure_torch
-
-    torch = configure_torch()
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
 @dataclass
