@@ -116,7 +116,7 @@ refine_depth:
 filter_depth:
   max_rel_depth: 0.01
   max_reproj_px: 1.0
-  min_consistent: 2
+  min_consistent: 3
   max_neighbours: 8
 fuse_depth:
   min_num_pixels: 3

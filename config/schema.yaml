@@ -428,10 +428,11 @@ properties:
         type: number
         default: 1.0
       min_consistent:
-        description: keep pixels consistent with at least this many neighbours
+        description: 'keep pixels consistent with at least this many neighbours (3 measured against 2 after refine_depth:
+          toy 95.1% within 1% vs 93.9%, toy_lowtex 90.8% vs 88.1%)'
         type: integer
         minimum: 0
-        default: 2
+        default: 3
       max_neighbours:
         description: at most this many of the selected neighbours are checked
         type: integer

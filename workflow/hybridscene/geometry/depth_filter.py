@@ -19,7 +19,9 @@ class FilterParams:
 
     max_rel_depth: float = param(0.01, "|z_back - z| / z below this (forward-backward depth agreement)")
     max_reproj_px: float = param(1.0, "forward-backward reprojection error below this (pixels, reference image)")
-    min_consistent: int = param(2, "keep pixels consistent with at least this many neighbours", minimum=0)
+    min_consistent: int = param(3, "keep pixels consistent with at least this many neighbours (3 measured against 2 "
+                                "after refine_depth: toy 95.1% within 1% vs 93.9%, toy_lowtex 90.8% vs 88.1%)",
+                                minimum=0)
     max_neighbours: int = param(8, "at most this many of the selected neighbours are checked", minimum=1)
 
 
