@@ -101,3 +101,25 @@ def test_refinement_does_not_invent_unsupported_pixels(case):
     inner[8:-8, 8:-8] = True
     good = full["valid"] & (np.abs(full["depth"] - truth) < 0.01 * truth)
     assert good[right & inner].mean() > 0.9
+
+
+def test_refine_stage_passes_an_empty_map_on(tmp_path, load_stage):
+    """A photometric map with no valid pixel (or no neighbours) is passed on unchanged, not an error or NaN."""
+    import json
+
+    from hybridscene.core.cameras import save_cameras
+    from hybridscene.core.image_io import DepthMap, read_depth, write_depth
+
+    ref, img, srcs, simgs, truth, _ = _case(0.0)
+    save_cameras(tmp_path / "cameras.json", [ref] + srcs)
+    (tmp_path / "nb.json").write_text(json.dumps({"ref": {"neighbours": [s.name for s in srcs], "depth_min": 1.0,
+                                                          "depth_max": 6.0}}))
+    for c in [ref] + srcs:
+        zero = np.zeros_like(truth, np.float32)
+        write_depth(tmp_path / "raw" / f"{c.name}.exr", DepthMap(zero, zero > 0, np.zeros(truth.shape + (3,),
+                                                                                        np.float32), zero + 2))
+    stage = load_stage("refine_depth")
+    stage.main(str(tmp_path / "cameras.json"), str(tmp_path / "images"), str(tmp_path / "nb.json"),
+               str(tmp_path / "raw"), "ref", str(tmp_path / "out.exr"), stage.Params())
+    out = read_depth(tmp_path / "out.exr")
+    assert not out.valid.any() and np.all(out.z == 0)
