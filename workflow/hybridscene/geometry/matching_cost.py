@@ -126,13 +126,8 @@ class MatchLevel:
         no_match = torch.tensor(NO_MATCH, device=dev)
         use_geom = geom_weight > 0
         for s_img, A, b, sw, sh, back in self.srcs:
-            P = torch.addcmul(b[None, :, None], lam[:, None, :], A[None])  # (nd, 3, N) homogeneous pixels
-            z = P[:, 2]
-            front = z > 1e-6
-            zs = torch.where(front, z, torch.ones_like(z))
-            u, v = P[:, 0] / zs, P[:, 1] / zs
+            u, v, front, grid = self._project(lam, A, b, sw, sh)
             inside = (front & (u >= 0) & (v >= 0) & (u <= sw) & (v <= sh)).view(nd, h, w)
-            grid = torch.stack([u * (2.0 / sw) - 1.0, v * (2.0 / sh) - 1.0], dim=-1).view(nd, h, w, 2)
             smp = F.grid_sample(s_img.expand(nd, 1, -1, -1), grid, mode="bilinear",
                                 padding_mode="border", align_corners=False)[:, 0]  # (nd, h, w)
             buf[:, 0] = smp
@@ -167,13 +162,23 @@ class MatchLevel:
         for _, A, b, sw, sh, back in self.srcs:
             if back is None:
                 continue
-            P = torch.addcmul(b[None, :, None], lam[:, None, :], A[None])
-            zs = torch.where(P[:, 2] > 1e-6, P[:, 2], torch.ones_like(P[:, 2]))
-            u, v = P[:, 0] / zs, P[:, 1] / zs
-            grid = torch.stack([u * (2.0 / sw) - 1.0, v * (2.0 / sh) - 1.0], dim=-1).view(1, self.h, self.w, 2)
+            u, v, _, grid = self._project(lam, A, b, sw, sh)
             err = self._reprojection_error(back, grid, u, v, 1, 2 * max_px)[0]
             count += (err < max_px).int()
         return count
+
+    def _project(self, lam, A, b, sw: int, sh: int):
+        """(nd, N) z hypotheses through one source's warp terms -> source pixel coordinates u, v (nd, N), ``front``
+        (nd, N) bool (in front of the source) and the (nd, h, w, 2) ``grid_sample`` grid."""
+        import torch
+
+        P = torch.addcmul(b[None, :, None], lam[:, None, :], A[None])  # (nd, 3, N) homogeneous pixels
+        z = P[:, 2]
+        front = z > 1e-6
+        zs = torch.where(front, z, torch.ones_like(z))
+        u, v = P[:, 0] / zs, P[:, 1] / zs
+        grid = torch.stack([u * (2.0 / sw) - 1.0, v * (2.0 / sh) - 1.0], dim=-1).view(lam.shape[0], self.h, self.w, 2)
+        return u, v, front, grid
 
     def _reprojection_error(self, back, grid, u, v, nd: int, max_px: float):
         """(nd, h, w) min(forward-backward reprojection error in reference pixels, max_px) through one source's
