@@ -212,3 +212,13 @@ material_stats:
   depth_tolerance: 0.01
   border_px: 0.5
   chunk_pixels: 524288
+merge_materials:
+  geometry: mvs
+  resolution: 1024
+  max_samples: 16
+  depth_tolerance: 0.01
+  edge_margin_px: 1
+  min_cos: 0.1
+  normal_agreement: 0.0
+  border_px: 1.0
+  chunk_texels: 1048576

@@ -103,3 +103,8 @@ properties:
   material_stats:
     description: Per-view multi-view statistics (min, median, max colour of the views that see each pixel).
     x-params: hybridscene.appearance.view_statistics:StatsParams
+  merge_materials:
+    description: >
+      Texture-space merge of the per-view material maps (materials/views) into results/<scene>/atlas.exr: per
+      texel the median of the views that see it, unseen texels filled from neighbours (coverage 0).
+    x-params: hybridscene.geometry.material_merge:MergeParams

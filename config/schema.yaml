@@ -878,3 +878,53 @@ properties:
         type: integer
         minimum: 1
         default: 524288
+  merge_materials:
+    description: 'Texture-space merge of the per-view material maps (materials/views) into results/<scene>/atlas.exr:
+      per texel the median of the views that see it, unseen texels filled from neighbours (coverage 0).'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      geometry:
+        description: 'mesh the atlas belongs to (chosen by the rule): mvs = the textured MVS mesh (mesh/textured.ply,
+          xatlas uv, the atlas size of mesh/texture.exr), provided = the true mesh with uv of a synthetic scene
+          (capture/gt/mesh.ply, the size of capture/gt/atlas.exr)'
+        type: string
+        enum: [mvs, provided]
+        default: mvs
+      resolution:
+        description: atlas side in texels (square) when no reference atlas gives the size
+        type: integer
+        minimum: 16
+        default: 1024
+      max_samples:
+        description: 'per texel, at most this many views in the median: those of largest footprint cos / z^2 (memory
+          N_texels * this * 18 bytes)'
+        type: integer
+        minimum: 1
+        default: 16
+      depth_tolerance:
+        description: 'visibility: |z_texel - z_gbuffer| <= (this + 1.5 tan(angle) / f) * z_texel'
+        type: number
+        default: 0.01
+      edge_margin_px:
+        description: pixels rejected around depth discontinuities and the mesh silhouette
+        type: integer
+        default: 1
+      min_cos:
+        description: samples seen more grazing than this cosine (normal vs. view ray) are dropped
+        type: number
+        default: 0.1
+      normal_agreement:
+        description: visible only if dot(texel normal, G-buffer normal) > this (thin walls)
+        type: number
+        default: 0.0
+      border_px:
+        description: samples whose projection is within this many pixels of the image border are dropped
+        type: number
+        default: 1.0
+      chunk_texels:
+        description: texels per ray-casting / projection chunk, samples per median chunk (peak memory)
+        type: integer
+        minimum: 1
+        default: 1048576

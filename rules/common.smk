@@ -104,3 +104,22 @@ def stats_mesh(w):
 
 def stats_surfaces(w):
     return expand("results/{scene}/materials/surface/{view}.exr", scene=w.scene, view=registered_views(w.scene))
+
+
+def material_views(w):
+    """The per-view material maps (predict_materials) of every registered view."""
+    return expand("results/{scene}/materials/views/{view}.exr", scene=w.scene, view=registered_views(w.scene))
+
+
+def merge_geometry(w):
+    """merge_materials.geometry: the mesh the atlas belongs to and the atlas whose size it takes (``reference``;
+    none for a provided mesh without a true atlas: merge_materials.resolution)."""
+    if config["merge_materials"]["geometry"] == "provided":
+        if not is_synthetic(w.scene):
+            raise ValueError(f"merge_materials.geometry: provided needs a synthetic scene, {w.scene} is of kind "
+                             f"{scene_cfg(w.scene)['kind']}")
+        out = {"mesh": f"results/{w.scene}/capture/gt/mesh.ply"}
+        if scene_cfg(w.scene)["kind"] == "toy":
+            out["reference"] = f"results/{w.scene}/capture/gt/atlas.exr"
+        return out
+    return {"mesh": f"results/{w.scene}/mesh/textured.ply", "reference": f"results/{w.scene}/mesh/texture.exr"}

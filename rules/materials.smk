@@ -54,3 +54,37 @@ rule material_stats:
         "../envs/dense.yaml"
     script:
         "../workflow/scripts/material_stats.py"
+
+
+# The texture-space merge: per texel of the scene's mesh (merge_materials.geometry), the median of the material
+# maps of the views that see it -> the material atlas at the scene root.
+rule merge_materials:
+    input:
+        material_views,
+        unpack(merge_geometry),
+        cameras=rules.metric_cameras.output.metric,
+    output:
+        "results/{scene}/report/atlas_previews/diffuse.png",
+        "results/{scene}/report/atlas_previews/specular.png",
+        "results/{scene}/report/atlas_previews/roughness.png",
+        "results/{scene}/report/atlas_previews/coverage.png",
+        atlas="results/{scene}/atlas.exr",
+        merged_mesh="results/{scene}/mesh.ply",
+    params:
+        stage=lambda w: stage_params("merge_materials"),
+        maps=lambda w: f"results/{w.scene}/materials/views",
+        previews=lambda w: f"results/{w.scene}/report/atlas_previews",
+    log:
+        "results/{scene}/logs/merge_materials.log",
+    benchmark:
+        "results/{scene}/benchmarks/merge_materials.tsv"
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=30,
+        # gpu: visibility is ray cast with Mitsuba, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/merge_materials.py"

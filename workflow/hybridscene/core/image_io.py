@@ -63,6 +63,16 @@ def exr_channel_names(path: str | Path) -> list[str]:
     return names
 
 
+def exr_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) of an image file, from its header."""
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise PipelineError(f"cannot read image: {oiio.geterror().strip()}", path)
+    spec = inp.spec()
+    inp.close()
+    return int(spec.width), int(spec.height)
+
+
 def read_exr(path: str | Path, channels: tuple[str, ...] | list[str], camera=None) -> np.ndarray:
     """Read the named channels of an EXR -> (H, W, len(channels)) float32, in the order asked.
 
@@ -228,6 +238,13 @@ def write_preview(path: str | Path, linear_rgb: np.ndarray) -> None:
     write_photo(path, np.round(linear_to_srgb(linear_rgb) * 255).astype(np.uint8))
 
 
+def write_grey_preview(path: str | Path, values: np.ndarray, vmax: float = 1.0) -> None:
+    """Write an (H, W) map that is not a colour (roughness, counts) as a grey PNG: 0 black, ``vmax`` and above
+    white, linear in between (no sRGB transfer: the grey level is the value)."""
+    v = np.clip(np.asarray(values, np.float64) / max(float(vmax), 1e-12), 0.0, 1.0)
+    write_photo(path, np.repeat(np.round(v * 255).astype(np.uint8)[..., None], 3, axis=-1))
+
+
 def resize_linear(image: np.ndarray, width: int, height: int) -> np.ndarray:
     """Resize an (H, W, C) float32 linear image with a filtered (area/Lanczos) resampler."""
     h, w, c = image.shape
@@ -366,17 +383,68 @@ def read_ground_truth(path: str | Path, camera=None, known: bool = False) -> Gro
 
 
 @dataclass(frozen=True)
-class MaterialAtlas:
-    """Material maps in texture space (``capture/gt/atlas.exr``; later the estimated atlas), linear float32.
+class MaterialView:
+    """Material maps of one view (``materials/views/{view}.exr``, written by ``predict_materials``; the
+    texture-space merge reads them), linear float32.
 
     ``diffuse`` (H, W, 3) and ``specular`` (H, W, 3) albedos in [0, 1] (``diffuse.R/G/B``,
-    ``specular.R/G/B``); ``roughness`` (H, W) in [0, 1] (``roughness.Y``). Texel (row i, column j) has its
-    centre at uv ``((j + 0.5) / W, 1 - (i + 0.5) / H)`` (:func:`hybridscene.render.scene.sample_atlas`).
+    ``specular.R/G/B``); ``roughness`` (H, W) in [0, 1] (``roughness.Y``); ``valid`` (H, W) bool (``valid``,
+    1/0: the maps are defined at the pixel). The maps are 0 where not ``valid``.
     """
 
     diffuse: np.ndarray
     specular: np.ndarray
     roughness: np.ndarray
+    valid: np.ndarray
+
+    def channels(self) -> np.ndarray:
+        """(H, W, 7) float32: diffuse R G B, specular R G B, roughness."""
+        return np.concatenate([np.asarray(self.diffuse, np.float32), np.asarray(self.specular, np.float32),
+                               np.asarray(self.roughness, np.float32)[..., None]], axis=-1)
+
+
+_MATERIAL_MAPS = ((DIFFUSE, "diffuse"), (SPECULAR, "specular"), (ROUGHNESS, "roughness"))
+
+
+def _material_channels(maps, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    ch = {}
+    for names, field_name in _MATERIAL_MAPS:
+        image = np.asarray(getattr(maps, field_name))
+        ch.update(_split(names, image.reshape(image.shape[:2] + (len(names),)), mask))
+    return ch
+
+
+def write_material_view(path: str | Path, view: MaterialView) -> None:
+    """Write a :class:`MaterialView`; the maps are zeroed where not ``valid``."""
+    valid = np.asarray(view.valid, bool)
+    write_exr(path, {**_material_channels(view, valid), DEPTH[1]: valid.astype(np.float32)})
+
+
+def read_material_view(path: str | Path, camera=None) -> MaterialView:
+    """Read a :class:`MaterialView` (``PipelineError`` naming the file for a missing channel, NaN or Inf, or
+    a size other than ``camera``'s)."""
+    p = _read_planes(path, DIFFUSE + SPECULAR + ROUGHNESS + (DEPTH[1],), camera=camera)
+    return MaterialView(_stack(p, DIFFUSE), _stack(p, SPECULAR), p[ROUGHNESS[0]], p[DEPTH[1]] > 0.5)
+
+
+COVERAGE = "coverage"
+
+
+@dataclass(frozen=True)
+class MaterialAtlas:
+    """Material maps in texture space (``capture/gt/atlas.exr``; the estimated ``atlas.exr``), linear float32.
+
+    ``diffuse`` (H, W, 3) and ``specular`` (H, W, 3) albedos in [0, 1] (``diffuse.R/G/B``,
+    ``specular.R/G/B``); ``roughness`` (H, W) in [0, 1] (``roughness.Y``); ``coverage`` (H, W) int32, the
+    number of views that saw the texel, 0 = filled from neighbours (``coverage``; the estimated atlas), or
+    None. Texel (row i, column j) has its centre at uv ``((j + 0.5) / W, 1 - (i + 0.5) / H)``
+    (:func:`hybridscene.render.scene.sample_atlas`).
+    """
+
+    diffuse: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+    coverage: np.ndarray | None = None
 
     def as_dict(self) -> dict[str, np.ndarray]:
         """{"diffuse", "specular", "roughness"}, the form the renderer takes."""
@@ -384,13 +452,21 @@ class MaterialAtlas:
 
 
 def write_atlas(path: str | Path, atlas: MaterialAtlas) -> None:
-    write_exr(path, {**_split(DIFFUSE, atlas.diffuse), **_split(SPECULAR, atlas.specular),
-                     **_split(ROUGHNESS, atlas.roughness)})
+    """Write a :class:`MaterialAtlas`, with its ``coverage`` channel when it has one."""
+    ch = _material_channels(atlas)
+    if atlas.coverage is not None:
+        ch[COVERAGE] = np.asarray(atlas.coverage, np.float32)
+    write_exr(path, ch)
 
 
-def read_atlas(path: str | Path) -> MaterialAtlas:
-    p = _read_planes(path, DIFFUSE + SPECULAR + ROUGHNESS)
-    return MaterialAtlas(_stack(p, DIFFUSE), _stack(p, SPECULAR), p[ROUGHNESS[0]])
+def read_atlas(path: str | Path, coverage: bool | None = None) -> MaterialAtlas:
+    """``coverage``: True requires the channel, None reads it when present, False ignores it."""
+    if coverage:
+        p = _read_planes(path, DIFFUSE + SPECULAR + ROUGHNESS + (COVERAGE,))
+    else:
+        p = _read_planes(path, DIFFUSE + SPECULAR + ROUGHNESS, (COVERAGE,) if coverage is None else ())
+    return MaterialAtlas(_stack(p, DIFFUSE), _stack(p, SPECULAR), p[ROUGHNESS[0]],
+                         np.rint(p[COVERAGE]).astype(np.int32) if COVERAGE in p else None)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ Pipeline (all vectorized; the only Python loops run over views and over fixed-si
    projected texel depth matches the depth of the 4 pixels around its projection within a tolerance relative
    to depth that grows with the surface slope, the hit surface faces the same way, the pixels are away from
    depth edges); the colour is the bilinear sample of the view's linear RGB image, the weight
-   ``cos^angle_power / z^distance_power``.
+   ``cos^angle_power / z^distance_power``. The view loop is :func:`gather_samples`, which the texture-space
+   merge of material maps (:mod:`hybridscene.geometry.material_merge`) shares.
    Per texel a bounded buffer keeps the ``max_samples`` highest-weight samples seen so far (memory
    ``N_texels * max_samples * 10`` bytes, independent of the number of views); the texel colour is their
    weighted median, per channel.
@@ -273,16 +274,17 @@ def view_samples(texels_pos: np.ndarray, texels_n: np.ndarray, camera: Camera, g
 
 
 class SampleBuffer:
-    """Per texel, the ``k`` highest-weight (colour, weight) samples seen so far.
+    """Per texel, the ``k`` highest-weight (value, weight) samples seen so far; values have ``channels``
+    channels (linear RGB colours: 3; material maps: 7).
 
-    Colours are stored as float16 (relative precision 5e-4, ample for linear radiance up to 65504), weights as
-    float32: memory N * k * 10 bytes.
+    Values are stored as float16 (relative precision 5e-4, ample for linear radiance up to 65504 and for
+    albedos), weights as float32: memory N * k * (2 * channels + 4) bytes.
     """
 
-    def __init__(self, n: int, k: int):
+    def __init__(self, n: int, k: int, channels: int = 3):
         if k < 1:
             raise ValueError("max_samples must be >= 1")
-        self.colour = np.zeros((n, k, 3), np.float16)
+        self.colour = np.zeros((n, k, channels), np.float16)
         self.weight = np.zeros((n, k), np.float32)
 
     def add(self, idx: np.ndarray, colour: np.ndarray, weight: np.ndarray) -> None:
@@ -303,16 +305,16 @@ class SampleBuffer:
         return (self.weight > 0).sum(axis=1).astype(np.int32)
 
     def weighted_median(self, chunk: int = 1 << 20) -> np.ndarray:
-        """(N, 3) float32 per-channel weighted median (the lower one); 0 where no sample.
+        """(N, C) float32 per-channel weighted median (the lower one); 0 where no sample.
 
         Works on ``chunk`` samples (texels x k) at a time."""
-        n, k_max = self.weight.shape
+        n, k_max, channels = self.colour.shape
         chunk = max(1, int(chunk) // k_max)
-        out = np.zeros((n, 3), np.float32)
+        out = np.zeros((n, channels), np.float32)
         for a in range(0, n, chunk):
             wts = self.weight[a:a + chunk]
             total = wts.sum(axis=1, keepdims=True)
-            for c in range(3):
+            for c in range(channels):
                 col = self.colour[a:a + chunk, :, c].astype(np.float32)
                 order = np.argsort(col, axis=1, kind="stable")
                 cw = np.cumsum(np.take_along_axis(wts, order, axis=1), axis=1)
@@ -320,10 +322,29 @@ class SampleBuffer:
                 out[a:a + chunk, c] = np.take_along_axis(col, np.take_along_axis(order, sel[:, None], 1), 1)[:, 0]
         return out
 
+    def median(self, chunk: int = 1 << 20) -> np.ndarray:
+        """(N, C) float32 per-channel median of the kept samples, every sample counting once (the weights only
+        chose which samples were kept); an even count gives the mean of the two middle values; 0 where no
+        sample. Works on ``chunk`` samples (texels x k) at a time."""
+        n, k_max, channels = self.colour.shape
+        chunk = max(1, int(chunk) // k_max)
+        out = np.zeros((n, channels), np.float32)
+        for a in range(0, n, chunk):
+            kept = self.weight[a:a + chunk] > 0
+            count = kept.sum(axis=1)
+            # Empty slots sort last (inf); the middle ones of the ``count`` real samples are then at fixed ranks.
+            values = np.sort(np.where(kept[..., None], self.colour[a:a + chunk].astype(np.float32), np.inf), axis=1)
+            lo = np.maximum(count - 1, 0) // 2
+            hi = np.where(count > 0, count // 2, 0)
+            low = np.take_along_axis(values, lo[:, None, None], axis=1)[:, 0]
+            high = np.take_along_axis(values, hi[:, None, None], axis=1)[:, 0]
+            out[a:a + chunk] = np.where(count[:, None] > 0, 0.5 * (low + high), 0.0)
+        return out
+
 
 def fill_unseen(rgb: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """(H, W, 3) colours valid where ``seen`` (H, W) bool -> copy with every other texel set to the colour of
-    the nearest seen texel (Euclidean); all zeros when nothing was seen."""
+    """(H, W, C) values (colours, material maps) valid where ``seen`` (H, W) bool -> copy with every other
+    texel set to the value of the nearest seen texel (Euclidean); all zeros when nothing was seen."""
     from scipy import ndimage
 
     if not seen.any():
@@ -334,53 +355,84 @@ def fill_unseen(rgb: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return rgb[ii, jj]
 
 
+@dataclass
+class TexelSamples:
+    """What the views saw of the covered texels of an atlas (:func:`gather_samples`).
+
+    ``index`` (N,) int64 row-major indices of the covered texels in the (H, W) atlas (``shape``); ``buffer``
+    the :class:`SampleBuffer` of their kept samples; ``views`` (N,) int32 number of views that saw each
+    texel (not capped by ``max_samples``); ``contributions`` {view: number of texels it was sampled at}."""
+
+    shape: tuple[int, int]
+    index: np.ndarray
+    buffer: SampleBuffer
+    views: np.ndarray
+    contributions: dict[str, int]
+
+    def to_atlas(self, values: np.ndarray, fill: float = 0.0) -> np.ndarray:
+        """(N, ...) per covered texel -> (H, W, ...) atlas, ``fill`` elsewhere."""
+        h, w = self.shape
+        out = np.full((h * w,) + values.shape[1:], fill, values.dtype)
+        out[self.index] = values
+        return out.reshape((h, w) + values.shape[1:])
+
+
+def gather_samples(mesh: Mesh, texels: TexelMap, cameras: list[Camera],
+                   load_view: Callable[[str], tuple[np.ndarray, np.ndarray | None]], params: TextureParams,
+                   channels: int = 3) -> TexelSamples:
+    """Stream the views of ``cameras`` one at a time and keep, per covered texel of ``texels``, the
+    ``params.max_samples`` highest-weight samples (:func:`view_samples`).
+
+    ``load_view(name)`` -> ((H, W, channels) float32 values of the camera's size, e.g. linear RGB, and (H, W)
+    bool mask of the pixels whose values are defined, or None for all). A sample needs all 4 pixels of its
+    bilinear footprint reliable (:func:`unreliable_pixels`) and defined."""
+    from ..render.gbuffer import render_gbuffer
+    from ..render.scene import mesh_scene
+
+    h, w = texels.triangle.shape
+    cov_idx = np.nonzero(texels.covered.ravel())[0]
+    pos = texels.position.reshape(-1, 3)[cov_idx]  # float32; chunks go to float64 in view_samples
+    nrm = texels.normal.reshape(-1, 3)[cov_idx]
+    chunk = max(int(params.chunk_texels), 1)
+    buf = SampleBuffer(len(cov_idx), params.max_samples, channels)
+    views = np.zeros(len(cov_idx), np.int32)
+    scene = mesh_scene(mesh)  # no vertex normals: the G-buffer normals are face normals
+    contributions: dict[str, int] = {}
+    t0 = time.perf_counter()
+    for k, cam in enumerate(cameras):
+        image, defined = load_view(cam.name)
+        gbuf = render_gbuffer(scene, cam)
+        bad = unreliable_pixels(gbuf, cam, params)
+        if defined is not None:
+            bad |= ~np.asarray(defined, bool)
+        n_view = 0
+        for a in range(0, len(pos), chunk):  # bounded temporaries: chunk_texels at a time
+            idx, colour, weight = view_samples(pos[a:a + chunk], nrm[a:a + chunk], cam, gbuf, image, params, bad)
+            buf.add(idx + a, colour, weight)
+            views[idx + a] += 1
+            n_view += len(idx)
+        contributions[cam.name] = n_view
+        log.info("view %s (%d/%d): %d texels sampled (%.1f s)", cam.name, k + 1, len(cameras), n_view,
+                 time.perf_counter() - t0)
+    return TexelSamples((h, w), cov_idx, buf, views, contributions)
+
+
 def bake(mesh: Mesh, texels: TexelMap, cameras: list[Camera], load_image: Callable[[str], np.ndarray],
          params: TextureParams) -> BakeResult:
     """Bake the linear RGB images of ``cameras`` into the atlas rasterized as ``texels``.
 
     ``load_image(name)`` -> (H, W, 3) linear float32 of the camera's size. Views are streamed one at a time.
     """
-    from ..render.gbuffer import render_gbuffer
-    from ..render.scene import mesh_scene
-
-    h, w = texels.triangle.shape
-    covered = texels.covered
-    cov_idx = np.nonzero(covered.ravel())[0]
-    pos = texels.position.reshape(-1, 3)[cov_idx]  # float32; chunks go to float64 in view_samples
-    nrm = texels.normal.reshape(-1, 3)[cov_idx]
-    chunk = max(int(params.chunk_texels), 1)
-    buf = SampleBuffer(len(cov_idx), params.max_samples)
-    scene = mesh_scene(mesh)  # no vertex normals: the G-buffer normals are face normals
-    contributions: dict[str, int] = {}
-    t0 = time.perf_counter()
-    for k, cam in enumerate(cameras):
-        image = load_image(cam.name)
-        gbuf = render_gbuffer(scene, cam)
-        bad = unreliable_pixels(gbuf, cam, params)
-        n_view = 0
-        for a in range(0, len(pos), chunk):  # bounded temporaries: chunk_texels at a time
-            idx, colour, weight = view_samples(pos[a:a + chunk], nrm[a:a + chunk], cam, gbuf, image, params, bad)
-            buf.add(idx + a, colour, weight)
-            n_view += len(idx)
-        contributions[cam.name] = n_view
-        log.info("view %s (%d/%d): %d texels sampled (%.1f s)", cam.name, k + 1, len(cameras), n_view,
-                 time.perf_counter() - t0)
+    samples = gather_samples(mesh, texels, cameras, lambda name: (load_image(name), None), params)
+    buf, n_cov = samples.buffer, len(samples.index)
     seen_cov = buf.seen
-    med = buf.weighted_median(params.chunk_texels)
-    rgb = np.zeros((h * w, 3), np.float32)
-    seen = np.zeros(h * w, bool)
-    count = np.zeros(h * w, np.int32)
-    rgb[cov_idx] = med
-    seen[cov_idx] = seen_cov
-    count[cov_idx] = buf.count
-    rgb, seen = rgb.reshape(h, w, 3), seen.reshape(h, w)
-    rgb = fill_unseen(rgb, seen)
-    n_cov = max(len(cov_idx), 1)
+    seen = samples.to_atlas(seen_cov, False)
+    rgb = fill_unseen(samples.to_atlas(buf.weighted_median(params.chunk_texels)), seen)
     log.info("baked %d views: %d texels in charts, %.1f%% of them seen (mean %.1f samples), %d texels filled "
-             "from neighbours", len(cameras), len(cov_idx), 100.0 * seen_cov.sum() / n_cov,
+             "from neighbours", len(cameras), n_cov, 100.0 * seen_cov.sum() / max(n_cov, 1),
              float(buf.count[seen_cov].mean()) if seen_cov.any() else 0.0, int((~seen).sum()))
-    return BakeResult(np.nan_to_num(rgb, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seen, covered,
-                      count.reshape(h, w), contributions)
+    return BakeResult(np.nan_to_num(rgb, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seen, texels.covered,
+                      samples.to_atlas(buf.count), samples.contributions)
 
 
 def bake_texture(mesh: Mesh, cameras: list[Camera], load_image: Callable[[str], np.ndarray],
