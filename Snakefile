@@ -19,6 +19,7 @@ include: "rules/dense.smk"
 include: "rules/texture.smk"
 include: "rules/dataset.smk"
 include: "rules/materials.smk"
+include: "rules/training.smk"
 
 
 rule all:

@@ -222,3 +222,37 @@ merge_materials:
   normal_agreement: 0.0
   border_px: 1.0
   chunk_texels: 1048576
+material_network:
+  width: 32
+  levels: 4
+  dropout: 0.5
+  dropout_levels: 3
+  inputs: stats
+  log_epsilon: 0.01
+material_loss:
+  point_renders: 3
+  sg_renders: 3
+  sg_lobes: 5
+  sg_sharpness: [2.0, 200.0]
+  distance: 2.5
+  log_offset: 0.1
+  render_weight: 1.0
+  map_weight: 0.1
+  ssim_weight: 0.1
+  a_min: 0.001
+train_materials:
+  dataset: dataset
+  seed: 0
+  batch: 8
+  crop: 128
+  diffuse_steps: 2500
+  specular_steps: 2500
+  joint_steps: 1500
+  learning_rate: 0.0005
+  final_lr_fraction: 0.05
+  validate_every: 250
+  checkpoint_every: 100
+  log_every: 20
+  validation_views: 32
+  compile_loss: true
+  cache_mb: 6000

@@ -108,3 +108,13 @@ properties:
       Texture-space merge of the per-view material maps (materials/views) into results/<scene>/atlas.exr: per
       texel the median of the views that see it, unseen texels filled from neighbours (coverage 0).
     x-params: hybridscene.geometry.material_merge:MergeParams
+  material_network:
+    description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
+    x-params: hybridscene.materials.networks:NetworkParams
+  material_loss:
+    description: Training loss of the material networks (rendering loss under point and SG lights, map L1, MS-SSIM).
+    x-params: hybridscene.materials.losses:LossParams
+  train_materials:
+    description: >
+      The training run of the material networks (staged diffuse, specular, joint; resumable; results/models/materials/).
+    x-params: hybridscene.materials.training:TrainParams

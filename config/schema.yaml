@@ -928,3 +928,185 @@ properties:
         type: integer
         minimum: 1
         default: 1048576
+  material_network:
+    description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      width:
+        description: 'channels of the first level (the method: 64, doubling to 512 on a GPU); measured here: width
+          32 trains at about 0.35 s per batch-8 step of 128x128 crops on 2 cores'
+        type: integer
+        minimum: 4
+        default: 32
+      levels:
+        description: 'encoder levels of 4x4 stride-2 convolutions (the method: 4, Deschaintre: 8)'
+        type: integer
+        minimum: 1
+        maximum: 8
+        default: 4
+      dropout:
+        description: dropout probability on the innermost decoder levels (training only)
+        type: number
+        minimum: 0.0
+        maximum: 0.95
+        default: 0.5
+      dropout_levels:
+        description: decoder levels with dropout, innermost first
+        type: integer
+        minimum: 0
+        default: 3
+      inputs:
+        description: 'stats: image, min/median/max statistics, depth, normal (the method); image: the image only
+          (the No RP ablation)'
+        type: string
+        enum: [stats, image]
+        default: stats
+      log_epsilon:
+        description: colours enter as log(c + epsilon), mapped from [log eps, log(1 + eps)] to [-1, 1] (linear colours
+          above 1 are clipped)
+        type: number
+        minimum: 1.0e-06
+        default: 0.01
+  material_loss:
+    description: Training loss of the material networks (rendering loss under point and SG lights, map L1, MS-SSIM).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      point_renders:
+        description: 'point-light renderings per crop (the method: 3)'
+        type: integer
+        minimum: 0
+        default: 3
+      sg_renders:
+        description: 'spherical-Gaussian environment renderings per crop (the method: 3)'
+        type: integer
+        minimum: 0
+        default: 3
+      sg_lobes:
+        description: 'lobes per SG environment (the method: 5)'
+        type: integer
+        minimum: 1
+        default: 5
+      sg_sharpness:
+        description: SG sharpness range (log-uniform); 2 is a broad sky, 200 a small lamp (about 6 degrees)
+        type: array
+        items:
+          type: number
+          minimum: 0.1
+        minItems: 2
+        maxItems: 2
+        default: [2.0, 200.0]
+      distance:
+        description: viewer and point-light distance from the crop's centre, in half crop sides
+        type: number
+        minimum: 0.5
+        default: 2.5
+      log_offset:
+        description: 'renderings compared as log(offset + I) (the method: 0.1)'
+        type: number
+        minimum: 0.0001
+        default: 0.1
+      render_weight:
+        description: weight of the rendering loss
+        type: number
+        minimum: 0.0
+        default: 1.0
+      map_weight:
+        description: 'weight of the per-map L1 (the method: 0.1)'
+        type: number
+        minimum: 0.0
+        default: 0.1
+      ssim_weight:
+        description: weight of 1 - MS-SSIM per map
+        type: number
+        minimum: 0.0
+        default: 0.1
+      a_min:
+        description: Beckmann a_min (as ground_truth.a_min)
+        type: number
+        minimum: 1.0e-06
+        default: 0.001
+  train_materials:
+    description: The training run of the material networks (staged diffuse, specular, joint; resumable; results/models/materials/).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      dataset:
+        description: the dataset section trained on (chosen by the rules)
+        type: string
+        enum: [dataset, dataset_tiny]
+        default: dataset
+      seed:
+        description: seed of every random draw (crops, lights, dropout, initialization)
+        type: integer
+        default: 0
+      batch:
+        description: crops per step
+        type: integer
+        minimum: 1
+        default: 8
+      crop:
+        description: crop side, pixels (a multiple of 2**levels)
+        type: integer
+        minimum: 16
+        default: 128
+      diffuse_steps:
+        description: steps of the diffuse stage
+        type: integer
+        minimum: 0
+        default: 2500
+      specular_steps:
+        description: steps of the specular stage
+        type: integer
+        minimum: 0
+        default: 2500
+      joint_steps:
+        description: steps of the joint fine-tuning
+        type: integer
+        minimum: 0
+        default: 1500
+      learning_rate:
+        description: Adam learning rate at the start of each stage
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.0005
+      final_lr_fraction:
+        description: the cosine decay ends each stage at this fraction of the rate
+        type: number
+        minimum: 0.0
+        maximum: 1.0
+        default: 0.05
+      validate_every:
+        description: steps between validations
+        type: integer
+        minimum: 1
+        default: 250
+      checkpoint_every:
+        description: steps between checkpoints
+        type: integer
+        minimum: 1
+        default: 100
+      log_every:
+        description: steps between progress lines
+        type: integer
+        minimum: 1
+        default: 20
+      validation_views:
+        description: validation views, spread over the evaluation configurations
+        type: integer
+        minimum: 1
+        default: 32
+      compile_loss:
+        description: 'compile the renderings of the loss with torch.compile (measured: 3x faster on the CPU; the
+          first steps of each stage take about 2 minutes to compile)'
+        type: boolean
+        default: true
+      cache_mb:
+        description: views kept in memory (float16) up to this size; the rest are read per step
+        type: integer
+        minimum: 0
+        default: 6000

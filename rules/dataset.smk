@@ -98,3 +98,36 @@ rule report_dataset:
         "../envs/dataset.yaml"
     script:
         "../workflow/scripts/report_dataset.py"
+
+
+# The reprojected statistics of every view of a configuration (the training inputs of the material networks), from
+# its true geometry and its photographs; one job per configuration (its images are read once for all its views).
+for _section in DATASETS:
+    _views = _dataset.view_names(_DATASET_PARAMS[_section])
+
+    rule:
+        name:
+            f"stats_{_section}_config"
+        input:
+            expand(f"results/{_section}/{{config}}/capture/images/{{view}}.png", view=_views, allow_missing=True),
+            expand(f"results/{_section}/{{config}}/capture/gt/{{view}}.exr", view=_views, allow_missing=True),
+            cameras=f"results/{_section}/{{config}}/capture/gt/cameras.json",
+        output:
+            expand(f"results/{_section}/{{config}}/stats/{{view}}.exr", view=_views, allow_missing=True),
+        params:
+            stage=lambda w: stage_params("material_stats"),
+            capture=lambda w, section=_section: f"results/{section}/{w.config}/capture",
+            stats=lambda w, section=_section: f"results/{section}/{w.config}/stats",
+        log:
+            f"results/{_section}/logs/stats_dataset_config/{{config}}.log",
+        benchmark:
+            f"results/{_section}/benchmarks/stats_dataset_config/{{config}}.tsv"
+        threads: 1
+        resources:
+            mem_mb=3000,
+            runtime=30,
+            gpu=1,
+        conda:
+            "../envs/dense.yaml"
+        script:
+            "../workflow/scripts/dataset_stats.py"

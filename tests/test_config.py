@@ -45,7 +45,8 @@ def test_every_stage_section_is_generated():
     assert set(SECTIONS) == {"colour", "photos", "ground_truth",
                              "sfm", "select_views", "estimate_depth", "refine_depth", "filter_depth",
                              "fuse_depth", "mesh_points", "evaluate_mvs", "texture_mesh", "evaluate_texture",
-                             "material_stats", "merge_materials", "dataset", "dataset_tiny"}
+                             "material_stats", "merge_materials", "dataset", "dataset_tiny", "material_network",
+                             "material_loss", "train_materials"}
 
 
 def test_config_validates(schema, config):

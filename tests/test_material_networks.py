@@ -1,0 +1,220 @@
+"""The material networks, their loss and their training (issue 11, parts 1 and 2)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from hybridscene.core.errors import PipelineError  # noqa: E402
+from hybridscene.materials.losses import MAPS, LossParams, draw_lights, material_loss, ms_ssim, render_maps  # noqa: E402
+from hybridscene.materials.networks import (NetworkParams, build_networks, input_channels, log_normalize,  # noqa: E402
+                                            network_inputs, predict_maps)
+
+SMALL = NetworkParams(width=8, levels=3, dropout=0.0)
+
+
+def _inputs(b, h, w, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    rgb = [torch.rand(b, 3, h, w, generator=g) for _ in range(4)]
+    depth = 1.0 + torch.rand(b, 1, h, w, generator=g)
+    n = torch.nn.functional.normalize(torch.randn(b, 3, h, w, generator=g), dim=1)
+    return (*rgb, depth, n, torch.ones(b, 1, h, w))
+
+
+@pytest.mark.parametrize("inputs", ["stats", "image"])
+def test_shapes_range_and_odd_sizes(inputs):
+    """Both tracks give maps in [0, 1] of the input's size, odd sizes padded and cropped back."""
+    p = replace(SMALL, inputs=inputs)
+    torch.manual_seed(0)
+    nets = build_networks(p).eval()
+    d_in, s_in = network_inputs(*_inputs(2, 37, 53), p)
+    assert (d_in.shape[1], s_in.shape[1]) == input_channels(p)
+    assert float(d_in.abs().max()) <= 1.0 and float(s_in.abs().max()) <= 1.0
+    d, s, r = predict_maps(nets, d_in, s_in, 2 ** p.levels)
+    assert d.shape == (2, 3, 37, 53) and s.shape == (2, 3, 37, 53) and r.shape == (2, 1, 37, 53)
+    for t in (d, s, r):
+        assert torch.isfinite(t).all() and float(t.detach().min()) >= 0.0 and float(t.detach().max()) <= 1.0
+    with pytest.raises(ValueError, match="multiple"):
+        nets["diffuse"](torch.zeros(1, d_in.shape[1], 37, 53))
+
+
+def test_global_track_carries_information_across_the_image():
+    """A change confined to one corner changes the output at the opposite corner (beyond the receptive field of
+    the convolutions of a 3-level U-Net at 128 pixels), through the global track."""
+    torch.manual_seed(0)
+    nets = build_networks(replace(SMALL, levels=2)).eval()
+    x = torch.rand(1, 9, 128, 128)
+    y = x.clone()
+    y[:, :, :16, :16] = 1.0
+    with torch.no_grad():
+        a, b = nets["diffuse"](x), nets["diffuse"](y)
+    assert float((a - b)[..., -8:, -8:].abs().max()) > 1e-4
+
+
+def test_black_saturated_and_nan_inputs():
+    """Black and saturated colours give finite inputs in [-1, 1]; NaN is a ValueError; shapes are checked."""
+    assert float(log_normalize(torch.zeros(1), 0.01)) == pytest.approx(-1.0)
+    assert float(log_normalize(torch.tensor([1.0, 50.0]), 0.01).max()) == pytest.approx(1.0)
+    args = list(_inputs(1, 16, 16))
+    args[0][..., 0, 0] = 0.0
+    args[0][..., 1, 1] = 1e6
+    d_in, s_in = network_inputs(*args, SMALL)
+    assert torch.isfinite(s_in).all()
+    args[1] = args[1].clone()
+    args[1][0, 0, 3, 3] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        network_inputs(*args, SMALL)
+    with pytest.raises(ValueError, match="expected"):
+        network_inputs(args[0], args[1][:, :2], *args[2:], SMALL)
+
+
+def _maps(b=2, h=32, w=32, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {"diffuse": torch.rand(b, 3, h, w, generator=g), "specular": 0.2 * torch.rand(b, 3, h, w, generator=g),
+            "roughness": torch.rand(b, 1, h, w, generator=g)}
+
+
+def test_loss_zero_for_the_truth_and_finite_gradients_at_roughness_zero():
+    lp = LossParams()
+    true = _maps()
+    lights = draw_lights(2, lp, torch.Generator().manual_seed(1), "cpu")
+    valid = torch.ones(2, 1, 32, 32)
+    loss, terms = material_loss(true, true, valid, lights, lp)
+    assert float(loss) == pytest.approx(0.0, abs=1e-5)
+    pred = {k: torch.zeros_like(v).requires_grad_() for k, v in true.items()}  # black, roughness 0
+    loss, terms = material_loss(pred, true, valid, lights, lp)
+    loss.backward()
+    assert float(loss.detach()) > 0.1 and all(np.isfinite(v) for v in terms.values())
+    assert all(torch.isfinite(p.grad).all() and float(p.grad.abs().sum()) > 0 for p in pred.values())
+
+
+def test_loss_ignores_pixels_without_surface():
+    lp = LossParams()
+    true, pred = _maps(seed=0), _maps(seed=1)
+    valid = torch.zeros(2, 1, 32, 32)
+    valid[..., :16] = 1.0
+    mixed = {k: torch.where(valid > 0, pred[k], torch.rand_like(pred[k])) for k in MAPS}
+    lights = draw_lights(2, lp, torch.Generator().manual_seed(2), "cpu")
+    a = material_loss(pred, true, valid, lights, lp)[1]
+    b = material_loss(mixed, true, valid, lights, lp)[1]
+    assert a == pytest.approx(b, rel=1e-5)
+
+
+def test_renderings_a_white_diffuse_plane_is_about_one():
+    """Under both light kinds a white Lambertian square renders at about 1 (the lights' normalization), and a
+    smooth mirror-like material shows a highlight brighter than a rough one of the same albedo."""
+    lp = LossParams(point_renders=2, sg_renders=2)
+    lights = draw_lights(4, lp, torch.Generator().manual_seed(3), "cpu")
+    one = torch.ones(4, 3, 32, 32)
+    img = render_maps(one, torch.zeros(4, 3, 32, 32), torch.ones(4, 1, 32, 32), lights, lp)
+    assert 0.3 < float(img.mean()) < 1.5
+    smooth = render_maps(0 * one, 0.5 * one, 0.05 * one[:, :1], lights, lp)[:2]
+    rough = render_maps(0 * one, 0.5 * one, 0.9 * one[:, :1], lights, lp)[:2]
+    assert float(smooth.amax(dim=(2, 3, 4)).mean()) > 3 * float(rough.amax(dim=(2, 3, 4)).mean())
+
+
+def test_ms_ssim_identity_and_order():
+    x = _maps()["diffuse"]
+    assert float(ms_ssim(x, x).min()) == pytest.approx(1.0, abs=1e-5)
+    noisy = (x + 0.1 * torch.randn_like(x)).clamp(0, 1)
+    noisier = (x + 0.3 * torch.randn_like(x)).clamp(0, 1)
+    assert float(ms_ssim(noisy, x).mean()) > float(ms_ssim(noisier, x).mean())
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    """A dataset of two configurations of dataset_tiny (3 views each), rendered, with their statistics."""
+    from conftest import load_stage_module
+
+    from hybridscene.appearance.view_statistics import StatsParams
+    from hybridscene.core.material_classes import GroundTruthParams
+    from hybridscene.core.params import from_mapping
+    from hybridscene.data.dataset import DatasetParams
+
+    import yaml
+    from conftest import REPO
+
+    tiny = from_mapping(DatasetParams, yaml.safe_load((REPO / "config/config.yaml").read_text())["dataset_tiny"],
+                        "dataset_tiny")
+    make, render = load_stage_module("dataset_config"), load_stage_module("render_dataset_config")
+    stats = load_stage_module("dataset_stats")
+    root = tmp_path_factory.mktemp("dataset")
+    for name in ("train_000", "eval_000"):
+        config = root / "configs" / f"{name}.yaml"
+        make.main(configuration=str(config), name=name, dataset="dataset_tiny", params=tiny)
+        out = root / name
+        render.main(configuration=str(config), mesh=str(out / "capture/gt/mesh.ply"),
+                    cameras=str(out / "capture/gt/cameras.json"), stats=str(out / "stats.json"),
+                    capture=str(out / "capture"), params=GroundTruthParams())
+        stats.main(cameras=str(out / "capture/gt/cameras.json"), capture=str(out / "capture"),
+                   stats=str(out / "stats"), params=StatsParams())
+    return root
+
+
+def _train_params(**kw):
+    from hybridscene.materials.training import TrainParams
+
+    base = dict(batch=4, crop=32, diffuse_steps=6, specular_steps=4, joint_steps=2, learning_rate=2e-3,
+                validate_every=4, checkpoint_every=2, log_every=2, compile_loss=False, cache_mb=100)
+    base.update(kw)
+    return TrainParams(**base)
+
+
+@pytest.mark.requires_vectorized
+def test_dataset_statistics_and_views(tiny_dataset):
+    from hybridscene.materials.training import LAYOUT, N_CHANNELS, dataset_views, load_view
+
+    views = dataset_views(tiny_dataset / "train_000")
+    assert [v.name for v in views] == ["train_000/view_000", "train_000/view_001", "train_000/view_002"]
+    arr = load_view(views[0]).astype(np.float32)
+    assert arr.shape == (N_CHANNELS, 40, 64) and np.isfinite(arr).all()
+    valid = arr[slice(*LAYOUT["valid"])][0] > 0.5
+    assert valid.mean() > 0.5
+    lo, med, hi = (arr[slice(*LAYOUT[k])] for k in ("min", "median", "max"))
+    assert np.all(lo <= med + 1e-3) and np.all(med <= hi + 1e-3)
+    n = arr[slice(*LAYOUT["normal_cam"])][:, valid]
+    assert np.allclose(np.linalg.norm(n, axis=0), 1.0, atol=1e-2)
+    K = views[0].camera.K
+    ys, xs = np.nonzero(valid)
+    rays = np.stack([(xs + 0.5 - K[0, 2]) / K[0, 0], (ys + 0.5 - K[1, 2]) / K[1, 1], np.ones(len(xs))])
+    assert np.all((n * rays).sum(axis=0) < 1e-3)  # camera-space normals face the camera
+
+
+@pytest.mark.requires_vectorized
+def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
+    """A few steps on dataset_tiny lower the training loss of each stage; a run stopped and resumed from its
+    checkpoint ends with the same weights as one run straight through; the saved weights load for inference."""
+    from hybridscene.materials.training import dataset_views, load_weights, train
+
+    tr = dataset_views(tiny_dataset / "train_000")
+    va = dataset_views(tiny_dataset / "eval_000")
+    p, lp = _train_params(), LossParams()
+    rep = train(tr, va, tmp_path / "a", p, SMALL, lp, device=torch.device("cpu"))
+    hist = rep["history"]["train"]
+    assert rep["finished"] and rep["step"] == 12
+    first = {s: [h["total"] for h in hist if h["stage"] == s] for s in ("diffuse", "specular")}
+    assert first["diffuse"][-1] < first["diffuse"][0]
+    assert all(np.isfinite(rep["validation"][m]) for m in MAPS)
+    assert (tmp_path / "a" / "curves.png").stat().st_size > 1000
+
+    train(tr, va, tmp_path / "b", p, SMALL, lp, device=torch.device("cpu"), stop_after=5)
+    rep_b = train(tr, va, tmp_path / "b", p, SMALL, lp, device=torch.device("cpu"))
+    assert rep_b["step"] == 12
+    wa = load_weights(tmp_path / "a" / "weights.pt")[0].state_dict()
+    wb = load_weights(tmp_path / "b" / "weights.pt")[0].state_dict()
+    assert all(torch.allclose(wa[k], wb[k]) for k in wa)
+    with pytest.raises(PipelineError, match="other settings"):
+        train(tr, va, tmp_path / "b", replace(p, learning_rate=1e-3), SMALL, lp, device=torch.device("cpu"))
+
+
+def test_weights_file_errors(tmp_path):
+    from hybridscene.materials.training import load_weights
+
+    with pytest.raises(PipelineError, match="not found"):
+        load_weights(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    torch.save({"something": 1}, bad)
+    with pytest.raises(PipelineError, match="not a material network"):
+        load_weights(bad)
