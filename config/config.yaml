@@ -229,6 +229,10 @@ material_network:
   dropout_levels: 3
   inputs: stats
   log_epsilon: 0.01
+  bilateral: true
+  confidence_width: 16
+  bilateral_roughness: [8.0, 2.0, 8.0, 300.0, 10]
+  bilateral_specular: [8.0, 2.0, 7.0, 200.0, 12]
 material_loss:
   point_renders: 3
   sg_renders: 3

@@ -969,6 +969,33 @@ properties:
         type: number
         minimum: 1.0e-06
         default: 0.01
+      bilateral:
+        description: refine specular and roughness with the bilateral solver guided by the predicted diffuse, with
+          learned confidences (joint stage and inference)
+        type: boolean
+        default: true
+      confidence_width:
+        description: channels of the confidence networks' hidden layers
+        type: integer
+        minimum: 1
+        default: 16
+      bilateral_roughness:
+        description: 'solver for the roughness: bin widths luma, chroma (YCbCr x 255), spatial (pixels), lambda,
+          CG iterations (Li et al. 2020''s roughness setting)'
+        type: array
+        items:
+          type: number
+        minItems: 5
+        maxItems: 5
+        default: [8.0, 2.0, 8.0, 300.0, 10]
+      bilateral_specular:
+        description: solver for the specular albedo, as bilateral_roughness (Li et al. 2020's albedo setting)
+        type: array
+        items:
+          type: number
+        minItems: 5
+        maxItems: 5
+        default: [8.0, 2.0, 7.0, 200.0, 12]
   material_loss:
     description: Training loss of the material networks (rendering loss under point and SG lights, map L1, MS-SSIM).
     type: object

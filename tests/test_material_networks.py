@@ -8,11 +8,12 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from hybridscene.core.errors import PipelineError  # noqa: E402
-from hybridscene.materials.losses import MAPS, LossParams, draw_lights, material_loss, ms_ssim, render_maps  # noqa: E402
+from hybridscene.materials.losses import (MAPS, LossParams, draw_lights, material_loss, ms_ssim,  # noqa: E402
+                                          render_maps)
 from hybridscene.materials.networks import (NetworkParams, build_networks, input_channels, log_normalize,  # noqa: E402
                                             network_inputs, predict_maps)
 
-SMALL = NetworkParams(width=8, levels=3, dropout=0.0)
+SMALL = NetworkParams(width=8, levels=3, dropout=0.0, bilateral=False)
 
 
 def _inputs(b, h, w, seed=0):
@@ -32,12 +33,31 @@ def test_shapes_range_and_odd_sizes(inputs):
     d_in, s_in = network_inputs(*_inputs(2, 37, 53), p)
     assert (d_in.shape[1], s_in.shape[1]) == input_channels(p)
     assert float(d_in.abs().max()) <= 1.0 and float(s_in.abs().max()) <= 1.0
-    d, s, r = predict_maps(nets, d_in, s_in, 2 ** p.levels)
+    d, s, r = predict_maps(nets, d_in, s_in, p)
     assert d.shape == (2, 3, 37, 53) and s.shape == (2, 3, 37, 53) and r.shape == (2, 1, 37, 53)
     for t in (d, s, r):
         assert torch.isfinite(t).all() and float(t.detach().min()) >= 0.0 and float(t.detach().max()) <= 1.0
     with pytest.raises(ValueError, match="multiple"):
         nets["diffuse"](torch.zeros(1, d_in.shape[1], 37, 53))
+
+
+def test_bilateral_refinement_smooths_and_trains_the_confidences():
+    """With ``bilateral`` the specular and roughness outputs are the solver's (smoother within regions of one
+    diffuse colour than the raw prediction), in [0, 1], and the loss reaches the confidence network."""
+    p = replace(SMALL, bilateral=True)
+    torch.manual_seed(0)
+    nets = build_networks(p)
+    d_in, s_in = network_inputs(*_inputs(1, 32, 48), p)
+    raw = predict_maps(nets, d_in, s_in, p, refined=False)
+    d, s, r = predict_maps(nets, d_in, s_in, p)
+    assert torch.equal(d, raw[0]) and float(s.detach().min()) >= 0 and float(r.detach().max()) <= 1
+
+    def tv(x):
+        return float((x[..., 1:, :] - x[..., :-1, :]).abs().mean() + (x[..., 1:] - x[..., :-1]).abs().mean())
+
+    assert tv(r.detach()) < tv(raw[2].detach())
+    (s.mean() + r.mean()).backward()
+    assert all(q.grad is not None and torch.isfinite(q.grad).all() for q in nets["confidence"].parameters())
 
 
 def test_global_track_carries_information_across_the_image():
@@ -190,8 +210,8 @@ def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
 
     tr = dataset_views(tiny_dataset / "train_000")
     va = dataset_views(tiny_dataset / "eval_000")
-    p, lp = _train_params(), LossParams()
-    rep = train(tr, va, tmp_path / "a", p, SMALL, lp, device=torch.device("cpu"))
+    p, lp, net = _train_params(), LossParams(), replace(SMALL, bilateral=True)
+    rep = train(tr, va, tmp_path / "a", p, net, lp, device=torch.device("cpu"))
     hist = rep["history"]["train"]
     assert rep["finished"] and rep["step"] == 12
     first = {s: [h["total"] for h in hist if h["stage"] == s] for s in ("diffuse", "specular")}
@@ -199,14 +219,14 @@ def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     assert all(np.isfinite(rep["validation"][m]) for m in MAPS)
     assert (tmp_path / "a" / "curves.png").stat().st_size > 1000
 
-    train(tr, va, tmp_path / "b", p, SMALL, lp, device=torch.device("cpu"), stop_after=5)
-    rep_b = train(tr, va, tmp_path / "b", p, SMALL, lp, device=torch.device("cpu"))
+    train(tr, va, tmp_path / "b", p, net, lp, device=torch.device("cpu"), stop_after=5)
+    rep_b = train(tr, va, tmp_path / "b", p, net, lp, device=torch.device("cpu"))
     assert rep_b["step"] == 12
     wa = load_weights(tmp_path / "a" / "weights.pt")[0].state_dict()
     wb = load_weights(tmp_path / "b" / "weights.pt")[0].state_dict()
     assert all(torch.allclose(wa[k], wb[k]) for k in wa)
     with pytest.raises(PipelineError, match="other settings"):
-        train(tr, va, tmp_path / "b", replace(p, learning_rate=1e-3), SMALL, lp, device=torch.device("cpu"))
+        train(tr, va, tmp_path / "b", replace(p, learning_rate=1e-3), net, lp, device=torch.device("cpu"))
 
 
 def test_weights_file_errors(tmp_path):

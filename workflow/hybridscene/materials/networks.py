@@ -20,7 +20,14 @@ Each track is a :class:`GlobalUNet`:
 tracks the image only (3 channels). :func:`network_inputs` builds the inputs from linear colours: log
 transformed and mapped to [-1, 1] (:func:`log_normalize`), depth divided by the view's median depth and
 mapped to [-1, 1], normals in camera space. Sizes that are not a multiple of ``2**levels`` are zero padded
-(:func:`pad_to_multiple`) and the outputs cropped back. torch is imported inside the functions and classes
+(:func:`pad_to_multiple`) and the outputs cropped back.
+
+Refinement (``bilateral``, Li et al. 2020): the predicted specular and roughness go through the bilateral solver
+(:mod:`.bilateral_solver`) guided by the predicted diffuse, each with a per-pixel confidence from a small
+convolutional network (:func:`build_confidence_net`: three 3x3 convolutions on the specular track's inputs and the
+three predicted maps, sigmoid); Li et al.'s settings, roughness (bin widths luma/chroma/spatial 8/2/8, lambda 300,
+10 CG iterations) for the roughness and albedo (8/2/7, 200, 12) for the specular albedo. Trained in the joint
+stage, used at inference. torch is imported inside the functions and classes
 are built by :func:`build_networks` (package layering: importing this module does not import torch).
 """
 
@@ -52,6 +59,15 @@ class NetworkParams:
                         "the image only (the No RP ablation)", choices=INPUT_SETS)
     log_epsilon: float = param(0.01, "colours enter as log(c + epsilon), mapped from [log eps, log(1 + eps)] to "
                                "[-1, 1] (linear colours above 1 are clipped)", minimum=1e-6)
+    bilateral: bool = param(True, "refine specular and roughness with the bilateral solver guided by the predicted "
+                            "diffuse, with learned confidences (joint stage and inference)")
+    confidence_width: int = param(16, "channels of the confidence networks' hidden layers", minimum=1)
+    bilateral_roughness: tuple[float, float, float, float, float] = param(
+        (8.0, 2.0, 8.0, 300.0, 10), "solver for the roughness: bin widths luma, chroma (YCbCr x 255), spatial "
+        "(pixels), lambda, CG iterations (Li et al. 2020's roughness setting)")
+    bilateral_specular: tuple[float, float, float, float, float] = param(
+        (8.0, 2.0, 7.0, 200.0, 12), "solver for the specular albedo, as bilateral_roughness (Li et al. 2020's "
+        "albedo setting)")
 
 
 def log_normalize(linear, epsilon: float):
@@ -182,24 +198,68 @@ def build_global_unet(in_channels: int, out_channels: int, params: NetworkParams
     return GlobalUNet()
 
 
+def build_confidence_net(in_channels: int, params: NetworkParams):
+    """(B, in, H, W) -> (B, 2, H, W) confidences in (0, 1) of the specular and the roughness prediction."""
+    from torch import nn
+
+    w = params.confidence_width
+    return nn.Sequential(nn.Conv2d(in_channels, w, 3, padding=1), nn.LeakyReLU(0.2),
+                         nn.Conv2d(w, w, 3, padding=1), nn.LeakyReLU(0.2), nn.Conv2d(w, 2, 3, padding=1),
+                         nn.Sigmoid())
+
+
 def build_networks(params: NetworkParams):
     """``torch.nn.ModuleDict`` {"diffuse": (B, Cd, H, W) -> (B, 3, H, W) diffuse RGB, "specular": (B, Cs, H, W)
-    -> (B, 4, H, W) specular RGB and roughness}, all in [0, 1] (linear)."""
+    -> (B, 4, H, W) specular RGB and roughness, all in [0, 1] (linear); with ``bilateral`` also "confidence":
+    (B, Cs + 7, H, W) -> (B, 2, H, W)}."""
     from torch import nn
 
     cd, cs = input_channels(params)
-    return nn.ModuleDict({"diffuse": build_global_unet(cd, 3, params),
-                          "specular": build_global_unet(cs, 4, params)})
+    nets = {"diffuse": build_global_unet(cd, 3, params), "specular": build_global_unet(cs, 4, params)}
+    if params.bilateral:
+        nets["confidence"] = build_confidence_net(cs + 7, params)
+    return nn.ModuleDict(nets)
 
 
-def predict_maps(nets, diffuse_in, specular_in, multiple: int):
+def _solver_params(setting):
+    from .bilateral_solver import BilateralParams
+
+    luma, chroma, spatial, lam, iterations = setting
+    return BilateralParams(sigma_luma=luma, sigma_chroma=chroma, sigma_spatial=spatial, lam=lam,
+                           cg_iterations=int(iterations))
+
+
+def refine(nets, specular_in, diffuse, specular, roughness, params: NetworkParams):
+    """Bilateral-solver refinement (module doc) of ``specular`` (B, 3, H, W) and ``roughness`` (B, 1, H, W), guided
+    by ``diffuse`` (B, 3, H, W); ``specular_in`` (B, Cs, H, W) the specular track's inputs. Returns the refined
+    (specular, roughness), clamped to [0, 1]."""
+    import torch
+
+    from .bilateral_solver import bilateral_solve
+
+    conf = nets["confidence"](torch.cat([specular_in, diffuse, specular, roughness], dim=1))
+    sp, rp = _solver_params(params.bilateral_specular), _solver_params(params.bilateral_roughness)
+    s_out, r_out = [], []
+    for b in range(diffuse.shape[0]):
+        guide = diffuse[b].detach()
+        s_out.append(bilateral_solve(specular[b], conf[b, :1], guide, sp))
+        r_out.append(bilateral_solve(roughness[b], conf[b, 1:], guide, rp))
+    return torch.stack(s_out).clamp(0.0, 1.0), torch.stack(r_out).clamp(0.0, 1.0)
+
+
+def predict_maps(nets, diffuse_in, specular_in, params: NetworkParams, refined: bool | None = None):
     """Run both tracks on unpadded inputs (B, C, H, W): ``(diffuse (B, 3, H, W), specular (B, 3, H, W),
-    roughness (B, 1, H, W))`` in [0, 1]; inputs are zero padded to ``multiple`` and outputs cropped back."""
+    roughness (B, 1, H, W))`` in [0, 1]; inputs are zero padded to ``2**levels`` and outputs cropped back.
+    ``refined``: apply :func:`refine` (default: when ``params.bilateral``)."""
+    multiple = 2 ** params.levels
     d_pad, (h, w) = pad_to_multiple(diffuse_in, multiple)
     s_pad, _ = pad_to_multiple(specular_in, multiple)
     d = nets["diffuse"](d_pad)[..., :h, :w]
     sr = nets["specular"](s_pad)[..., :h, :w]
-    return d, sr[:, :3], sr[:, 3:4]
+    s, r = sr[:, :3], sr[:, 3:4]
+    if params.bilateral if refined is None else refined:
+        s, r = refine(nets, specular_in, d, s, r, params)
+    return d, s, r
 
 
 def camera_normals(normals_world: np.ndarray, R: np.ndarray) -> np.ndarray:

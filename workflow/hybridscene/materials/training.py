@@ -39,7 +39,7 @@ from .networks import NetworkParams, build_networks, camera_normals, network_inp
 log = logging.getLogger(__name__)
 
 STAGES = ("diffuse", "specular", "joint")
-TRACK_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular",), "joint": ("diffuse", "specular")}
+TRACK_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular",), "joint": ("diffuse", "specular", "confidence")}
 MAPS_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular", "roughness"), "joint": MAPS}
 # Channels of a loaded view, (C, H, W) float16: inputs then ground truth.
 LAYOUT = {"image": (0, 3), "min": (3, 6), "median": (6, 9), "max": (9, 12), "depth": (12, 13),
@@ -148,15 +148,16 @@ def sample_batch(cache: ViewCache, params: TrainParams, step: int):
     return out
 
 
-def run_networks(nets, batch: dict, net_params: NetworkParams):
-    """Predicted {"diffuse", "specular", "roughness"} of a :func:`split` batch (tensors)."""
+def run_networks(nets, batch: dict, net_params: NetworkParams, refined: bool | None = None):
+    """Predicted {"diffuse", "specular", "roughness"} of a :func:`split` batch (tensors); ``refined`` as
+    :func:`~.networks.predict_maps`."""
     d_in, s_in = network_inputs(batch["image"], batch["min"], batch["median"], batch["max"], batch["depth"],
                                 batch["normal_cam"], batch["valid"], net_params)
-    d, s, r = predict_maps(nets, d_in, s_in, 2 ** net_params.levels)
+    d, s, r = predict_maps(nets, d_in, s_in, net_params, refined)
     return {"diffuse": d, "specular": s, "roughness": r}
 
 
-def validate(nets, cache: ViewCache, net_params: NetworkParams, device) -> dict:
+def validate(nets, cache: ViewCache, net_params: NetworkParams, device, refined: bool | None = None) -> dict:
     """MSE per map over the valid pixels of all validation views (whole images), nets in eval mode."""
     import torch
 
@@ -166,7 +167,7 @@ def validate(nets, cache: ViewCache, net_params: NetworkParams, device) -> dict:
     with torch.no_grad():
         for i in range(len(cache)):
             b = split(torch.as_tensor(cache[i][None].astype(np.float32), device=device))
-            pred = run_networks(nets, b, net_params)
+            pred = run_networks(nets, b, net_params, refined)
             v = b["valid"]
             for m in MAPS:
                 se[m] += float((((pred[m] - b[m]) ** 2) * v).sum() / pred[m].shape[1])
@@ -199,7 +200,7 @@ def learning_rate(step_in_stage: int, length: int, params: TrainParams) -> float
 def _optimizer(nets, stage: str, params: TrainParams):
     import torch
 
-    trained = [p for t in TRACK_OF_STAGE[stage] for p in nets[t].parameters()]
+    trained = [p for t in TRACK_OF_STAGE[stage] if t in nets for p in nets[t].parameters()]
     return torch.optim.Adam(trained, lr=params.learning_rate)
 
 
@@ -333,7 +334,9 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
         torch.manual_seed(params.seed * 1_000_003 + step)  # dropout
         gen = torch.Generator(device=device).manual_seed(params.seed * 1_000_033 + step)
         batch = split(torch.as_tensor(sample_batch(cache, params, step), device=device))
-        pred = run_networks(nets, batch, net_params)
+        # the refinement in the joint stage only (the confidences learn on trained tracks)
+        refined = net_params.bilateral and stage == "joint"
+        pred = run_networks(nets, batch, net_params, refined)
         # the maps of the track not trained in this stage are the truth (they only enter the renderings)
         used = {m: pred[m] if m in MAPS_OF_STAGE[stage] else batch[m] for m in MAPS}
         lights = draw_lights(params.batch, loss_params, gen, device)
@@ -357,7 +360,7 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
             window, t_window = [], time.perf_counter()
         stage_end = stage_at(step, params)[0] != stage
         if step % params.validate_every == 0 or stage_end or step == total:
-            val = validate(nets, val_cache, net_params, device)
+            val = validate(nets, val_cache, net_params, device, net_params.bilateral and stage == "joint")
             history["validation"].append({"step": step, "stage": stage, **val})
             log.info("%s validation at step %d: MSE %s", name, step, ", ".join(f"{m} {v:.4f}" for m, v in val.items()))
             plot_curves(history, out / "curves.png", f"{name}: {len(train_views)} training views")
