@@ -222,6 +222,9 @@ merge_materials:
   normal_agreement: 0.0
   border_px: 1.0
   chunk_texels: 1048576
+predict_materials:
+  model: ours
+  weights: shipped
 material_network:
   width: 32
   levels: 4

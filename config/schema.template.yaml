@@ -108,6 +108,9 @@ properties:
       Texture-space merge of the per-view material maps (materials/views) into results/<scene>/atlas.exr: per
       texel the median of the views that see it, unseen texels filled from neighbours (coverage 0).
     x-params: hybridscene.geometry.material_merge:MergeParams
+  predict_materials:
+    description: Per-view material maps from the trained networks (materials/views/{view}.exr).
+    x-params: hybridscene.materials.inference:PredictParams
   material_network:
     description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
     x-params: hybridscene.materials.networks:NetworkParams

@@ -928,6 +928,23 @@ properties:
         type: integer
         minimum: 1
         default: 1048576
+  predict_materials:
+    description: Per-view material maps from the trained networks (materials/views/{view}.exr).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      model:
+        description: 'ours: the method''s networks (statistics as inputs); no_rp: the ablation fed the image only'
+        type: string
+        enum: [ours, no_rp]
+        default: ours
+      weights:
+        description: 'shipped: resources/models/materials_<model>.pt (no training needed); trained: results/models/materials/<model>/weights.pt
+          (the train_materials rule)'
+        type: string
+        enum: [shipped, trained]
+        default: shipped
   material_network:
     description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
     type: object

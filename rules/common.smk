@@ -106,6 +106,14 @@ def stats_surfaces(w):
     return expand("results/{scene}/materials/surface/{view}.exr", scene=w.scene, view=registered_views(w.scene))
 
 
+def material_weights():
+    """predict_materials.weights: the shipped weights of the model, or those the train_materials rule writes."""
+    model = config["predict_materials"]["model"]
+    if config["predict_materials"]["weights"] == "trained":
+        return f"results/models/materials/{model}/weights.pt"
+    return f"resources/models/materials_{model}.pt"
+
+
 def material_views(w):
     """The per-view material maps (predict_materials) of every registered view."""
     return expand("results/{scene}/materials/views/{view}.exr", scene=w.scene, view=registered_views(w.scene))
@@ -123,3 +131,21 @@ def merge_geometry(w):
             out["reference"] = f"results/{w.scene}/capture/gt/atlas.exr"
         return out
     return {"mesh": f"results/{w.scene}/mesh/textured.ply", "reference": f"results/{w.scene}/mesh/texture.exr"}
+
+
+# Training of the material networks (rules/training.smk).
+# The network section of each model: material_network, with the inputs of the model.
+MATERIAL_MODELS = {"ours": {"inputs": "stats"}, "no_rp": {"inputs": "image"}}
+
+
+def training_dataset():
+    """(section, DatasetParams) of the dataset the material networks train on (train_materials.dataset)."""
+    section = config["train_materials"]["dataset"]
+    return section, _DATASET_PARAMS[section]
+
+
+def training_inputs(w):
+    """Every view's statistics, photograph and ground truth of the training dataset, and the true cameras."""
+    section, p = training_dataset()
+    return expand("results/{section}/{config}/{kind}", section=section, config=_dataset.all_configurations(p),
+                  kind=[f"stats/{v}.exr" for v in _dataset.view_names(p)] + ["capture/gt/cameras.json"])

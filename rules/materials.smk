@@ -58,6 +58,34 @@ rule material_stats:
 
 # The texture-space merge: per texel of the scene's mesh (merge_materials.geometry), the median of the material
 # maps of the views that see it -> the material atlas at the scene root.
+rule predict_materials:
+    input:
+        image=lambda w: f"{stats_image_folder(w)}/{w.view}.exr",
+        stats="results/{scene}/materials/stats/{view}.exr",
+        cameras=rules.metric_cameras.output.metric,
+        weights=lambda w: material_weights(),
+    output:
+        maps="results/{scene}/materials/views/{view}.exr",
+        preview="results/{scene}/materials/previews/{view}.png",
+    params:
+        stage=lambda w: stage_params("predict_materials"),
+        view=lambda w: w.view,
+    log:
+        "results/{scene}/logs/predict_materials/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/predict_materials/{view}.tsv"
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=10,
+        # gpu: the networks run on CUDA through torch when torch sees a GPU.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/predict_materials.py"
+
+
 rule merge_materials:
     input:
         material_views,

@@ -4,22 +4,6 @@
 # is resumable (checkpoint.pt beside them). The weights that inference uses by default are the shipped ones
 # (resources/models/), copied from here by people, with their report (README, "Material networks").
 
-# The network section of each model: material_network, with the inputs of the model.
-MATERIAL_MODELS = {"ours": {"inputs": "stats"}, "no_rp": {"inputs": "image"}}
-
-
-def training_dataset():
-    section = config["train_materials"]["dataset"]
-    return section, _DATASET_PARAMS[section]
-
-
-def training_inputs(w):
-    """Every view's statistics, photograph and ground truth of the training dataset, and the true cameras."""
-    section, p = training_dataset()
-    return expand("results/{section}/{config}/{kind}", section=section, config=_dataset.all_configurations(p),
-                  kind=[f"stats/{v}.exr" for v in _dataset.view_names(p)] + ["capture/gt/cameras.json"])
-
-
 rule train_materials:
     input:
         training_inputs,

@@ -46,7 +46,7 @@ def test_every_stage_section_is_generated():
                              "sfm", "select_views", "estimate_depth", "refine_depth", "filter_depth",
                              "fuse_depth", "mesh_points", "evaluate_mvs", "texture_mesh", "evaluate_texture",
                              "material_stats", "merge_materials", "dataset", "dataset_tiny", "material_network",
-                             "material_loss", "train_materials"}
+                             "predict_materials", "material_loss", "train_materials"}
 
 
 def test_config_validates(schema, config):

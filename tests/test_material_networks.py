@@ -238,3 +238,39 @@ def test_weights_file_errors(tmp_path):
     torch.save({"something": 1}, bad)
     with pytest.raises(PipelineError, match="not a material network"):
         load_weights(bad)
+
+
+@pytest.mark.requires_vectorized
+def test_predict_view_from_saved_weights(tiny_dataset, tmp_path, load_stage):
+    """The predict_materials stage on a dataset view (64x40: padded to the network's multiple and cropped back)
+    with weights from a short training: maps of the view's size in [0, 1], zero where the view sees no surface,
+    a preview strip; statistics without geometry are a clear error."""
+    from hybridscene.core.cameras import load_cameras
+    from hybridscene.core.colour import decode_8bit
+    from hybridscene.core.image_io import read_material_view, read_photo, read_statistics, write_rgb
+    from hybridscene.materials.inference import PredictParams, predict_view
+    from hybridscene.materials.training import dataset_views, load_weights, train
+
+    tr, va = dataset_views(tiny_dataset / "train_000"), dataset_views(tiny_dataset / "eval_000")
+    net = replace(SMALL, bilateral=True)
+    train(tr, va, tmp_path / "model", _train_params(diffuse_steps=2, specular_steps=2, joint_steps=2), net,
+          LossParams(), device=torch.device("cpu"))
+    cams = tiny_dataset / "eval_000/capture/gt/cameras.json"
+    cam = load_cameras(cams)[1]
+    image = tmp_path / "image.exr"
+    write_rgb(image, decode_8bit(read_photo(tiny_dataset / f"eval_000/capture/images/{cam.name}.png")))
+    stats = tiny_dataset / f"eval_000/stats/{cam.name}.exr"
+    stage = load_stage("predict_materials")
+    stage.main(cameras=str(cams), image=str(image), stats=str(stats), weights=str(tmp_path / "model/weights.pt"),
+               maps=str(tmp_path / "maps.exr"), preview=str(tmp_path / "preview.png"), view=cam.name,
+               params=PredictParams())
+    out = read_material_view(tmp_path / "maps.exr", cam)
+    st = read_statistics(stats, cam, geometry=True)
+    assert np.array_equal(out.valid, st.valid)
+    for m in (out.diffuse, out.specular, out.roughness):
+        assert np.isfinite(m).all() and m.min() >= 0 and m.max() <= 1
+        assert not m[~out.valid].any()
+    assert read_photo(tmp_path / "preview.png").shape == (40, 4 * 64, 3)
+    nets, net_params, _ = load_weights(tmp_path / "model/weights.pt")
+    with pytest.raises(ValueError, match="geometry"):
+        predict_view(nets, net_params, cam, np.zeros((40, 64, 3), np.float32), replace(st, normals=None))
