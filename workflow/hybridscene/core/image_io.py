@@ -517,6 +517,26 @@ HarmonizedImage = np.ndarray
 read_harmonized, write_harmonized = read_rgb, write_rgb
 
 
+VD = "vd"
+
+
+def write_vd(path: str | Path, vd: np.ndarray) -> None:
+    """Write an (H, W) view-dependence map in [0, 1] (channel ``vd``): the per-view masks of harmonization
+    (``harmonize/masks/{view}.exr``, 1 = view-dependent) and the view-dependent texture
+    (``harmonize/vd_texture.exr``, per texel the weighted mean of the masks). ``ValueError`` outside [0, 1]."""
+    vd = np.asarray(vd, np.float32)
+    if vd.ndim != 2:
+        raise ValueError(f"write_vd {path}: expected an (H, W) map, got shape {vd.shape}")
+    if np.any(vd < 0) or np.any(vd > 1):
+        raise ValueError(f"write_vd {path}: values outside [0, 1]")
+    write_exr(path, {VD: vd})
+
+
+def read_vd(path: str | Path, camera=None) -> np.ndarray:
+    """(H, W) float32 in [0, 1] of a :func:`write_vd` file."""
+    return read_exr(path, (VD,), camera)[..., 0]
+
+
 def write_mask(path: str | Path, mask: np.ndarray, name: str = "mask") -> None:
     """Write an (H, W) bool mask as a single channel ``name`` (1/0)."""
     write_exr(path, {name: np.asarray(mask, bool).astype(np.float32)})

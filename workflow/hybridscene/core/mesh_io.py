@@ -19,7 +19,9 @@ class Mesh:
     vertices (V, 3) float32 metres; faces (F, 3) int32 or None; normals (V, 3) float32 or None;
     colors_srgb (V, 3) uint8 or None; uv (V, 2) float32 (s, t) or None, t up (OpenGL style);
     face_data: {name: (F,) integer array} of per-face integer properties (e.g. ``bsdf_id``, ``material_class``
-    of a ground-truth mesh), stored as int32 face properties in the PLY; None or {} when there are none.
+    of a ground-truth mesh), stored as int32 face properties in the PLY; None or {} when there are none;
+    vertex_data: {name: (V,) float array} of other per-vertex properties (e.g. ``std_r`` of the variance mesh),
+    stored as float32 vertex properties; None or {} when there are none.
     """
 
     vertices: np.ndarray
@@ -28,6 +30,10 @@ class Mesh:
     colors_srgb: np.ndarray | None = None
     uv: np.ndarray | None = None
     face_data: dict[str, np.ndarray] | None = None
+    vertex_data: dict[str, np.ndarray] | None = None
+
+
+_VERTEX_NAMES = ("x", "y", "z", "nx", "ny", "nz", "red", "green", "blue", "s", "t")
 
 
 def write_ply(path: str | Path, mesh: Mesh) -> None:
@@ -52,6 +58,11 @@ def write_ply(path: str | Path, mesh: Mesh) -> None:
         uv = np.asarray(mesh.uv, dtype=np.float32)
         fields += [("s", "<f4"), ("t", "<f4")]
         cols += [uv[:, 0], uv[:, 1]]
+    for name, col in (mesh.vertex_data or {}).items():
+        if name in _VERTEX_NAMES or np.shape(col) != (len(v),):
+            raise ValueError(f"write_ply {path}: vertex property {name!r} must be ({len(v)},), got {np.shape(col)}")
+        fields.append((name, "<f4"))
+        cols.append(np.asarray(col, np.float32))
     vert = np.empty(len(v), dtype=fields)
     for (name, _), col in zip(fields, cols):
         vert[name] = col
@@ -102,8 +113,11 @@ def read_ply(path: str | Path) -> Mesh:
                      if n != key and np.issubdtype(fd.dtype[n], np.integer) and fd.dtype[n].shape == ()} or None
     else:
         face_data = None
+    vertex_data = {n: np.asarray(vert[n]).astype(np.float32) for n in names
+                   if n not in _VERTEX_NAMES and vert.dtype[n].shape == ()} or None
     return Mesh(v, faces, stack("nx", "ny", "nz", dtype=np.float32),
-                stack("red", "green", "blue", dtype=np.uint8), stack("s", "t", dtype=np.float32), face_data)
+                stack("red", "green", "blue", dtype=np.uint8), stack("s", "t", dtype=np.float32), face_data,
+                vertex_data)
 
 
 def write_obj(path: str | Path, mesh: Mesh, texture_png_name: str) -> None:

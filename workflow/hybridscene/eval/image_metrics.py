@@ -46,15 +46,17 @@ def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray, saturat
     return np.where(den > 1e-12, (x * y).sum(axis=0) / np.maximum(den, 1e-12), 1.0)
 
 
-def render_textured(scene, camera: Camera, texture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def render_textured(scene, camera: Camera, texture: np.ndarray, gbuffer: dict | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Emission-free render of a textured mesh: G-buffer uv lookup (:func:`sample_atlas`) of ``texture``
     (H_t, W_t, C) (e.g. linear RGB, optionally more channels). ``scene`` holds the mesh with uv
-    (:func:`hybridscene.render.scene.mesh_scene` with ``uv=True``). Returns ((H, W, C) float32, 0 off the
-    mesh; (H, W) bool mesh coverage)."""
+    (:func:`hybridscene.render.scene.mesh_scene` with ``uv=True``); ``gbuffer``: its :func:`render_gbuffer` for
+    ``camera`` when already cast (``scene`` is then unused). Returns ((H, W, C) float32, 0 off the mesh; (H, W)
+    bool mesh coverage)."""
     from ..render.gbuffer import render_gbuffer
     from ..render.scene import sample_atlas
 
-    g = render_gbuffer(scene, camera)
+    g = render_gbuffer(scene, camera) if gbuffer is None else gbuffer
     mask = g["valid"]
     out = np.zeros((camera.height, camera.width, texture.shape[-1]), np.float32)
     out[mask] = sample_atlas(texture, g["uv"][mask])

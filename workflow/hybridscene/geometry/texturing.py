@@ -322,6 +322,12 @@ class SampleBuffer:
                 out[a:a + chunk, c] = np.take_along_axis(col, np.take_along_axis(order, sel[:, None], 1), 1)[:, 0]
         return out
 
+    def weighted_mean(self) -> np.ndarray:
+        """(N, C) float32 weighted mean of the kept samples; 0 where no sample."""
+        total = self.weight.sum(axis=1)
+        acc = np.einsum("nk,nkc->nc", self.weight, self.colour.astype(np.float32))
+        return np.where(total[:, None] > 0, acc / np.maximum(total, 1e-30)[:, None], 0.0).astype(np.float32)
+
     def median(self, chunk: int = 1 << 20) -> np.ndarray:
         """(N, C) float32 per-channel median of the kept samples, every sample counting once (the weights only
         chose which samples were kept); an even count gives the mean of the two middle values; 0 where no
