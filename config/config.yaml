@@ -165,6 +165,62 @@ texture_mesh:
   chunk_texels: 1048576
 evaluate_texture:
   diff_gain: 4.0
+# Harmonization (rules/harmonize.smk): variance mesh, per-view harmonization, baseline, vd texture, evaluation.
+harmonize:
+  images: ours
+variance_mesh:
+  depth_tolerance: 0.01
+  edge_margin_px: 1
+  min_cos: 0.1
+  normal_agreement: 0.0
+  angle_power: 1.0
+  distance_power: 2.0
+  max_samples: 16
+  border_px: 1.0
+  chunk_texels: 1048576
+harmonize_view:
+  sigma_fraction: 0.03
+  trim_fraction: 0.02
+  saturation: 0.99
+  variance_threshold: 0.1
+  colour_range: 1.0
+  prior_weight: 0.05
+  min_gain: 0.25
+  max_gain: 4.0
+  vd_mask: true
+  cut_lambda: 2.0
+  spread_scale: 0.2
+  difference_scale: 0.1
+  contrast: 0.1
+  pairwise_weight: 1.0
+  border_fraction: 0.02
+  cut_downscale: 1
+  grow_px: 2
+  min_region_px: 16
+harmonize_baseline:
+  saturation: 0.99
+  trim_fraction: 0.02
+  min_value: 0.005
+  min_exponent: 0.5
+  max_exponent: 2.0
+  outlier_mad: 3.0
+vd_texture:
+  depth_tolerance: 0.01
+  edge_margin_px: 1
+  min_cos: 0.1
+  normal_agreement: 0.0
+  angle_power: 1.0
+  distance_power: 2.0
+  max_samples: 16
+  border_px: 1.0
+  chunk_texels: 1048576
+evaluate_harmonization:
+  stride: 2
+  glossy_max_roughness: 0.5
+  min_specular: 0.0
+  min_value: 0.01
+  saturation: 0.99
+  depth_tolerance: 0.01
 # Synthetic training dataset (rules/dataset.smk): results/dataset/ (what training uses, about 30 min on 2 cores)
 # and results/dataset_tiny/ (CI, seconds). Evaluation configurations come from eval_rooms only.
 dataset:

@@ -92,6 +92,32 @@ properties:
   evaluate_texture:
     description: Held-out view rendering of the textured mesh.
     x-params: hybridscene.eval.image_metrics:EvaluateTextureParams
+  harmonize:
+    description: Which images the later stages read as harmonized (material_stats.image_source harmonized, the rebake).
+    x-params: hybridscene.appearance.harmonize:HarmonizedImagesParams
+  variance_mesh:
+    description: >
+      Per vertex of the textured mesh, the standard deviation of the views' linear colours (harmonize/variance.ply);
+      the visibility and weights of texture baking.
+    x-params: hybridscene.geometry.texturing:TextureParams
+    x-exclude: [resolution, texels_per_unit, padding, max_chart_cost]
+  harmonize_view:
+    description: >
+      Per-view harmonization (harmonize/images, masks): diffuse gains towards the textured mesh, a graph-cut
+      view-dependent mask, Poisson re-injection of the original gradients inside it.
+    x-params: hybridscene.appearance.harmonize:HarmonizeParams
+  harmonize_baseline:
+    description: The baseline (after Huang et al. 2017), a per-image, per-channel tone curve (harmonize_baseline/images).
+    x-params: hybridscene.appearance.harmonize:BaselineParams
+  vd_texture:
+    description: >
+      The view-dependent texture (harmonize/vd_texture.exr): per texel the weighted mean of the views' masks; the
+      visibility and weights of texture baking.
+    x-params: hybridscene.geometry.texturing:TextureParams
+    x-exclude: [resolution, texels_per_unit, padding, max_chart_cost]
+  evaluate_harmonization:
+    description: Evaluation of harmonization against the true radiance of a synthetic scene (report/harmonize.*).
+    x-params: hybridscene.eval.harmonization_metrics:EvaluateHarmonizeParams
   dataset:
     description: >
       The synthetic training dataset (rules/dataset.smk, results/dataset/): procedural room configurations,

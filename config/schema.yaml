@@ -635,6 +635,289 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 4.0
+  harmonize:
+    description: Which images the later stages read as harmonized (material_stats.image_source harmonized, the rebake).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      images:
+        description: 'images that material_stats.image_source: harmonized and the rebaked texture (mesh/textured_harmonized.*)
+          read: raw = mvs/images, baseline = harmonize_baseline/images, ours = harmonize/images'
+        type: string
+        enum: [raw, baseline, ours]
+        default: ours
+  variance_mesh:
+    description: Per vertex of the textured mesh, the standard deviation of the views' linear colours (harmonize/variance.ply);
+      the visibility and weights of texture baking.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      depth_tolerance:
+        description: 'visibility: |z_texel - z_gbuffer| <= (this + 1.5 tan(angle) / f) * z_texel'
+        type: number
+        default: 0.01
+      edge_margin_px:
+        description: pixels rejected around depth discontinuities and the mesh silhouette
+        type: integer
+        default: 1
+      min_cos:
+        description: samples seen more grazing than this cosine (normal vs. view ray) are dropped
+        type: number
+        default: 0.1
+      normal_agreement:
+        description: visible only if dot(texel normal, G-buffer normal) > this (thin walls)
+        type: number
+        default: 0.0
+      angle_power:
+        description: 'sample weight cos^angle_power / depth^distance_power: the cosine exponent'
+        type: number
+        default: 1.0
+      distance_power:
+        description: 'sample weight: the depth exponent (cos / z^2 ~ texel footprint in pixels)'
+        type: number
+        default: 2.0
+      max_samples:
+        description: 'per texel, the highest-weight samples kept for the weighted median (toy: 3 / 8 / 16 / 32 samples
+          -> 25.3 / 26.5 / 27.6 / 27.8 dB held-out PSNR after gain; memory N_texels * this * 10 bytes)'
+        type: integer
+        minimum: 1
+        default: 16
+      border_px:
+        description: samples whose projection is within this many pixels of the image border are dropped
+        type: number
+        default: 1.0
+      chunk_texels:
+        description: texels per ray-casting / projection chunk, samples per median chunk (peak memory)
+        type: integer
+        minimum: 1
+        default: 1048576
+  harmonize_view:
+    description: 'Per-view harmonization (harmonize/images, masks): diffuse gains towards the textured mesh, a graph-cut
+      view-dependent mask, Poisson re-injection of the original gradients inside it.'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      sigma_fraction:
+        description: 'Gaussian G: sigma as a fraction of the larger image side (0.03: 19 px at 640x480)'
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.03
+      trim_fraction:
+        description: the darkest and the brightest fraction of the view's mesh pixels (luminance) are left out of
+          the convolutions
+        type: number
+        minimum: 0.0
+        maximum: 0.45
+        default: 0.02
+      saturation:
+        description: pixels at or above this * colour_range in a channel are saturated (left out)
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.99
+      variance_threshold:
+        description: pixels whose back-projected colour standard deviation (largest channel) exceeds this * colour_range
+          are left out
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.1
+      colour_range:
+        description: the colour range of the images (linear; 1 for decoded 8-bit photos)
+        type: number
+        exclusiveMinimum: 0.0
+        default: 1.0
+      prior_weight:
+        description: weight of the view's global gain in the local gain ratio (pixels without used neighbours take
+          the global gain)
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.05
+      min_gain:
+        description: gains are clamped to [min_gain, max_gain] (clamped fraction logged)
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.25
+      max_gain:
+        description: upper gain clamp
+        type: number
+        exclusiveMinimum: 0.0
+        default: 4.0
+      vd_mask:
+        description: find view-dependent regions (graph cut) and re-inject their gradients
+        type: boolean
+        default: true
+      cut_lambda:
+        description: 'graph cut: weight lambda of the intensity difference d against the spread s'
+        type: number
+        minimum: 0.0
+        default: 2.0
+      spread_scale:
+        description: 'graph cut: the spread s (largest channel std) is divided by this * colour_range and clipped
+          to [0, 1]'
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.2
+      difference_scale:
+        description: 'graph cut: d = luminance(original - harmonized) is divided by this * colour_range and clipped
+          to [0, 1]'
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.1
+      contrast:
+        description: 'graph cut pairwise: colour differences are divided by this * colour_range'
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.1
+      pairwise_weight:
+        description: 'graph cut: weight of the pairwise term'
+        type: number
+        minimum: 0.0
+        default: 1.0
+      border_fraction:
+        description: 'confidence region R: at least this fraction of the larger side away from the image border'
+        type: number
+        minimum: 0.0
+        maximum: 0.5
+        default: 0.02
+      cut_downscale:
+        description: graph cut on a grid this many times smaller (block means), upsampled (nearest)
+        type: integer
+        minimum: 1
+        default: 1
+      grow_px:
+        description: the saturated / high-spread region the cut is ANDed with is grown by this many pixels
+        type: integer
+        minimum: 0
+        default: 2
+      min_region_px:
+        description: view-dependent regions smaller than this many pixels are dropped
+        type: integer
+        minimum: 0
+        default: 16
+  harmonize_baseline:
+    description: The baseline (after Huang et al. 2017), a per-image, per-channel tone curve (harmonize_baseline/images).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      saturation:
+        description: pixels at or above this in a channel are left out of the fit
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.99
+      trim_fraction:
+        description: the darkest and brightest fraction of the mesh pixels are left out of the fit
+        type: number
+        minimum: 0.0
+        maximum: 0.45
+        default: 0.02
+      min_value:
+        description: pixels below this (image or texture) are left out of the log-space fit
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.005
+      min_exponent:
+        description: the curve's exponent b is clamped to [min_exponent, max_exponent]
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.5
+      max_exponent:
+        description: upper exponent clamp
+        type: number
+        exclusiveMinimum: 0.0
+        default: 2.0
+      outlier_mad:
+        description: after a first fit, residuals beyond this many median absolute deviations are dropped and the
+          curve refitted
+        type: number
+        exclusiveMinimum: 0.0
+        default: 3.0
+  vd_texture:
+    description: 'The view-dependent texture (harmonize/vd_texture.exr): per texel the weighted mean of the views''
+      masks; the visibility and weights of texture baking.'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      depth_tolerance:
+        description: 'visibility: |z_texel - z_gbuffer| <= (this + 1.5 tan(angle) / f) * z_texel'
+        type: number
+        default: 0.01
+      edge_margin_px:
+        description: pixels rejected around depth discontinuities and the mesh silhouette
+        type: integer
+        default: 1
+      min_cos:
+        description: samples seen more grazing than this cosine (normal vs. view ray) are dropped
+        type: number
+        default: 0.1
+      normal_agreement:
+        description: visible only if dot(texel normal, G-buffer normal) > this (thin walls)
+        type: number
+        default: 0.0
+      angle_power:
+        description: 'sample weight cos^angle_power / depth^distance_power: the cosine exponent'
+        type: number
+        default: 1.0
+      distance_power:
+        description: 'sample weight: the depth exponent (cos / z^2 ~ texel footprint in pixels)'
+        type: number
+        default: 2.0
+      max_samples:
+        description: 'per texel, the highest-weight samples kept for the weighted median (toy: 3 / 8 / 16 / 32 samples
+          -> 25.3 / 26.5 / 27.6 / 27.8 dB held-out PSNR after gain; memory N_texels * this * 10 bytes)'
+        type: integer
+        minimum: 1
+        default: 16
+      border_px:
+        description: samples whose projection is within this many pixels of the image border are dropped
+        type: number
+        default: 1.0
+      chunk_texels:
+        description: texels per ray-casting / projection chunk, samples per median chunk (peak memory)
+        type: integer
+        minimum: 1
+        default: 1048576
+  evaluate_harmonization:
+    description: Evaluation of harmonization against the true radiance of a synthetic scene (report/harmonize.*).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      stride:
+        description: every stride-th pixel in x and y enters the pixel statistics
+        type: integer
+        minimum: 1
+        default: 2
+      glossy_max_roughness:
+        description: 'view-dependent pixels: true roughness below this'
+        type: number
+        minimum: 0.0
+        maximum: 1.0
+        default: 0.5
+      min_specular:
+        description: 'view-dependent pixels: true specular albedo (largest channel) above this'
+        type: number
+        minimum: 0.0
+        default: 0.0
+      min_value:
+        description: the log ratio uses pixels where the image and the truth exceed this (linear)
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.01
+      saturation:
+        description: 'raw pixels at or above this in a channel are left out (clipped: no method can recover them)'
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.99
+      depth_tolerance:
+        description: 'truth lookup: the metric pixel''s surface point and the true depth agree within this fraction
+          of the depth'
+        type: number
+        exclusiveMinimum: 0.0
+        default: 0.01
   dataset:
     description: 'The synthetic training dataset (rules/dataset.smk, results/dataset/): procedural room configurations,
       their rendered views with ground truth, the report. Evaluation configurations use eval_rooms only.'

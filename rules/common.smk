@@ -79,11 +79,14 @@ def heldout_images(w):
 
 
 # Materials (rules/materials.smk).
-# Colours of the statistics by material_stats.image_source (folders under results/{scene}/).
+# Colours of the statistics by material_stats.image_source (folders under results/{scene}/); "harmonized" is the
+# folder harmonize.images selects (HARMONIZED_FOLDERS).
 STATS_IMAGE_FOLDERS = {"linear": "mvs/images", "harmonized": "harmonize/images"}
 
 
 def stats_image_folder(w):
+    if config["material_stats"]["image_source"] == "harmonized":
+        return harmonized_folder(w)
     return f"results/{w.scene}/{STATS_IMAGE_FOLDERS[config['material_stats']['image_source']]}"
 
 
@@ -149,3 +152,33 @@ def training_inputs(w):
     section, p = training_dataset()
     return expand("results/{section}/{config}/{kind}", section=section, config=_dataset.all_configurations(p),
                   kind=[f"stats/{v}.exr" for v in _dataset.view_names(p)] + ["capture/gt/cameras.json"])
+
+
+# Harmonization (rules/harmonize.smk). The images harmonize.images selects (folders under results/{scene}/).
+HARMONIZED_FOLDERS = {"raw": "mvs/images", "baseline": "harmonize_baseline/images", "ours": "harmonize/images"}
+
+
+def harmonized_folder(w):
+    return f"results/{w.scene}/{HARMONIZED_FOLDERS[config['harmonize']['images']]}"
+
+
+def harmonized_images(w):
+    """The selected harmonized (or raw) images of every registered view."""
+    return expand("{folder}/{view}.exr", folder=harmonized_folder(w), view=registered_views(w.scene))
+
+
+def harmonize_method_images(stage):
+    """Input function: the images of the registered views under results/{scene}/{stage}/images."""
+    def inputs(w):
+        return expand("results/{scene}/{stage}/images/{view}.exr", scene=w.scene, stage=stage,
+                      view=registered_views(w.scene))
+
+    return inputs
+
+
+def harmonize_masks(w):
+    return expand("results/{scene}/harmonize/masks/{view}.exr", scene=w.scene, view=registered_views(w.scene))
+
+
+def harmonize_infos(w):
+    return expand("results/{scene}/harmonize/info/{view}.json", scene=w.scene, view=registered_views(w.scene))

@@ -46,6 +46,18 @@ from ..core.params import param
 FORBIDDEN = 1e9  # unary cost standing for infinity (PyMaxflow needs finite capacities)
 
 
+IMAGE_SOURCES = ("raw", "baseline", "ours")
+
+
+@dataclass
+class HarmonizedImagesParams:
+    """The ``harmonize`` config section (read by the rules): which images the later stages read as harmonized."""
+
+    images: str = param("ours", "images that material_stats.image_source: harmonized and the rebaked texture "
+                        "(mesh/textured_harmonized.*) read: raw = mvs/images, baseline = harmonize_baseline/images, "
+                        "ours = harmonize/images", choices=IMAGE_SOURCES)
+
+
 @dataclass
 class HarmonizeParams:
     """Parameters of the ``harmonize_view`` stage (diffuse harmonization, view-dependent mask, re-injection)."""

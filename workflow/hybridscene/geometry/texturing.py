@@ -200,6 +200,18 @@ def rasterize_atlas(mesh: Mesh, width: int, height: int, chunk: int = 1 << 20) -
                     pos.reshape(height, width, 3), nrm.reshape(height, width, 3))
 
 
+def vertex_points(mesh: Mesh) -> TexelMap:
+    """The vertices of ``mesh`` as a (1, V) :class:`TexelMap` (position = vertex, normal = the unit vertex
+    normal, its own or area-weighted), so :func:`gather_samples` samples the views at the vertices (the
+    variance mesh of harmonization). ``triangle`` is 0 and ``barycentric`` 0: only position and normal count."""
+    n = mesh.normals if mesh.normals is not None else vertex_normals(mesh.vertices, mesh.faces)
+    n = np.asarray(n, np.float64)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    v = len(mesh.vertices)
+    return TexelMap(np.zeros((1, v), np.int32), np.zeros((1, v, 2), np.float32),
+                    np.asarray(mesh.vertices, np.float32)[None], n.astype(np.float32)[None])
+
+
 def _slope_tolerance(z: np.ndarray, cos: np.ndarray, focal: float, params: TextureParams) -> np.ndarray:
     """Depth change (m) allowed between a surface point and a pixel up to ~1 pixel away: the relative
     ``depth_tolerance`` plus what a surface at angle acos(cos) to the ray spans over one pixel
