@@ -86,3 +86,31 @@ def mean_scores(per_view: dict[str, dict], keys=("psnr", "psnr_gain", "coverage"
         return {}
     return {k: float(np.mean([v[k] for v in per_view.values()])) for k in keys
             if all(k in v for v in per_view.values())}
+
+
+def ssim_map(a: np.ndarray, b: np.ndarray, sigma: float = 1.5) -> np.ndarray:
+    """(H, W) SSIM (Wang et al. 2004: Gaussian window of ``sigma`` pixels, K1 0.01, K2 0.03, peak 1) of two
+    (H, W, C) images clipped to [0, 1], the mean over their channels."""
+    from scipy.ndimage import gaussian_filter
+
+    if np.shape(a) != np.shape(b) or np.ndim(a) != 3:
+        raise ValueError(f"ssim: expected two (H, W, C) images of one shape, got {np.shape(a)} and {np.shape(b)}")
+    x = np.clip(a, 0, 1).astype(np.float64)
+    y = np.clip(b, 0, 1).astype(np.float64)
+    c1, c2 = 0.01 ** 2, 0.03 ** 2
+    out = np.zeros(x.shape[:2])
+    for c in range(x.shape[2]):
+        def blur(v):
+            return gaussian_filter(v, sigma, mode="reflect", truncate=3.5)
+        mx, my = blur(x[..., c]), blur(y[..., c])
+        vx, vy, cxy = blur(x[..., c] ** 2) - mx ** 2, blur(y[..., c] ** 2) - my ** 2, blur(x[..., c] * y[..., c]) - mx * my
+        out += (2 * mx * my + c1) * (2 * cxy + c2) / ((mx ** 2 + my ** 2 + c1) * (vx + vy + c2))
+    return out / x.shape[2]
+
+
+def dssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Structural dissimilarity (1 - SSIM) / 2 of :func:`ssim_map`, the mean over the (H, W) ``mask`` (None:
+    all pixels); 0 for identical images and for an empty mask."""
+    s = ssim_map(a, b)
+    m = np.ones(s.shape, bool) if mask is None else np.asarray(mask, bool)
+    return float(np.mean((1.0 - s[m]) / 2.0)) if m.any() else 0.0

@@ -1,0 +1,260 @@
+"""Accuracy of estimated material maps against the truth (issue 11, part 4; stage ``evaluate_materials``).
+
+The maps are those of the project's BRDF (docs/conventions.md, "Materials"): ``diffuse`` and ``specular`` (.., 3)
+linear RGB albedos in [0, 1], ``roughness`` (..) in [0, 1]. Anything with these three attributes is a set of maps
+here (:class:`~hybridscene.core.image_io.MaterialView`, ``GroundTruthView``, ``MaterialAtlas``,
+:class:`Maps`); a view's maps are (H, W, ...) images, an atlas's (H, W, ...) texels.
+
+The error of one map is its mean squared error over the pixels (texels) of a mask, averaged over its channels
+(``diffuse`` and ``specular``: the mean of the 3 channels' squared errors; ``roughness``: one channel).
+:class:`ErrorSums` accumulates squared errors and counts, so the MSE of several views, or of several scenes, is
+pooled over all their pixels (each pixel counts once, not each view). Errors are reported on every pixel of the
+mask (``all``) and on its glossy pixels (``glossy``: true specular luminance above ``glossy_specular`` and true
+roughness below ``glossy_roughness``).
+
+Where the maps come from (the stage script): per view (``view``) the per-view maps of the networks (``ours_im``,
+``no_rp_im``), or an atlas looked up at the view's G-buffer of the true mesh (``ours``, ``no_rp``, ``texture``:
+:func:`atlas_in_view`), or the constant baseline (:func:`constant_maps`); in the atlas (``atlas``) the merged
+atlases on the texels some view saw (coverage > 0).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.colour import luminance
+from ..core.params import param
+
+MAPS = ("diffuse", "specular", "roughness")
+SUBSETS = ("all", "glossy")
+# Methods of the report, in its order: the method, its ablation without the reprojected statistics (No RP), the
+# method's per-view maps before the merge (Ours Im.) and No RP's, the median-colour atlas as an all-diffuse asset
+# (Texture) and the training set's mean maps everywhere (constant).
+METHODS = ("ours", "no_rp", "ours_im", "no_rp_im", "texture", "constant")
+ATLAS_METHODS = ("ours", "no_rp", "texture", "constant")
+# The method's numbers on Veach Ajar (Prakash 2022, MSE of D / R / S) and the goals of issue 11 on them.
+REFERENCE = {"scene": "Veach Ajar (Prakash 2022)",
+             "ours": {"diffuse": 0.022, "roughness": 0.056, "specular": 0.017},
+             "no_rp": {"diffuse": 0.142, "roughness": 0.373, "specular": 0.055}}
+GOAL_FRACTION = 0.5  # goal: ours <= this times the method's own numbers on held-out procedural scenes
+
+
+@dataclass
+class EvaluateMaterialsParams:
+    """Parameters of the material evaluation (config section ``evaluate_materials``)."""
+
+    configurations: list[str] = param(["eval_000", "eval_001"], "dataset evaluation configurations evaluated "
+                                      "(held-out base rooms; results/<dataset>/report/materials.json)")
+    weights: str = param("shipped", "networks evaluated (both models, ours and no_rp), as predict_materials.weights: "
+                         "shipped = resources/models/materials_<model>.pt, trained = "
+                         "results/models/materials/<model>/weights.pt", choices=("shipped", "trained"))
+    glossy_specular: float = param(0.02, "glossy pixels: true specular luminance (F0) above this", minimum=0)
+    glossy_roughness: float = param(0.5, "glossy pixels: and true roughness below this", minimum=0, maximum=1)
+    view_counts: list[int] = param([1, 4, 12], "also merge ours from this many views (evenly spaced; counts below the "
+                                   "scene's): merge seconds and atlas MSE against the view count",
+                                   items={"minimum": 1})
+    rerender: bool = param(True, "re-render the true scene and the estimated atlases with Mitsuba (PSNR, DSSIM)")
+    rerender_views: int = param(4, "input views re-rendered (evenly spaced)", minimum=0)
+    novel_views: int = param(4, "novel views re-rendered: the capture ellipse turned by half a view step, "
+                             "novel_height higher", minimum=0)
+    novel_height: float = param(0.3, "novel views: camera heights raised by this, m")
+    rerender_spp: int = param(16, "samples per pixel of the re-renderings (then OIDN, the capture's quality)",
+                              minimum=1)
+    added_light: list[float] = param([0.3, 0.85, 0.7], "modified lighting: a point light added at these fractions "
+                                     "(x, y, z; 0 = min, 1 = max) of the mesh's bounding box",
+                                     items={"minimum": 0, "maximum": 1})
+    added_light_intensity: float = param(2.0, "modified lighting: the added light's intensity (W/sr-like, grey)",
+                                         exclusive_minimum=0)
+    capture_light_scale: float = param(0.5, "modified lighting: the capture's lights and sky scaled by this",
+                                       minimum=0)
+    exposure_key: float = param(0.18, "re-renderings: an exposure per lighting maps the true renders' median "
+                                "luminance to this (the same exposure for every method)", exclusive_minimum=0)
+    preview_texels: int = param(256, "side of each atlas in the atlas preview (downsampled)", minimum=16)
+
+
+@dataclass(frozen=True)
+class Maps:
+    """A set of material maps (any leading shape): ``diffuse``, ``specular`` (..., 3), ``roughness`` (...)."""
+
+    diffuse: np.ndarray
+    specular: np.ndarray
+    roughness: np.ndarray
+
+
+def check_finite(maps, what: str) -> None:
+    """``ValueError`` naming ``what`` and the map when a map of ``maps`` holds NaN or Inf (an estimate with NaN
+    would otherwise give a NaN error, or none)."""
+    for name in MAPS:
+        a = np.asarray(getattr(maps, name))
+        bad = int(a.size - np.count_nonzero(np.isfinite(a)))
+        if bad:
+            raise ValueError(f"{what}: {name} has {bad} NaN or Inf values (of shape {a.shape})")
+
+
+def glossy_mask(truth, params: EvaluateMaterialsParams) -> np.ndarray:
+    """(...) bool: true specular luminance > ``glossy_specular`` and true roughness < ``glossy_roughness``."""
+    return (luminance(np.asarray(truth.specular)) > params.glossy_specular) & \
+        (np.asarray(truth.roughness) < params.glossy_roughness)
+
+
+class ErrorSums:
+    """Sums of squared errors per map and the pixel count, over the masks of every :meth:`add`."""
+
+    def __init__(self):
+        self.sse = dict.fromkeys(MAPS, 0.0)
+        self.n = 0
+
+    def add(self, estimate, truth, mask: np.ndarray) -> None:
+        """Add the pixels of the (H, W) bool ``mask`` of the maps ``estimate`` against ``truth`` (same shapes)."""
+        mask = np.asarray(mask, bool)
+        for name in MAPS:
+            e, t = np.asarray(getattr(estimate, name)), np.asarray(getattr(truth, name))
+            if e.shape != t.shape or e.shape[:mask.ndim] != mask.shape:
+                raise ValueError(f"{name}: estimate of shape {e.shape}, truth {t.shape}, mask {mask.shape}")
+            d = e[mask].astype(np.float64) - t[mask].astype(np.float64)
+            self.sse[name] += float(np.sum(d * d)) / (d.shape[1] if d.ndim == 2 else 1)
+        self.n += int(mask.sum())
+
+    def merge(self, other: ErrorSums) -> None:
+        for name in MAPS:
+            self.sse[name] += other.sse[name]
+        self.n += other.n
+
+    def result(self) -> dict:
+        """{"diffuse", "specular", "roughness": MSE (None without pixels), "pixels": count}."""
+        return {**{k: (self.sse[k] / self.n if self.n else None) for k in MAPS}, "pixels": self.n}
+
+
+class MaterialErrors:
+    """:class:`ErrorSums` of every (subset, method): ``add`` one view's (or the atlas's) estimates at once."""
+
+    def __init__(self, params: EvaluateMaterialsParams):
+        self.params = params
+        self.sums: dict[str, dict[str, ErrorSums]] = {s: {} for s in SUBSETS}
+
+    def add(self, estimates: dict, truth, mask: np.ndarray, what: str = "") -> dict:
+        """Errors of each estimate of ``estimates`` ({method: maps}) against ``truth`` on ``mask`` (all) and on
+        its glossy pixels; returns this call's {method: {map: MSE, "pixels"}} on all pixels."""
+        glossy = mask & glossy_mask(truth, self.params)
+        out = {}
+        for method, est in estimates.items():
+            check_finite(est, f"{what} {method}".strip())
+            one = ErrorSums()
+            one.add(est, truth, mask)
+            self.sums["all"].setdefault(method, ErrorSums()).merge(one)
+            self.sums["glossy"].setdefault(method, ErrorSums()).add(est, truth, glossy)
+            out[method] = one.result()
+        return out
+
+    def result(self) -> dict:
+        """{subset: {method: {map: MSE, "pixels"}}}."""
+        return {s: {m: e.result() for m, e in by.items()} for s, by in self.sums.items()}
+
+
+def pool(results: list[dict]) -> dict:
+    """Pool {map: MSE, "pixels"} entries over all their pixels (MSE weighted by the pixel counts)."""
+    n = sum(r["pixels"] for r in results)
+    return {**{k: (sum(r[k] * r["pixels"] for r in results if r["pixels"]) / n if n else None) for k in MAPS},
+            "pixels": n}
+
+
+def constant_maps(means: dict, shape: tuple[int, ...]) -> Maps:
+    """Maps of ``shape`` (H, W) holding the training set's means (:func:`material_means`) everywhere."""
+    return Maps(np.broadcast_to(np.asarray(means["diffuse"], np.float32), (*shape, 3)),
+                np.broadcast_to(np.asarray(means["specular"], np.float32), (*shape, 3)),
+                np.full(shape, float(means["roughness"]), np.float32))
+
+
+class MeanMaps:
+    """Running mean of D, S, R over the valid pixels of many true views (the constant baseline)."""
+
+    def __init__(self):
+        self.sums = {"diffuse": np.zeros(3), "specular": np.zeros(3), "roughness": 0.0}
+        self.n, self.views = 0, 0
+
+    def add(self, truth, valid: np.ndarray) -> None:
+        for name in MAPS:
+            self.sums[name] = self.sums[name] + np.asarray(getattr(truth, name))[valid].astype(np.float64).sum(0)
+        self.n += int(valid.sum())
+        self.views += 1
+
+    def result(self) -> dict:
+        """{"diffuse": [3], "specular": [3], "roughness": float, "pixels", "views"}."""
+        if not self.n:
+            raise ValueError("material means: no valid pixel in any view")
+        return {"diffuse": (self.sums["diffuse"] / self.n).tolist(), "specular": (self.sums["specular"] / self.n).tolist(),
+                "roughness": float(self.sums["roughness"] / self.n), "pixels": self.n, "views": self.views}
+
+
+def atlas_in_view(atlas, gbuffer: dict) -> Maps:
+    """The maps of an atlas seen through a view: the bilinear lookup (:func:`hybridscene.render.scene.sample_atlas`,
+    Mitsuba's twin) at the uv of ``gbuffer`` (:func:`hybridscene.render.gbuffer.render_gbuffer` of the atlas's
+    mesh), (H, W, ...) and 0 where the G-buffer is not valid."""
+    from ..render.scene import sample_atlas
+
+    valid, uv = gbuffer["valid"], gbuffer["uv"]
+    out = []
+    for name in MAPS:
+        a = np.asarray(getattr(atlas, name), np.float32)
+        img = np.zeros(valid.shape + a.shape[2:], np.float32)
+        img[valid] = sample_atlas(a, uv[valid])
+        out.append(img)
+    return Maps(*out)
+
+
+def evenly_spaced(names: list[str], k: int) -> list[str]:
+    """``k`` of ``names`` spread evenly over the list (all of them when k >= len)."""
+    if k >= len(names):
+        return list(names)
+    return [names[i] for i in np.linspace(0, len(names) - 1, k).round().astype(int)]
+
+
+def goals(overall: dict) -> dict:
+    """The goals of issue 11 on the pooled errors ``overall`` ({"view"|"atlas": {subset: {method: errors}}}): ours
+    <= half of the method's Veach Ajar numbers, and ours below No RP on every map; each {map: bool}, per level."""
+    out = {}
+    for level in ("atlas", "view"):
+        by = overall.get(level, {}).get("all", {})
+        ours, no_rp = by.get("ours"), by.get("no_rp")
+        if not ours:
+            continue
+        out[level] = {
+            "ours_at_most_half_of_method": {k: ours[k] is not None and ours[k] <= GOAL_FRACTION * REFERENCE["ours"][k]
+                                            for k in MAPS},
+            "ours_below_no_rp": {k: bool(no_rp) and ours[k] is not None and no_rp[k] is not None and ours[k] < no_rp[k]
+                                 for k in MAPS}}
+    return out
+
+
+# Seconds of the statistics: a Snakemake benchmark (the column "s") or a stage log's per-view lines ("..., 0.29 s").
+_LOG_SECONDS = re.compile(r"view_?\w*: .* ([0-9.]+) s$")
+
+
+def benchmark_seconds(path: str | Path) -> list[float]:
+    """Wall seconds of each Snakemake benchmark file at ``path`` (a .tsv, or a folder of them); [] if none."""
+    p = Path(path)
+    files = sorted(p.glob("*.tsv")) if p.is_dir() else ([p] if p.is_file() else [])
+    out = []
+    for f in files:
+        lines = f.read_text().splitlines()
+        if len(lines) >= 2 and lines[0].split("\t")[0] == "s":
+            out.append(float(lines[1].split("\t")[0]))
+    return out
+
+
+def log_view_seconds(path: str | Path) -> list[float]:
+    """The per-view seconds a statistics log reports (lines ``<view>: ..., X.XX s``) at ``path`` (a log, or a
+    folder of them); [] if none."""
+    p = Path(path)
+    files = sorted(p.glob("*.log")) if p.is_dir() else ([p] if p.is_file() else [])
+    out = []
+    for f in files:
+        for line in f.read_text().splitlines():
+            m = _LOG_SECONDS.search(line.strip())
+            if m and "candidate views" in line:
+                out.append(float(m.group(1)))
+    return out
