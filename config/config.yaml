@@ -308,9 +308,9 @@ train_materials:
   seed: 0
   batch: 8
   crop: 128
-  diffuse_steps: 2500
-  specular_steps: 2500
-  joint_steps: 1500
+  diffuse_steps: 2000
+  specular_steps: 2000
+  joint_steps: 1000
   learning_rate: 0.0005
   final_lr_fraction: 0.05
   validate_every: 250

@@ -1385,17 +1385,17 @@ properties:
         description: steps of the diffuse stage
         type: integer
         minimum: 0
-        default: 2500
+        default: 2000
       specular_steps:
         description: steps of the specular stage
         type: integer
         minimum: 0
-        default: 2500
+        default: 2000
       joint_steps:
         description: steps of the joint fine-tuning
         type: integer
         minimum: 0
-        default: 1500
+        default: 1000
       learning_rate:
         description: Adam learning rate at the start of each stage
         type: number

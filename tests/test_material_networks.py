@@ -10,8 +10,8 @@ torch = pytest.importorskip("torch")
 from hybridscene.core.errors import PipelineError  # noqa: E402
 from hybridscene.materials.losses import (MAPS, LossParams, draw_lights, material_loss, ms_ssim,  # noqa: E402
                                           render_maps)
-from hybridscene.materials.networks import (NetworkParams, build_networks, input_channels, log_normalize,  # noqa: E402
-                                            network_inputs, predict_maps)
+from hybridscene.materials.networks import (NetworkParams, build_networks, input_channels,  # noqa: E402
+                                            log_normalize, network_inputs, predict_maps)
 
 SMALL = NetworkParams(width=8, levels=3, dropout=0.0, bilateral=False)
 
@@ -146,15 +146,12 @@ def test_ms_ssim_identity_and_order():
 @pytest.fixture(scope="module")
 def tiny_dataset(tmp_path_factory):
     """A dataset of two configurations of dataset_tiny (3 views each), rendered, with their statistics."""
-    from conftest import load_stage_module
-
+    import yaml
+    from conftest import REPO, load_stage_module
     from hybridscene.appearance.view_statistics import StatsParams
     from hybridscene.core.material_classes import GroundTruthParams
     from hybridscene.core.params import from_mapping
     from hybridscene.data.dataset import DatasetParams
-
-    import yaml
-    from conftest import REPO
 
     tiny = from_mapping(DatasetParams, yaml.safe_load((REPO / "config/config.yaml").read_text())["dataset_tiny"],
                         "dataset_tiny")
@@ -274,3 +271,31 @@ def test_predict_view_from_saved_weights(tiny_dataset, tmp_path, load_stage):
     nets, net_params, _ = load_weights(tmp_path / "model/weights.pt")
     with pytest.raises(ValueError, match="geometry"):
         predict_view(nets, net_params, cam, np.zeros((40, 64, 3), np.float32), replace(st, normals=None))
+
+
+@pytest.mark.requires_vectorized
+def test_training_stopped_by_a_signal_checkpoints_and_fails(tiny_dataset, tmp_path, monkeypatch):
+    """SIGTERM during training (Snakemake's shutdown): a checkpoint at the current step, a clear error (the job is
+    not complete), and the rerun continues from there."""
+    import os
+    import signal
+
+    from hybridscene.materials import training
+
+    tr, va = training.dataset_views(tiny_dataset / "train_000"), training.dataset_views(tiny_dataset / "eval_000")
+    p = _train_params(checkpoint_every=100)
+    calls = {"n": 0}
+    real = training.sample_batch
+
+    def sample_then_signal(cache, params, step):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return real(cache, params, step)
+
+    monkeypatch.setattr(training, "sample_batch", sample_then_signal)
+    with pytest.raises(PipelineError, match="stopped by signal"):
+        training.train(tr, va, tmp_path, p, SMALL, LossParams(), device=torch.device("cpu"))
+    assert torch.load(tmp_path / "checkpoint.pt", weights_only=False)["step"] == 3
+    monkeypatch.setattr(training, "sample_batch", real)
+    assert training.train(tr, va, tmp_path, p, SMALL, LossParams(), device=torch.device("cpu"))["step"] == 12

@@ -12,11 +12,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from hybridscene.appearance.view_statistics import StatsParams as Params
 from hybridscene.appearance.view_statistics import SourceView, candidate_views, reproject_statistics, surface_points
+from hybridscene.appearance.view_statistics import StatsParams as Params
 from hybridscene.core import stage
-from hybridscene.core.colour import decode_8bit
 from hybridscene.core.cameras import load_cameras
+from hybridscene.core.colour import decode_8bit
 from hybridscene.core.image_io import DepthMap, read_ground_truth, read_photo, write_statistics
 
 log = logging.getLogger(__name__)

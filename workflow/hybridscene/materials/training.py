@@ -58,9 +58,9 @@ class TrainParams:
     seed: int = param(0, "seed of every random draw (crops, lights, dropout, initialization)")
     batch: int = param(8, "crops per step", minimum=1)
     crop: int = param(128, "crop side, pixels (a multiple of 2**levels)", minimum=16)
-    diffuse_steps: int = param(2500, "steps of the diffuse stage", minimum=0)
-    specular_steps: int = param(2500, "steps of the specular stage", minimum=0)
-    joint_steps: int = param(1500, "steps of the joint fine-tuning", minimum=0)
+    diffuse_steps: int = param(2000, "steps of the diffuse stage", minimum=0)
+    specular_steps: int = param(2000, "steps of the specular stage", minimum=0)
+    joint_steps: int = param(1000, "steps of the joint fine-tuning", minimum=0)
     learning_rate: float = param(5e-4, "Adam learning rate at the start of each stage", exclusive_minimum=0.0)
     final_lr_fraction: float = param(0.05, "the cosine decay ends each stage at this fraction of the rate",
                                      minimum=0.0, maximum=1.0)
@@ -204,6 +204,29 @@ def _optimizer(nets, stage: str, params: TrainParams):
     return torch.optim.Adam(trained, lr=params.learning_rate)
 
 
+class _StopOnSignal:
+    """Records SIGTERM / SIGINT (Snakemake's shutdown, Ctrl-C) so that the loop checkpoints before it stops; only
+    in the main thread (elsewhere signals cannot be caught and the last checkpoint is what a rerun resumes)."""
+
+    def __init__(self):
+        import signal
+        import threading
+
+        self.requested, self.previous = None, {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self.previous[sig] = signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame):
+        self.requested = signum
+
+    def restore(self):
+        import signal
+
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+
+
 def plot_curves(history: dict, path: Path, title: str) -> None:
     """Training loss (mean per log interval) and validation MSE per map against the step, as a PNG."""
     import matplotlib
@@ -322,52 +345,61 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
     render = torch.compile(render_maps, dynamic=False) if params.compile_loss else render_maps
     nets.train()
     window, t_window, done_here = [], time.perf_counter(), 0
-    while step < total and (stop_after is None or done_here < stop_after):
-        stage, k, length = stage_at(step, params)
-        if stage != opt_stage:
-            opt, opt_stage = _optimizer(nets, stage, params), stage
-            history["stage_starts"].append({"step": step, "stage": stage})
-            log.info("stage %s: steps %d-%d", stage, step, step + length - 1)
-        t0 = time.perf_counter()
-        for g in opt.param_groups:
-            g["lr"] = learning_rate(k, length, params)
-        torch.manual_seed(params.seed * 1_000_003 + step)  # dropout
-        gen = torch.Generator(device=device).manual_seed(params.seed * 1_000_033 + step)
-        batch = split(torch.as_tensor(sample_batch(cache, params, step), device=device))
-        # the refinement in the joint stage only (the confidences learn on trained tracks)
-        refined = net_params.bilateral and stage == "joint"
-        pred = run_networks(nets, batch, net_params, refined)
-        # the maps of the track not trained in this stage are the truth (they only enter the renderings)
-        used = {m: pred[m] if m in MAPS_OF_STAGE[stage] else batch[m] for m in MAPS}
-        lights = draw_lights(params.batch, loss_params, gen, device)
-        loss, terms = material_loss(used, {m: batch[m] for m in MAPS}, batch["valid"], lights, loss_params,
-                                    MAPS_OF_STAGE[stage], render)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        step += 1
-        done_here += 1
-        seconds += time.perf_counter() - t0
-        window.append(terms)
-        if step % params.log_every == 0 or step == total:
-            mean = {key: float(np.mean([t[key] for t in window if key in t])) for key in window[-1]}
-            history["train"].append({"step": step, "stage": stage, **mean})
-            per_step = (time.perf_counter() - t_window) / len(window)
-            log.info("%s step %d/%d (%s %d/%d): loss %.4f (%s), %.2f s/step, ETA %.0f min", name, step, total,
-                     stage, k + 1, length, mean["total"],
-                     ", ".join(f"{key} {v:.4f}" for key, v in mean.items() if key != "total"), per_step,
-                     per_step * (total - step) / 60)
-            window, t_window = [], time.perf_counter()
-        stage_end = stage_at(step, params)[0] != stage
-        if step % params.validate_every == 0 or stage_end or step == total:
-            val = validate(nets, val_cache, net_params, device, net_params.bilateral and stage == "joint")
-            history["validation"].append({"step": step, "stage": stage, **val})
-            log.info("%s validation at step %d: MSE %s", name, step, ", ".join(f"{m} {v:.4f}" for m, v in val.items()))
-            plot_curves(history, out / "curves.png", f"{name}: {len(train_views)} training views")
-        if step % params.checkpoint_every == 0 or stage_end or step == total:
-            if step == total:
-                opt_stage = "done"
-            checkpoint()
+    stop = _StopOnSignal()
+    try:
+        while step < total and (stop_after is None or done_here < stop_after):
+            if stop.requested:
+                checkpoint()
+                raise PipelineError(f"{name}: stopped by signal {stop.requested} at step {step}; checkpoint written to "
+                                    f"{ckpt_path}: run the same command again to continue")
+            stage, k, length = stage_at(step, params)
+            if stage != opt_stage:
+                opt, opt_stage = _optimizer(nets, stage, params), stage
+                history["stage_starts"].append({"step": step, "stage": stage})
+                log.info("stage %s: steps %d-%d", stage, step, step + length - 1)
+            t0 = time.perf_counter()
+            for g in opt.param_groups:
+                g["lr"] = learning_rate(k, length, params)
+            torch.manual_seed(params.seed * 1_000_003 + step)  # dropout
+            gen = torch.Generator(device=device).manual_seed(params.seed * 1_000_033 + step)
+            batch = split(torch.as_tensor(sample_batch(cache, params, step), device=device))
+            # the refinement in the joint stage only (the confidences learn on trained tracks)
+            refined = net_params.bilateral and stage == "joint"
+            pred = run_networks(nets, batch, net_params, refined)
+            # the maps of the track not trained in this stage are the truth (they only enter the renderings)
+            used = {m: pred[m] if m in MAPS_OF_STAGE[stage] else batch[m] for m in MAPS}
+            lights = draw_lights(params.batch, loss_params, gen, device)
+            loss, terms = material_loss(used, {m: batch[m] for m in MAPS}, batch["valid"], lights, loss_params,
+                                        MAPS_OF_STAGE[stage], render)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            done_here += 1
+            seconds += time.perf_counter() - t0
+            window.append(terms)
+            if step % params.log_every == 0 or step == total:
+                mean = {key: float(np.mean([t[key] for t in window if key in t])) for key in window[-1]}
+                history["train"].append({"step": step, "stage": stage, **mean})
+                per_step = (time.perf_counter() - t_window) / len(window)
+                log.info("%s step %d/%d (%s %d/%d): loss %.4f (%s), %.2f s/step, ETA %.0f min", name, step, total,
+                         stage, k + 1, length, mean["total"],
+                         ", ".join(f"{key} {v:.4f}" for key, v in mean.items() if key != "total"), per_step,
+                         per_step * (total - step) / 60)
+                window, t_window = [], time.perf_counter()
+            stage_end = stage_at(step, params)[0] != stage
+            if step % params.validate_every == 0 or stage_end or step == total:
+                val = validate(nets, val_cache, net_params, device, net_params.bilateral and stage == "joint")
+                history["validation"].append({"step": step, "stage": stage, **val})
+                log.info("%s validation at step %d: MSE %s", name, step,
+                         ", ".join(f"{m} {v:.4f}" for m, v in val.items()))
+                plot_curves(history, out / "curves.png", f"{name}: {len(train_views)} training views")
+            if step % params.checkpoint_every == 0 or stage_end or step == total:
+                if step == total:
+                    opt_stage = "done"
+                checkpoint()
+    finally:
+        stop.restore()
     if step < total:
         checkpoint()  # stopped early (stop_after): the next call resumes here
     report = {"name": name, "step": step, "total_steps": total, "finished": step >= total,
