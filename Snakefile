@@ -21,6 +21,7 @@ include: "rules/harmonize.smk"
 include: "rules/dataset.smk"
 include: "rules/materials.smk"
 include: "rules/training.smk"
+include: "rules/evaluate_materials.smk"
 
 
 rule all:

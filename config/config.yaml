@@ -319,3 +319,21 @@ train_materials:
   validation_views: 32
   compile_loss: true
   cache_mb: 6000
+# Evaluation of the material estimation (rules/evaluate_materials.smk): results/<dataset>/report/materials.json
+# over the held-out configurations below, results/<toy scene>/report/materials.json.
+evaluate_materials:
+  configurations: [eval_000, eval_001]
+  weights: shipped
+  glossy_specular: 0.02
+  glossy_roughness: 0.5
+  view_counts: [1, 4, 12]
+  rerender: true
+  rerender_views: 4
+  novel_views: 4
+  novel_height: 0.3
+  rerender_spp: 16
+  added_light: [0.3, 0.85, 0.7]
+  added_light_intensity: 2.0
+  capture_light_scale: 0.5
+  exposure_key: 0.18
+  preview_texels: 256

@@ -147,3 +147,9 @@ properties:
     description: >
       The training run of the material networks (staged diffuse, specular, joint; resumable; results/models/materials/).
     x-params: hybridscene.materials.training:TrainParams
+  evaluate_materials:
+    description: >
+      Evaluation of the material estimation against the truth (results/<dataset>/report/materials.json, the toy
+      scene's report/materials.json): MSE of D, S, R per view and in the atlas, all and glossy pixels, with the
+      baselines (No RP, Ours Im., Texture, constant), seconds per stage, re-rendering PSNR and DSSIM.
+    x-params: hybridscene.eval.material_metrics:EvaluateMaterialsParams

@@ -1437,3 +1437,95 @@ properties:
         type: integer
         minimum: 0
         default: 6000
+  evaluate_materials:
+    description: 'Evaluation of the material estimation against the truth (results/<dataset>/report/materials.json,
+      the toy scene''s report/materials.json): MSE of D, S, R per view and in the atlas, all and glossy pixels,
+      with the baselines (No RP, Ours Im., Texture, constant), seconds per stage, re-rendering PSNR and DSSIM.'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      configurations:
+        description: dataset evaluation configurations evaluated (held-out base rooms; results/<dataset>/report/materials.json)
+        type: array
+        items:
+          type: string
+        default: [eval_000, eval_001]
+      weights:
+        description: 'networks evaluated (both models, ours and no_rp), as predict_materials.weights: shipped =
+          resources/models/materials_<model>.pt, trained = results/models/materials/<model>/weights.pt'
+        type: string
+        enum: [shipped, trained]
+        default: shipped
+      glossy_specular:
+        description: 'glossy pixels: true specular luminance (F0) above this'
+        type: number
+        minimum: 0
+        default: 0.02
+      glossy_roughness:
+        description: 'glossy pixels: and true roughness below this'
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.5
+      view_counts:
+        description: 'also merge ours from this many views (evenly spaced; counts below the scene''s): merge seconds
+          and atlas MSE against the view count'
+        type: array
+        items:
+          type: integer
+          minimum: 1
+        default: [1, 4, 12]
+      rerender:
+        description: re-render the true scene and the estimated atlases with Mitsuba (PSNR, DSSIM)
+        type: boolean
+        default: true
+      rerender_views:
+        description: input views re-rendered (evenly spaced)
+        type: integer
+        minimum: 0
+        default: 4
+      novel_views:
+        description: 'novel views re-rendered: the capture ellipse turned by half a view step, novel_height higher'
+        type: integer
+        minimum: 0
+        default: 4
+      novel_height:
+        description: 'novel views: camera heights raised by this, m'
+        type: number
+        default: 0.3
+      rerender_spp:
+        description: samples per pixel of the re-renderings (then OIDN, the capture's quality)
+        type: integer
+        minimum: 1
+        default: 16
+      added_light:
+        description: 'modified lighting: a point light added at these fractions (x, y, z; 0 = min, 1 = max) of the
+          mesh''s bounding box'
+        type: array
+        items:
+          type: number
+          minimum: 0
+          maximum: 1
+        default: [0.3, 0.85, 0.7]
+      added_light_intensity:
+        description: 'modified lighting: the added light''s intensity (W/sr-like, grey)'
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
+      capture_light_scale:
+        description: 'modified lighting: the capture''s lights and sky scaled by this'
+        type: number
+        minimum: 0
+        default: 0.5
+      exposure_key:
+        description: 're-renderings: an exposure per lighting maps the true renders'' median luminance to this (the
+          same exposure for every method)'
+        type: number
+        exclusiveMinimum: 0
+        default: 0.18
+      preview_texels:
+        description: side of each atlas in the atlas preview (downsampled)
+        type: integer
+        minimum: 16
+        default: 256

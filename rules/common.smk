@@ -109,10 +109,11 @@ def stats_surfaces(w):
     return expand("results/{scene}/materials/surface/{view}.exr", scene=w.scene, view=registered_views(w.scene))
 
 
-def material_weights():
-    """predict_materials.weights: the shipped weights of the model, or those the train_materials rule writes."""
-    model = config["predict_materials"]["model"]
-    if config["predict_materials"]["weights"] == "trained":
+def material_weights(model=None, source=None):
+    """The weights file of ``model`` (default predict_materials.model) from ``source`` (default
+    predict_materials.weights): the shipped weights, or those the train_materials rule writes."""
+    model = model or config["predict_materials"]["model"]
+    if (source or config["predict_materials"]["weights"]) == "trained":
         return f"results/models/materials/{model}/weights.pt"
     return f"resources/models/materials_{model}.pt"
 
@@ -182,3 +183,63 @@ def harmonize_masks(w):
 
 def harmonize_infos(w):
     return expand("results/{scene}/harmonize/info/{view}.json", scene=w.scene, view=registered_views(w.scene))
+
+
+# Evaluation of the materials (rules/evaluate_materials.smk).
+def evaluation_weights(w):
+    """{"weights_ours", "weights_no_rp"}: both models' weights from evaluate_materials.weights."""
+    return {f"weights_{m}": material_weights(m, config["evaluate_materials"]["weights"]) for m in MATERIAL_MODELS}
+
+
+def material_means_inputs(w):
+    """The true views of every training configuration of the dataset (the constant baseline's means)."""
+    p = _DATASET_PARAMS[w.dataset]
+    return expand("results/{dataset}/{config}/capture/gt/{view}.exr", dataset=w.dataset,
+                  config=_dataset.configuration_names(p)["train"], view=_dataset.view_names(p))
+
+
+def evaluation_config_inputs(w):
+    """The files a dataset configuration's evaluation reads: photographs, true views, statistics."""
+    views = _dataset.view_names(_DATASET_PARAMS[w.dataset])
+    return [f"results/{w.dataset}/{w.config}/{kind}/{v}.{ext}" for kind, ext in
+            (("capture/images", "png"), ("capture/gt", "exr"), ("stats", "exr")) for v in views]
+
+
+def material_reports(w):
+    """The per-scene reports of evaluate_materials that report_materials gathers: the dataset's
+    evaluate_materials.configurations, or the one toy scene."""
+    if w.name in DATASETS:
+        return expand("results/{name}/report/materials/{config}.json", name=w.name,
+                      config=config["evaluate_materials"]["configurations"])
+    return [f"results/{w.name}/report/materials/{w.name}.json"]
+
+
+def toy_evaluation_inputs(w):
+    """A toy scene's evaluation reads: the statistics' images, the statistics and the true views of the registered
+    views."""
+    views = registered_views(w.scene)
+    return (stats_images(w) + expand("results/{scene}/materials/stats/{view}.exr", scene=w.scene, view=views)
+            + expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene, view=views))
+
+
+def harmonize_reference(w):
+    """harmonize.passes: the texture harmonize_view harmonizes towards (1: the raw bake; 2: the bake of the
+    globally normalized views)."""
+    if config["harmonize"]["passes"] == 2:
+        return f"results/{w.scene}/harmonize/normalized/texture.exr"
+    return f"results/{w.scene}/mesh/texture.exr"
+
+
+def variance_folder(w):
+    """The images of the variance mesh: the globally normalized views with harmonize.passes 2, else the raw."""
+    sub = "harmonize/normalized/images" if config["harmonize"]["passes"] == 2 else "mvs/images"
+    return f"results/{w.scene}/{sub}"
+
+
+def variance_images(w):
+    return expand("{folder}/{view}.exr", folder=variance_folder(w), view=registered_views(w.scene))
+
+
+def normalized_images(w):
+    return expand("results/{scene}/harmonize/normalized/images/{view}.exr", scene=w.scene,
+                  view=registered_views(w.scene))

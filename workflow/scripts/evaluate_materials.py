@@ -26,15 +26,32 @@ from hybridscene.core.cameras import load_cameras
 from hybridscene.core.colour import decode_8bit, encode_8bit, srgb_to_linear
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import read_json, write_json
-from hybridscene.core.image_io import (MaterialAtlas, MaterialView, read_atlas, read_ground_truth, read_photo,
-                                       read_rgb, read_statistics, resize_linear, write_photo)
+from hybridscene.core.image_io import (
+    MaterialAtlas,
+    MaterialView,
+    read_atlas,
+    read_ground_truth,
+    read_photo,
+    read_rgb,
+    read_statistics,
+    resize_linear,
+    write_photo,
+)
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.core.params import from_mapping
 from hybridscene.data.capture import render_settings
 from hybridscene.data.scenes import resolve_description
+from hybridscene.eval.material_metrics import (
+    MAPS,
+    Maps,
+    MaterialErrors,
+    atlas_in_view,
+    benchmark_seconds,
+    constant_maps,
+    evenly_spaced,
+    log_view_seconds,
+)
 from hybridscene.eval.material_metrics import EvaluateMaterialsParams as Params
-from hybridscene.eval.material_metrics import (MAPS, Maps, MaterialErrors, atlas_in_view, benchmark_seconds,
-                                               constant_maps, evenly_spaced, log_view_seconds)
 from hybridscene.geometry.material_merge import MergeParams, merge_material_views
 
 log = logging.getLogger(__name__)

@@ -103,7 +103,8 @@ def ssim_map(a: np.ndarray, b: np.ndarray, sigma: float = 1.5) -> np.ndarray:
         def blur(v):
             return gaussian_filter(v, sigma, mode="reflect", truncate=3.5)
         mx, my = blur(x[..., c]), blur(y[..., c])
-        vx, vy, cxy = blur(x[..., c] ** 2) - mx ** 2, blur(y[..., c] ** 2) - my ** 2, blur(x[..., c] * y[..., c]) - mx * my
+        vx, vy = blur(x[..., c] ** 2) - mx ** 2, blur(y[..., c] ** 2) - my ** 2
+        cxy = blur(x[..., c] * y[..., c]) - mx * my
         out += (2 * mx * my + c1) * (2 * cxy + c2) / ((mx ** 2 + my ** 2 + c1) * (vx + vy + c2))
     return out / x.shape[2]
 

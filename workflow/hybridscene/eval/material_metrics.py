@@ -186,8 +186,9 @@ class MeanMaps:
         """{"diffuse": [3], "specular": [3], "roughness": float, "pixels", "views"}."""
         if not self.n:
             raise ValueError("material means: no valid pixel in any view")
-        return {"diffuse": (self.sums["diffuse"] / self.n).tolist(), "specular": (self.sums["specular"] / self.n).tolist(),
-                "roughness": float(self.sums["roughness"] / self.n), "pixels": self.n, "views": self.views}
+        mean = {k: self.sums[k] / self.n for k in MAPS}
+        return {"diffuse": mean["diffuse"].tolist(), "specular": mean["specular"].tolist(),
+                "roughness": float(mean["roughness"]), "pixels": self.n, "views": self.views}
 
 
 def atlas_in_view(atlas, gbuffer: dict) -> Maps:
@@ -258,3 +259,184 @@ def log_view_seconds(path: str | Path) -> list[float]:
             if m and "candidate views" in line:
                 out.append(float(m.group(1)))
     return out
+
+
+# ------------------------------------------------------------------------------------------------ the report
+REFERENCE_RERENDER = {"ours": 22.55, "texture": 17.58}  # the method's mean re-rendering PSNR (dB)
+RERENDER_GOAL_DB = 3.0  # goal: ours beats Texture by this under the modified lighting
+RERENDER_METHODS = ("ours", "no_rp", "texture")
+LABELS = {"ours": "Ours", "no_rp": "No RP", "ours_im": "Ours Im.", "no_rp_im": "No RP Im.", "texture": "Texture",
+          "constant": "constant"}
+
+
+def summarize(scenes: list[dict]) -> dict:
+    """The report over several scene reports (``evaluate_materials``): per level ("view", "atlas"), subset and
+    method the MSE pooled over every scene's pixels; the re-rendering scores and the seconds averaged over the
+    scenes; the method's reference numbers and the goals."""
+    if not scenes:
+        raise ValueError("no scene reports")
+    overall = {}
+    for level in ("view", "atlas"):
+        overall[level] = {}
+        for subset in SUBSETS:
+            methods = [m for m in METHODS if all(m in s[level][subset] for s in scenes)]
+            overall[level][subset] = {m: pool([s[level][subset][m] for s in scenes]) for m in methods}
+    out = {"scenes": [s["scene"] for s in scenes], "overall": overall,
+           "thresholds": scenes[0]["thresholds"], "constant": scenes[0]["constant"],
+           "weights": scenes[0]["weights"],
+           "reference": {**REFERENCE, "rerender_psnr": REFERENCE_RERENDER},
+           "goals": goals(overall), "by_scene": {s["scene"]: {k: s[k] for k in ("view", "atlas", "views",
+                                                                                  "view_size", "atlas_size")}
+                                                for s in scenes}}
+    sec = [s["seconds"] for s in scenes]
+    out["seconds"] = {"per_view": {k: float(np.mean([x["ours_per_view"][k] for x in sec]))
+                                   for k in ("statistics", "prediction", "merge", "total")},
+                      "statistics_measured": all(x["ours_per_view"]["statistics_measured"] for x in sec),
+                      "pixels_per_view": sorted({x["pixels_per_view"] for x in sec}),
+                      "prediction_per_view": {m: float(np.mean([x["prediction"]["per_view"][m] for x in sec]))
+                                              for m in sec[0]["prediction"]["per_view"]},
+                      "merge_by_view_count": _by_view_count(sec),
+                      "by_scene": {s["scene"]: s["seconds"]["ours_per_view"] for s in scenes}}
+    rr = [s["rerender"] for s in scenes if "rerender" in s]
+    if rr:
+        out["rerender"] = {}
+        for lighting in rr[0]:
+            if not isinstance(rr[0][lighting], dict) or "scores" not in rr[0][lighting]:
+                continue
+            out["rerender"][lighting] = {
+                kind: {m: {k: float(np.mean([r[lighting]["scores"][kind][m][k] for r in rr]))
+                           for k in ("psnr", "dssim")}
+                       for m in RERENDER_METHODS if all(m in r[lighting]["scores"].get(kind, {}) for r in rr)}
+                for kind in rr[0][lighting]["scores"]}
+        mod = out["rerender"].get("modified", {}).get("all", {})
+        if "ours" in mod and "texture" in mod:
+            gain = mod["ours"]["psnr"] - mod["texture"]["psnr"]
+            out["goals"]["rerender"] = {"ours_minus_texture_db_modified_lighting": gain,
+                                        "ours_beats_texture_by_3db": bool(gain >= RERENDER_GOAL_DB)}
+    return out
+
+
+def _by_view_count(seconds: list[dict]) -> list[dict]:
+    """Merge seconds (and ours' atlas MSE, all texels) against the view count, averaged over the scenes that
+    merged that many views."""
+    rows = {}
+    for s in seconds:
+        for r in s["merge_by_view_count"]:
+            rows.setdefault(r["views"], []).append(r)
+    return [{"views": k, "scenes": len(v), "seconds": float(np.mean([r["seconds"] for r in v])),
+             "seconds_per_view": float(np.mean([r["seconds_per_view"] for r in v])),
+             "covered_fraction": float(np.mean([r["covered_fraction"] for r in v])),
+             "atlas": pool([r["atlas"]["all"] for r in v])} for k, v in sorted(rows.items())]
+
+
+def _f(v, fmt="{:.4f}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def markdown_report(report: dict) -> str:
+    """The report's tables (MSE per level and subset, re-rendering, seconds, goals) as Markdown."""
+    lines = [f"# Material estimation: {', '.join(report['scenes'])}", "",
+             f"MSE of diffuse (D), specular (S), roughness (R), pooled over the pixels of all scenes; glossy: true "
+             f"specular luminance > {report['thresholds']['glossy_specular']} and roughness < "
+             f"{report['thresholds']['glossy_roughness']}. Weights: " +
+             ", ".join(f"{k} {v['file']} (step {v['step']} of {v['total_steps']})"
+                       for k, v in report["weights"].items()),
+             ""]
+    ref = report["reference"]
+    for level, title in (("view", "per view"), ("atlas", "in the atlas (texels some view saw)")):
+        for subset in SUBSETS:
+            lines += [f"## MSE {title}, {subset} pixels", "", "| method | D | S | R | pixels |",
+                      "| --- | --- | --- | --- | --- |"]
+            for m, e in report["overall"][level][subset].items():
+                lines.append(f"| {LABELS.get(m, m)} | {_f(e['diffuse'])} | {_f(e['specular'])} | {_f(e['roughness'])} "
+                             f"| {e['pixels']} |")
+            if subset == "all":
+                for m in ("ours", "no_rp"):
+                    lines.append(f"| {LABELS[m]}, the method on {ref['scene']} | {ref[m]['diffuse']} | "
+                                 f"{ref[m]['specular']} | {ref[m]['roughness']} | |")
+            lines.append("")
+    lines += ["## MSE per scene (all pixels)", "", "| scene | level | method | D | S | R |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for scene, s in report["by_scene"].items():
+        for level in ("view", "atlas"):
+            for m, e in s[level]["all"].items():
+                lines.append(f"| {scene} | {level} | {LABELS.get(m, m)} | {_f(e['diffuse'])} | {_f(e['specular'])} | "
+                             f"{_f(e['roughness'])} |")
+    lines.append("")
+    if "rerender" in report:
+        lines += ["## Re-rendering (Mitsuba, the true mesh; sRGB after one exposure per lighting)", "",
+                  "| lighting | views | " + " | ".join(f"{LABELS[m]} PSNR dB / DSSIM" for m in RERENDER_METHODS) + " |",
+                  "| --- | --- | " + " | ".join("---" for _ in RERENDER_METHODS) + " |"]
+        for lighting, by_kind in report["rerender"].items():
+            for kind, by in by_kind.items():
+                lines.append(f"| {lighting} | {kind} | " + " | ".join(
+                    f"{by[m]['psnr']:.2f} / {by[m]['dssim']:.4f}" if m in by else "-" for m in RERENDER_METHODS) + " |")
+        lines += [f"\nThe method: ours {ref['rerender_psnr']['ours']} dB, Texture {ref['rerender_psnr']['texture']} dB "
+                  "(mean PSNR).", ""]
+    s = report["seconds"]
+    lines += ["## Seconds per view (ours)", "", "| statistics | prediction | merge | total | pixels per view |",
+              "| --- | --- | --- | --- | --- |",
+              f"| {s['per_view']['statistics']:.3f}{'' if s['statistics_measured'] else ' (not measured)'} | "
+              f"{s['per_view']['prediction']:.3f} | {s['per_view']['merge']:.3f} | {s['per_view']['total']:.3f} | "
+              f"{', '.join(str(p) for p in s['pixels_per_view'])} |", "",
+              "Merge against the view count (ours):", "",
+              "| views | merge s | s per view | covered texels | atlas D | S | R |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in s["merge_by_view_count"]:
+        a = r["atlas"]
+        lines.append(f"| {r['views']} | {r['seconds']:.1f} | {r['seconds_per_view']:.3f} | "
+                     f"{r['covered_fraction']:.3f} | {_f(a['diffuse'])} | {_f(a['specular'])} | {_f(a['roughness'])} |")
+    lines += ["", "## Goals", ""]
+    for level, g in report["goals"].items():
+        def said(v):
+            if isinstance(v, dict):
+                return ", ".join(f"{m} {'yes' if ok else 'no'}" for m, ok in v.items())
+            return ("yes" if v else "no") if isinstance(v, bool) else _f(v, "{:.2f}")
+
+        lines.append(f"- {level}: " + "; ".join(f"{k}: {said(v)}" for k, v in g.items()))
+    return "\n".join(lines) + "\n"
+
+
+def plot_report(report: dict, path: str | Path) -> None:
+    """PNG: bars of the pooled MSE per map and method (per view and atlas, all and glossy pixels; the method's
+    Veach Ajar numbers beside "all"), and the re-rendering PSNR per lighting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..core.files import atomic_path
+
+    panels = [(level, subset) for level in ("view", "atlas") for subset in SUBSETS]
+    fig, axes = plt.subplots(1, len(panels) + 1, figsize=(5 * (len(panels) + 1), 4))
+    colours = dict(zip(METHODS + ("ref_ours", "ref_no_rp"), plt.cm.tab10.colors))
+    for ax, (level, subset) in zip(axes, panels):
+        by = dict(report["overall"][level][subset])
+        if subset == "all":
+            by.update({"ref_ours": report["reference"]["ours"], "ref_no_rp": report["reference"]["no_rp"]})
+        width = 0.8 / max(len(by), 1)
+        for j, (m, e) in enumerate(by.items()):
+            label = {"ref_ours": "Ours (method, Veach Ajar)",
+                     "ref_no_rp": "No RP (method, Veach Ajar)"}.get(m, LABELS.get(m, m))
+            ax.bar(np.arange(3) + j * width, [e[k] or 0.0 for k in MAPS], width, label=label, color=colours[m],
+                   hatch="//" if m.startswith("ref_") else None)
+        ax.set_xticks(np.arange(3) + 0.4 - width / 2, ["diffuse", "specular", "roughness"])
+        ax.set_yscale("log")
+        ax.set_title(f"MSE {level}, {subset} pixels")
+    axes[0].legend(fontsize=7)
+    ax = axes[-1]
+    if "rerender" in report:
+        lightings = list(report["rerender"])
+        for j, m in enumerate(RERENDER_METHODS):
+            ax.bar(np.arange(len(lightings)) + j * 0.25,
+                   [report["rerender"][lg].get("all", {}).get(m, {}).get("psnr", 0.0) for lg in lightings], 0.25,
+                   label=LABELS[m], color=colours[m])
+        ax.set_xticks(np.arange(len(lightings)) + 0.25, lightings)
+        ax.set_ylabel("PSNR (dB)")
+        ax.legend(fontsize=7)
+    ax.set_title("re-rendering, all views")
+    fig.suptitle(f"material estimation on {', '.join(report['scenes'])}")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)

@@ -107,8 +107,8 @@ def render_atlases(mesh: Mesh, atlases: dict[str, dict], cameras: list[Camera], 
         out[name] = []
         for i, cam in enumerate(cameras):
             maps = mesh_view_maps(scene, cam, idx)
-            shot = render_radiance(scene, cam, spp, integrator, seed + i, lambda m=maps: (m.guide_albedo, m.guide_normal),
-                                   quality=denoise_quality)
+            shot = render_radiance(scene, cam, spp, integrator, seed + i,
+                                   lambda m=maps: (m.guide_albedo, m.guide_normal), quality=denoise_quality)
             out[name].append(shot.radiance)
             if k == 0:
                 masks.append(maps.valid)
@@ -158,8 +158,8 @@ def rerender_scores(mesh: Mesh, true_atlas: dict, atlases: dict[str, dict], desc
             if kc:
                 scores[kind] = {m: {s: float(np.mean([per_view[m][c.name][s] for c in kc])) for s in ("psnr", "dssim")}
                                 for m in atlases}
-        report[lname] = {"exposure": gain, "seconds": seconds, "views": {k: [c.name for c in v] for k, v in cams.items()},
-                         "scores": scores, "per_view": per_view}
+        report[lname] = {"exposure": gain, "seconds": seconds, "scores": scores, "per_view": per_view,
+                         "views": {k: [c.name for c in v] for k, v in cams.items()}}
         shown = [i for i in (0, len(cams["input"])) if i < len(ordered)]
         previews[lname] = {m: [display(renders[m][i], gain) for i in shown] for m in renders}
         log.info("re-rendering under the %s lighting: %d views x %d atlases in %.1f s; PSNR (all views) %s", lname,
