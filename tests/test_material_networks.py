@@ -143,33 +143,6 @@ def test_ms_ssim_identity_and_order():
     assert float(ms_ssim(noisy, x).mean()) > float(ms_ssim(noisier, x).mean())
 
 
-@pytest.fixture(scope="module")
-def tiny_dataset(tmp_path_factory):
-    """A dataset of two configurations of dataset_tiny (3 views each), rendered, with their statistics."""
-    import yaml
-    from conftest import REPO, load_stage_module
-    from hybridscene.appearance.view_statistics import StatsParams
-    from hybridscene.core.material_classes import GroundTruthParams
-    from hybridscene.core.params import from_mapping
-    from hybridscene.data.dataset import DatasetParams
-
-    tiny = from_mapping(DatasetParams, yaml.safe_load((REPO / "config/config.yaml").read_text())["dataset_tiny"],
-                        "dataset_tiny")
-    make, render = load_stage_module("dataset_config"), load_stage_module("render_dataset_config")
-    stats = load_stage_module("dataset_stats")
-    root = tmp_path_factory.mktemp("dataset")
-    for name in ("train_000", "eval_000"):
-        config = root / "configs" / f"{name}.yaml"
-        make.main(configuration=str(config), name=name, dataset="dataset_tiny", params=tiny)
-        out = root / name
-        render.main(configuration=str(config), mesh=str(out / "capture/gt/mesh.ply"),
-                    cameras=str(out / "capture/gt/cameras.json"), stats=str(out / "stats.json"),
-                    capture=str(out / "capture"), params=GroundTruthParams())
-        stats.main(cameras=str(out / "capture/gt/cameras.json"), capture=str(out / "capture"),
-                   stats=str(out / "stats"), params=StatsParams())
-    return root
-
-
 def _train_params(**kw):
     from hybridscene.materials.training import TrainParams
 
@@ -203,7 +176,7 @@ def test_dataset_statistics_and_views(tiny_dataset):
 def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     """A few steps on dataset_tiny lower the training loss of each stage; a run stopped and resumed from its
     checkpoint ends with the same weights as one run straight through; the saved weights load for inference."""
-    from hybridscene.materials.training import dataset_views, load_weights, train
+    from hybridscene.materials.training import dataset_views, export_checkpoint, load_weights, train
 
     tr = dataset_views(tiny_dataset / "train_000")
     va = dataset_views(tiny_dataset / "eval_000")
@@ -217,6 +190,9 @@ def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     assert (tmp_path / "a" / "curves.png").stat().st_size > 1000
 
     train(tr, va, tmp_path / "b", p, net, lp, device=torch.device("cpu"), stop_after=5)
+    exported = export_checkpoint(tmp_path / "b" / "checkpoint.pt", tmp_path / "x.pt", tmp_path / "x.json", "x")
+    assert exported["step"] == 5 and not exported["finished"] and exported["training_views"] == 3
+    assert load_weights(tmp_path / "x.pt")[2]["step"] == 5
     rep_b = train(tr, va, tmp_path / "b", p, net, lp, device=torch.device("cpu"))
     assert rep_b["step"] == 12
     wa = load_weights(tmp_path / "a" / "weights.pt")[0].state_dict()

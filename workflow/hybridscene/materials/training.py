@@ -331,10 +331,14 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
             opt.load_state_dict(ck["optimizer"])
         log.info("resumed %s at step %d (%s stage), %.0f s of training so far", ckpt_path, step, opt_stage, seconds)
 
+    data = {"training_views": len(train_views),
+            "training_configurations": sorted({v.name.split("/")[0] for v in train_views}),
+            "validation_views": [v.name for v in val_views], "device": str(device)}
+
     def checkpoint():
         tmp = ckpt_path.with_suffix(".tmp")
         torch.save({"nets": nets.state_dict(), "optimizer": opt.state_dict() if opt else None, "stage": opt_stage,
-                    "step": step, "seconds": seconds, "history": history, "settings": settings}, tmp)
+                    "step": step, "seconds": seconds, "history": history, "settings": settings, "data": data}, tmp)
         tmp.replace(ckpt_path)
 
     total = total_steps(params)
@@ -402,19 +406,45 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
         stop.restore()
     if step < total:
         checkpoint()  # stopped early (stop_after): the next call resumes here
-    report = {"name": name, "step": step, "total_steps": total, "finished": step >= total,
-              "training_seconds": seconds, "training_views": len(train_views),
-              "training_configurations": sorted({v.name.split("/")[0] for v in train_views}),
-              "validation_views": [v.name for v in val_views], "settings": settings,
-              "validation": history["validation"][-1] if history["validation"] else None,
-              "history": history, "device": str(device)}
-    save_weights(out / "weights.pt", nets, net_params, {k: report[k] for k in ("name", "step", "total_steps",
-                                                                                 "finished", "training_seconds",
-                                                                                 "training_views", "validation")})
-    tmp = out / "report.tmp.json"
-    tmp.write_text(json.dumps(report, indent=1))
-    tmp.replace(out / "report.json")
+    report = make_report(name, step, total, seconds, history, settings, data)
+    write_model(out / "weights.pt", out / "report.json", nets, net_params, report)
     return report
+
+
+def make_report(name: str, step: int, total: int, seconds: float, history: dict, settings: dict,
+                data: dict) -> dict:
+    """The training report: where the run stands, its settings, data, last validation and history."""
+    return {"name": name, "step": step, "total_steps": total, "finished": step >= total, "training_seconds": seconds,
+            **data, "settings": settings, "validation": history["validation"][-1] if history["validation"] else None,
+            "history": history}
+
+
+def write_model(weights: Path, report_path: Path, nets, net_params: NetworkParams, report: dict) -> None:
+    """The weights (:func:`save_weights`, with the report's summary) and the report as JSON."""
+    save_weights(weights, nets, net_params, {k: report.get(k) for k in ("name", "step", "total_steps", "finished",
+                                                                        "training_seconds", "training_views",
+                                                                        "validation")})
+    tmp = report_path.with_suffix(".tmp.json")
+    tmp.write_text(json.dumps(report, indent=1))
+    tmp.replace(report_path)
+
+
+def export_checkpoint(checkpoint: str | Path, weights: str | Path, report: str | Path, name: str,
+                      data: dict | None = None) -> dict:
+    """Weights and report of a checkpoint (a run in progress or stopped): what can be shipped before the run
+    ends. ``data``: the description of the training data, for checkpoints written before it was stored in them.
+    Returns the report."""
+    import torch
+
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    net_params = NetworkParams(**ck["settings"]["network"])
+    nets = build_networks(net_params)
+    nets.load_state_dict(ck["nets"])
+    total = total_steps(TrainParams(**ck["settings"]["train"]))
+    rep = make_report(name, ck["step"], total, ck["seconds"], ck["history"], ck["settings"],
+                      ck.get("data") or data or {})
+    write_model(Path(weights), Path(report), nets, net_params, rep)
+    return rep
 
 
 def validation_subset(views: list[ViewFiles], count: int) -> list[ViewFiles]:
