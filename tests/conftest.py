@@ -115,3 +115,30 @@ def restore_threads(monkeypatch):
     torch.set_num_threads(before[0])
     if drjit:
         drjit.set_thread_count(before[1])
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """A dataset of two configurations of dataset_tiny (train_000, eval_000; 3 views of 64x40 each), rendered,
+    with their statistics (from the true geometry). Read-only for the tests that share it."""
+    import yaml
+    from hybridscene.appearance.view_statistics import StatsParams
+    from hybridscene.core.material_classes import GroundTruthParams
+    from hybridscene.core.params import from_mapping
+    from hybridscene.data.dataset import DatasetParams
+
+    tiny = from_mapping(DatasetParams, yaml.safe_load((REPO / "config/config.yaml").read_text())["dataset_tiny"],
+                        "dataset_tiny")
+    make, render = load_stage_module("dataset_config"), load_stage_module("render_dataset_config")
+    stats = load_stage_module("dataset_stats")
+    root = tmp_path_factory.mktemp("dataset")
+    for name in ("train_000", "eval_000"):
+        config = root / "configs" / f"{name}.yaml"
+        make.main(configuration=str(config), name=name, dataset="dataset_tiny", params=tiny)
+        out = root / name
+        render.main(configuration=str(config), mesh=str(out / "capture/gt/mesh.ply"),
+                    cameras=str(out / "capture/gt/cameras.json"), stats=str(out / "stats.json"),
+                    capture=str(out / "capture"), params=GroundTruthParams())
+        stats.main(cameras=str(out / "capture/gt/cameras.json"), capture=str(out / "capture"),
+                   stats=str(out / "stats"), params=StatsParams())
+    return root

@@ -48,6 +48,7 @@ from hybridscene.eval.material_metrics import (
     atlas_in_view,
     benchmark_seconds,
     constant_maps,
+    covered_texels,
     evenly_spaced,
     log_view_seconds,
 )
@@ -199,7 +200,7 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
         per_view[cam.name] = per_view_errors.add(est, truths[cam.name], masks[cam.name], f"view {cam.name}")
 
     # Atlas: the texels every merge saw (one visibility: they are the same texels).
-    covered = np.logical_and.reduce([merged[k].coverage > 0 for k in merged])
+    covered = covered_texels(merged.values())
     atlas_errors = MaterialErrors(params)
     atlas_errors.add({**{k: merged[k] for k in merged},
                       "constant": constant_maps(mean_maps, covered.shape)}, atlas_true, covered, "atlas")

@@ -162,6 +162,15 @@ def pool(results: list[dict]) -> dict:
             "pixels": n}
 
 
+def covered_texels(atlases) -> np.ndarray:
+    """(H, W) bool: the texels that some view saw in every one of ``atlases`` (``MaterialAtlas`` with
+    ``coverage``: views per texel, 0 where filled from neighbours); the atlas errors count these only."""
+    atlases = list(atlases)
+    if not atlases or any(a.coverage is None for a in atlases):
+        raise ValueError("covered texels: every atlas needs its coverage channel")
+    return np.logical_and.reduce([np.asarray(a.coverage) > 0 for a in atlases])
+
+
 def constant_maps(means: dict, shape: tuple[int, ...]) -> Maps:
     """Maps of ``shape`` (H, W) holding the training set's means (:func:`material_means`) everywhere."""
     return Maps(np.broadcast_to(np.asarray(means["diffuse"], np.float32), (*shape, 3)),

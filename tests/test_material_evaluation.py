@@ -1,0 +1,278 @@
+"""Evaluation of the material estimation (issue 11, part 4): metrics, baselines, the stage on a tiny dataset."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hybridscene.core.errors import PipelineError
+from hybridscene.core.image_io import MaterialAtlas, MaterialView
+from hybridscene.eval.image_metrics import dssim
+from hybridscene.eval.material_metrics import (EvaluateMaterialsParams, ErrorSums, Maps, MaterialErrors, MeanMaps,
+                                               benchmark_seconds, check_finite, constant_maps, covered_texels,
+                                               evenly_spaced, glossy_mask, goals, log_view_seconds, pool)
+
+P = EvaluateMaterialsParams()
+
+
+def _maps(d, s, r):
+    return Maps(np.asarray(d, np.float32), np.asarray(s, np.float32), np.asarray(r, np.float32))
+
+
+def _hand_case():
+    """2x2 truth and estimate; the mask leaves out pixel (1, 1), where the estimate is far off."""
+    truth = _maps(np.full((2, 2, 3), 0.5), np.full((2, 2, 3), 0.04), [[0.2, 0.8], [0.3, 0.1]])
+    d = np.full((2, 2, 3), 0.5)
+    d[0, 0] = [0.6, 0.5, 0.5]
+    d[1, 0] = 0.2
+    d[1, 1] = 1.0
+    est = _maps(d, np.zeros((2, 2, 3)), np.full((2, 2), 0.5))
+    return truth, est, np.array([[True, True], [True, False]])
+
+
+def test_errors_against_hand_computed_values():
+    truth, est, mask = _hand_case()
+    e = ErrorSums()
+    e.add(est, truth, mask)
+    r = e.result()
+    assert r["pixels"] == 3
+    assert r["diffuse"] == pytest.approx((0.01 / 3 + 0.0 + 0.09) / 3)  # per pixel, the mean over the 3 channels
+    assert r["specular"] == pytest.approx(0.04 ** 2)
+    assert r["roughness"] == pytest.approx((0.3 ** 2 + 0.3 ** 2 + 0.2 ** 2) / 3)
+    # Glossy: specular luminance 0.04 > 0.02 and roughness < 0.5: pixels (0, 0) and (1, 0) of the mask.
+    assert glossy_mask(truth, P).tolist() == [[True, False], [True, True]]
+    errors = MaterialErrors(P)
+    one = errors.add({"m": est}, truth, mask)
+    assert one["m"] == r
+    g = errors.result()["glossy"]["m"]
+    assert g["pixels"] == 2 and g["diffuse"] == pytest.approx((0.01 / 3 + 0.09) / 2)
+    assert g["roughness"] == pytest.approx((0.3 ** 2 + 0.2 ** 2) / 2)
+    # A second view pools over all pixels (each pixel counts once, not each view).
+    errors.add({"m": truth}, truth, np.ones((2, 2), bool))
+    assert errors.result()["all"]["m"]["diffuse"] == pytest.approx(r["diffuse"] * 3 / 7)
+    assert pool([{"diffuse": 0.1, "specular": 0.0, "roughness": 0.0, "pixels": 1},
+                 {"diffuse": 0.4, "specular": 0.0, "roughness": 0.0, "pixels": 3}])["diffuse"] == pytest.approx(0.325)
+    empty = ErrorSums()
+    empty.add(est, truth, np.zeros((2, 2), bool))
+    assert empty.result() == {"diffuse": None, "specular": None, "roughness": None, "pixels": 0}
+    with pytest.raises(ValueError, match="shape"):
+        ErrorSums().add(est, _maps(np.zeros((3, 2, 3)), np.zeros((3, 2, 3)), np.zeros((3, 2))), mask)
+
+
+def test_constant_baseline_is_the_pixel_mean():
+    a = _maps(np.full((2, 2, 3), 0.2), np.full((2, 2, 3), 0.02), np.full((2, 2), 0.4))
+    b = _maps(np.full((1, 2, 3), 0.8), np.full((1, 2, 3), 0.08), np.full((1, 2), 1.0))
+    acc = MeanMaps()
+    acc.add(a, np.array([[True, True], [True, False]]))
+    acc.add(b, np.ones((1, 2), bool))
+    m = acc.result()
+    assert m["pixels"] == 5 and m["views"] == 2
+    assert m["diffuse"] == pytest.approx([(3 * 0.2 + 2 * 0.8) / 5] * 3)
+    assert m["roughness"] == pytest.approx((3 * 0.4 + 2 * 1.0) / 5)
+    c = constant_maps(m, (3, 4))
+    assert c.diffuse.shape == (3, 4, 3) and c.roughness.shape == (3, 4)
+    assert np.allclose(c.specular, m["specular"])
+    with pytest.raises(ValueError, match="no valid pixel"):
+        MeanMaps().result()
+
+
+def test_nan_in_an_estimate_is_a_clear_error():
+    truth, est, mask = _hand_case()
+    bad = replace(est, roughness=est.roughness.copy())
+    bad.roughness[1, 1] = np.nan  # outside the mask too: the estimate itself is broken
+    with pytest.raises(ValueError, match="view v1 ours: roughness has 1 NaN"):
+        MaterialErrors(P).add({"ours": bad}, truth, mask, "view v1")
+    with pytest.raises(ValueError, match="x: diffuse has 12 NaN or Inf"):
+        check_finite(replace(est, diffuse=np.full((2, 2, 3), np.inf)), "x")
+
+
+def test_unseen_texels_are_excluded():
+    """Texels no view saw (coverage 0, values filled from neighbours) do not count, whatever they hold."""
+    truth = MaterialAtlas(np.full((4, 4, 3), 0.5, np.float32), np.full((4, 4, 3), 0.04, np.float32),
+                          np.full((4, 4), 0.3, np.float32))
+    coverage = np.zeros((4, 4), np.int32)
+    coverage[:2] = 3
+    est = MaterialAtlas(np.full((4, 4, 3), 0.6, np.float32), truth.specular.copy(), truth.roughness.copy(), coverage)
+    garbage = replace(est, diffuse=est.diffuse.copy())
+    garbage.diffuse[2:] = 1.0
+    other = replace(est, coverage=np.where(np.arange(4)[None] == 0, 0, coverage))  # one more texel unseen per row
+    covered = covered_texels([est, other])
+    assert covered.sum() == 6
+    for atlas in (est, garbage):
+        r = MaterialErrors(P).add({"ours": atlas}, truth, covered)["ours"]
+        assert r["pixels"] == 6 and r["diffuse"] == pytest.approx(0.01)
+    with pytest.raises(ValueError, match="coverage"):
+        covered_texels([truth])
+
+
+def test_goals_dssim_and_helpers(tmp_path):
+    ok = {"diffuse": 0.01, "specular": 0.008, "roughness": 0.02, "pixels": 10}
+    bad = {"diffuse": 0.02, "specular": 0.001, "roughness": 0.03, "pixels": 10}
+    g = goals({"atlas": {"all": {"ours": ok, "no_rp": bad}}})
+    assert g["atlas"]["ours_at_most_half_of_method"] == {"diffuse": True, "specular": True, "roughness": True}
+    assert g["atlas"]["ours_below_no_rp"] == {"diffuse": True, "specular": False, "roughness": True}
+    rng = np.random.default_rng(0)
+    img = rng.uniform(0, 1, (32, 40, 3))
+    assert dssim(img, img) == pytest.approx(0.0, abs=1e-9)
+    a, b = dssim(np.clip(img + 0.05 * rng.normal(size=img.shape), 0, 1), img), dssim(np.zeros_like(img), img)
+    assert 0 < a < b <= 0.5 + 1e-6
+    assert evenly_spaced(list("abcdefghij"), 3) == ["a", "e", "j"] and evenly_spaced(list("ab"), 5) == ["a", "b"]
+    (tmp_path / "b.tsv").write_text("s\th:m:s\tmax_rss\n43.59\t0:00:43\t617.08\n")
+    (tmp_path / "x.log").write_text("2026 __main__ INFO: view_037: 34 candidate views, 61440 pixels, 0 seen by no "
+                                    "other view, mean 9.09 views, 0.29 s\n2026 __main__ INFO: 40 views in 39.2 s\n")
+    assert benchmark_seconds(tmp_path / "b.tsv") == [43.59] and benchmark_seconds(tmp_path) == [43.59]
+    assert log_view_seconds(tmp_path / "x.log") == [0.29] and benchmark_seconds(tmp_path / "none.tsv") == []
+
+
+def _true_atlas(root, config="eval_000"):
+    from hybridscene.data.dataset import configuration_info
+    from hybridscene.data.scenes import resolve_description
+    from hybridscene.data.toy_scene import build_toy_scene
+
+    desc = resolve_description(root / "configs" / f"{config}.yaml", None)
+    return build_toy_scene(desc, int(configuration_info(desc)["seed"]))
+
+
+@pytest.mark.requires_vectorized
+def test_true_maps_give_zero_per_view_and_nearly_zero_through_the_merge(tiny_dataset):
+    """The true per-view maps as the estimate: MSE 0 per view; merged onto the true mesh, the atlas of the
+    true maps against the true atlas on the covered texels within the resampling of 64x40 views onto a 256^2
+    atlas (measured: diffuse 3.6e-4, specular 5.7e-6, roughness 5.0e-3: thin tile joints of another roughness,
+    a few pixels wide in the atlas, blurred by the views' pixels); the true atlas looked up through the views' G-buffers
+    against the views' truth (Mitsuba's bilinear lookup against its NumPy twin) below 1e-6."""
+    from hybridscene.core.cameras import load_cameras
+    from hybridscene.core.image_io import read_ground_truth
+    from hybridscene.core.mesh_io import read_ply
+    from hybridscene.eval.material_metrics import atlas_in_view
+    from hybridscene.geometry.material_merge import MergeParams, merge_material_views
+    from hybridscene.render.gbuffer import render_gbuffer
+    from hybridscene.render.scene import mesh_scene
+
+    d = tiny_dataset / "eval_000"
+    cams = load_cameras(d / "capture/gt/cameras.json")
+    mesh = read_ply(d / "capture/gt/mesh.ply")
+    built = _true_atlas(tiny_dataset)
+    assert np.array_equal(built.mesh.faces, mesh.faces) and np.allclose(built.mesh.uv, mesh.uv)
+    truth = MaterialAtlas(built.atlas["diffuse"], built.atlas["specular"], built.atlas["roughness"])
+    gts = {c.name: read_ground_truth(d / f"capture/gt/{c.name}.exr", c) for c in cams}
+    views = {n: MaterialView(g.diffuse, g.specular, g.roughness, g.valid) for n, g in gts.items()}
+    per_view, lookup = MaterialErrors(P), MaterialErrors(P)
+    scene = mesh_scene(mesh, uv=True)
+    for c in cams:
+        per_view.add({"truth": views[c.name]}, gts[c.name], gts[c.name].valid)
+        g = render_gbuffer(scene, c)
+        lookup.add({"atlas": atlas_in_view(truth, g)}, gts[c.name], gts[c.name].valid & g["valid"])
+    r = per_view.result()["all"]["truth"]
+    assert r["pixels"] > 0.5 * len(cams) * 64 * 40 and (r["diffuse"], r["specular"], r["roughness"]) == (0, 0, 0)
+    r = lookup.result()["all"]["atlas"]
+    assert r["pixels"] > 0.9 * per_view.result()["all"]["truth"]["pixels"]
+    assert max(r["diffuse"], r["specular"], r["roughness"]) < 1e-6
+    merged = merge_material_views(mesh, cams, views.__getitem__, (256, 256), MergeParams(), path="mesh")
+    covered = covered_texels([merged.atlas])
+    assert 0 < covered.sum() < merged.covered.sum()  # 3 views see part of the room
+    r = MaterialErrors(P).add({"merged": merged.atlas}, truth, covered)["merged"]
+    assert r["diffuse"] < 1e-3 and r["specular"] < 2e-5 and r["roughness"] < 1e-2
+
+
+@pytest.fixture(scope="module")
+def tiny_weights(tiny_dataset, tmp_path_factory):
+    """Weights of both models after 3 steps on dataset_tiny (their maps mean nothing; the stage runs)."""
+    torch = pytest.importorskip("torch")
+    from hybridscene.materials.losses import LossParams
+    from hybridscene.materials.networks import NetworkParams
+    from hybridscene.materials.training import TrainParams, dataset_views, train
+
+    out = tmp_path_factory.mktemp("weights")
+    tr, va = dataset_views(tiny_dataset / "train_000"), dataset_views(tiny_dataset / "eval_000")
+    p = TrainParams(batch=2, crop=32, diffuse_steps=1, specular_steps=1, joint_steps=1, validate_every=3,
+                    checkpoint_every=3, log_every=1, validation_views=1, compile_loss=False, cache_mb=20)
+    for model, inputs in (("ours", "stats"), ("no_rp", "image")):
+        net = NetworkParams(width=8, levels=3, dropout=0.0, bilateral=False, inputs=inputs)
+        train(tr, va, out / model, p, net, LossParams(), device=torch.device("cpu"), name=model)
+    return {m: out / m / "weights.pt" for m in ("ours", "no_rp")}
+
+
+@pytest.mark.requires_vectorized
+def test_stage_on_a_held_out_tiny_configuration(tiny_dataset, tiny_weights, tmp_path, load_stage, restore_threads):
+    """evaluate_materials on eval_000 of dataset_tiny (3 views), then report_materials: every method and level,
+    the all-diffuse Texture baseline's specular error is the mean squared true specular, the constant's is the
+    squared distance to the training mean, the re-renderings give finite scores, the report's tables and plot."""
+    from hybridscene.core.cameras import load_cameras
+    from hybridscene.core.files import read_json
+    from hybridscene.core.image_io import read_ground_truth, read_statistics
+    from hybridscene.core.params import NoParams
+
+    d = tiny_dataset / "eval_000"
+    load_stage("material_means").main(dataset=str(tiny_dataset), configurations="train_000",
+                                      means=str(tmp_path / "means.json"), params=NoParams())
+    means = read_json(tmp_path / "means.json")
+    assert means["views"] == 3 and 0 < means["roughness"] < 1
+    stage = load_stage("evaluate_materials")
+    out = tmp_path / "out"
+    files = dict(report=str(out / "eval_000.json"), preview_atlas=str(out / "atlas.png"),
+                 preview_views=str(out / "views.png"), preview_rerender=str(out / "rerender.png"))
+    params = EvaluateMaterialsParams(view_counts=[1], rerender_views=1, novel_views=1, rerender_spp=2,
+                                     preview_texels=32)
+    stage.main(description=str(tiny_dataset / "configs/eval_000.yaml"), mesh=str(d / "capture/gt/mesh.ply"),
+               cameras=str(d / "capture/gt/cameras.json"), true_cameras=str(d / "capture/gt/cameras.json"),
+               truth=str(d / "capture/gt"), images=str(d / "capture/images"), stats=str(d / "stats"),
+               weights_ours=str(tiny_weights["ours"]), weights_no_rp=str(tiny_weights["no_rp"]),
+               means=str(tmp_path / "means.json"), params=params, name="eval_000",
+               stats_benchmark=str(tmp_path / "missing.tsv"), **files)
+    rep = read_json(out / "eval_000.json")
+    assert rep["per_view_truth"] == ["capture ground truth"] and "rebuilt" in rep["true_atlas"]
+    assert set(rep["view"]["all"]) == {"ours", "no_rp", "ours_im", "no_rp_im", "texture", "constant"}
+    assert set(rep["atlas"]["all"]) == {"ours", "no_rp", "texture", "constant"}
+    for level in ("view", "atlas"):
+        for subset in ("all", "glossy"):
+            for e in rep[level][subset].values():
+                assert e["pixels"] > 0 and all(np.isfinite(e[k]) for k in ("diffuse", "specular", "roughness"))
+    # The baselines' errors by hand, on the pixels the stage used (truth, statistics and G-buffer all valid:
+    # with the true geometry the statistics' and the truth's valid pixels agree).
+    sse_s, sse_c, n = 0.0, 0.0, 0
+    for c in load_cameras(d / "capture/gt/cameras.json"):
+        gt = read_ground_truth(d / f"capture/gt/{c.name}.exr", c)
+        m = gt.valid & read_statistics(d / f"stats/{c.name}.exr", c, geometry=True).valid
+        sse_s += float(np.sum(gt.specular[m].astype(np.float64) ** 2)) / 3
+        sse_c += float(np.sum((gt.roughness[m].astype(np.float64) - means["roughness"]) ** 2))
+        n += int(m.sum())
+    view = rep["view"]["all"]
+    assert abs(view["texture"]["pixels"] - n) <= 0.01 * n
+    assert view["texture"]["specular"] == pytest.approx(sse_s / n, rel=0.02)
+    assert view["constant"]["roughness"] == pytest.approx(sse_c / n, rel=0.02)
+    assert rep["seconds"]["statistics"]["per_view_benchmark"] is None
+    assert [r["views"] for r in rep["seconds"]["merge_by_view_count"]] == [1, 3]
+    rr = rep["rerender"]
+    assert set(rr) >= {"capture", "modified"} and rr["modified"]["views"] == {"input": ["view_000"],
+                                                                            "novel": ["novel_000"]}
+    for lighting in ("capture", "modified"):
+        for m in ("ours", "no_rp", "texture"):
+            s = rr[lighting]["scores"]["all"][m]
+            assert 0 < s["psnr"] < 100 and 0 < s["dssim"] < 0.5
+    for f in files.values():
+        assert (out / f.split("/")[-1]).stat().st_size > 100
+    report = load_stage("report_materials")
+    report.main(scenes=[str(out / "eval_000.json")], report=str(tmp_path / "materials.json"),
+                table=str(tmp_path / "materials.md"), plot=str(tmp_path / "materials.png"), params=NoParams())
+    summary = read_json(tmp_path / "materials.json")
+    assert summary["overall"]["atlas"]["all"]["ours"] == rep["atlas"]["all"]["ours"]
+    assert "ours_minus_texture_db_modified_lighting" in summary["goals"]["rerender"]
+    table = (tmp_path / "materials.md").read_text()
+    assert "| Ours Im. |" in table and "Veach Ajar" in table and "Re-rendering" in table
+    assert (tmp_path / "materials.png").stat().st_size > 10000
+
+
+@pytest.mark.requires_vectorized
+def test_a_mesh_that_the_description_does_not_build_is_refused(tiny_dataset, load_stage):
+    """The true atlas is rebuilt from the description only when the rebuilt mesh is the true mesh."""
+    from hybridscene.core.mesh_io import read_ply
+    from hybridscene.data.scenes import resolve_description
+
+    stage = load_stage("evaluate_materials")
+    desc = resolve_description(tiny_dataset / "configs/eval_000.yaml", None)
+    mesh = read_ply(tiny_dataset / "eval_000/capture/gt/mesh.ply")
+    atlas, how = stage.true_scene(desc, mesh, "")
+    assert atlas.diffuse.shape == (256, 256, 3) and "rebuilt" in how
+    moved = replace(mesh, vertices=mesh.vertices + np.float32(0.01))
+    with pytest.raises(PipelineError, match="differs from the true mesh"):
+        stage.true_scene(desc, moved, "")
