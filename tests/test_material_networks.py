@@ -176,7 +176,7 @@ def test_dataset_statistics_and_views(tiny_dataset):
 def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     """A few steps on dataset_tiny lower the training loss of each stage; a run stopped and resumed from its
     checkpoint ends with the same weights as one run straight through; the saved weights load for inference."""
-    from hybridscene.materials.training import dataset_views, load_weights, train
+    from hybridscene.materials.training import dataset_views, export_checkpoint, load_weights, train
 
     tr = dataset_views(tiny_dataset / "train_000")
     va = dataset_views(tiny_dataset / "eval_000")
@@ -190,6 +190,9 @@ def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     assert (tmp_path / "a" / "curves.png").stat().st_size > 1000
 
     train(tr, va, tmp_path / "b", p, net, lp, device=torch.device("cpu"), stop_after=5)
+    exported = export_checkpoint(tmp_path / "b" / "checkpoint.pt", tmp_path / "x.pt", tmp_path / "x.json", "x")
+    assert exported["step"] == 5 and not exported["finished"] and exported["training_views"] == 3
+    assert load_weights(tmp_path / "x.pt")[2]["step"] == 5
     rep_b = train(tr, va, tmp_path / "b", p, net, lp, device=torch.device("cpu"))
     assert rep_b["step"] == 12
     wa = load_weights(tmp_path / "a" / "weights.pt")[0].state_dict()
