@@ -168,6 +168,7 @@ evaluate_texture:
 # Harmonization (rules/harmonize.smk): variance mesh, per-view harmonization, baseline, vd texture, evaluation.
 harmonize:
   images: ours
+  passes: 2
 variance_mesh:
   depth_tolerance: 0.01
   edge_margin_px: 1
@@ -179,6 +180,7 @@ variance_mesh:
   border_px: 1.0
   chunk_texels: 1048576
 harmonize_view:
+  mode: local
   sigma_fraction: 0.03
   trim_fraction: 0.02
   saturation: 0.99

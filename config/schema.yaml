@@ -647,6 +647,14 @@ properties:
         type: string
         enum: [raw, baseline, ours]
         default: ours
+      passes:
+        description: 1 = harmonize towards mesh/texture.exr (baked from the raw views); 2 = first scale each view
+          by one global gain per channel towards it (harmonize/normalized), rebake the texture from those and harmonize
+          towards that (the variance mesh too from them)
+        type: integer
+        minimum: 1
+        maximum: 2
+        default: 2
   variance_mesh:
     description: Per vertex of the textured mesh, the standard deviation of the views' linear colours (harmonize/variance.ply);
       the visibility and weights of texture baking.
@@ -700,6 +708,12 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      mode:
+        description: local = the Gaussian gain field; global = one gain per channel for the whole view (the ratio
+          of the sums of T and I over the used pixels; the first pass of harmonize.passes 2)
+        type: string
+        enum: [local, global]
+        default: local
       sigma_fraction:
         description: 'Gaussian G: sigma as a fraction of the larger image side (0.03: 19 px at 640x480)'
         type: number

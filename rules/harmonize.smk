@@ -4,16 +4,78 @@
 # read as "harmonized" (rules/common.smk: STATS_IMAGE_FOLDERS).
 
 
+# harmonize.passes 2, first pass: each view scaled by one global gain per channel towards the raw bake, and the
+# texture rebaked from those views.
+rule normalize_view:
+    input:
+        image="results/{scene}/mvs/images/{view}.exr",
+        textured=rules.texture_mesh.output.textured,
+        texture=rules.texture_mesh.output.texture,
+        cameras=rules.metric_cameras.output.metric,
+    output:
+        harmonized="results/{scene}/harmonize/normalized/images/{view}.exr",
+        mask="results/{scene}/harmonize/normalized/masks/{view}.exr",
+        preview="results/{scene}/harmonize/normalized/previews/{view}.png",
+        info="results/{scene}/harmonize/normalized/info/{view}.json",
+    params:
+        stage=lambda w: {**stage_params("harmonize_view"), "mode": "global", "vd_mask": False},
+        view=lambda w: w.view,
+        variance="",
+    log:
+        "results/{scene}/logs/normalize_view/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/normalize_view/{view}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+        # gpu: the G-buffer is ray cast with Mitsuba, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/harmonize_view.py"
+
+
+rule rebake_normalized:
+    input:
+        normalized_images,
+        textured=rules.texture_mesh.output.textured,
+        texture=rules.texture_mesh.output.texture,
+        cameras=rules.metric_cameras.output.metric,
+    output:
+        rebaked_mesh="results/{scene}/harmonize/normalized/textured.ply",
+        rebaked="results/{scene}/harmonize/normalized/texture.exr",
+        png="results/{scene}/harmonize/normalized/texture.png",
+    params:
+        stage=lambda w: stage_params("texture_mesh"),
+        images=lambda w: f"results/{w.scene}/harmonize/normalized/images",
+    log:
+        "results/{scene}/logs/rebake_normalized.log",
+    benchmark:
+        "results/{scene}/benchmarks/rebake_normalized.tsv"
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=30,
+        # gpu: visibility is ray cast with Mitsuba, cuda_ad_rgb when a GPU is usable.
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/rebake_texture.py"
+
+
 rule variance_mesh:
     input:
-        dense_images,
+        variance_images,
         textured=rules.texture_mesh.output.textured,
         cameras=rules.metric_cameras.output.metric,
     output:
         variance="results/{scene}/harmonize/variance.ply",
     params:
         stage=lambda w: stage_params("variance_mesh"),
-        images=lambda w: f"results/{w.scene}/mvs/images",
+        images=variance_folder,
     log:
         "results/{scene}/logs/variance_mesh.log",
     benchmark:
@@ -34,7 +96,7 @@ rule harmonize_view:
     input:
         image="results/{scene}/mvs/images/{view}.exr",
         textured=rules.texture_mesh.output.textured,
-        texture=rules.texture_mesh.output.texture,
+        texture=harmonize_reference,
         variance=rules.variance_mesh.output.variance,
         cameras=rules.metric_cameras.output.metric,
     output:

@@ -13,8 +13,13 @@ from hybridscene.core.files import read_json, write_json
 from hybridscene.core.image_io import read_ground_truth, read_rgb, read_vd
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.eval.harmonization_metrics import EvaluateHarmonizeParams as Params
-from hybridscene.eval.harmonization_metrics import (HarmonizationErrors, plot_report, spread_summary, truth_in_view,
-                                                     write_report_table)
+from hybridscene.eval.harmonization_metrics import (
+    HarmonizationErrors,
+    plot_report,
+    spread_summary,
+    truth_in_view,
+    write_report_table,
+)
 from hybridscene.geometry.texturing import TextureParams, gather_samples, vertex_points
 
 log = logging.getLogger(__name__)

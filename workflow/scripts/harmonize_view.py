@@ -23,7 +23,7 @@ def main(image: str, textured: str, texture: str, variance: str, cameras: str, h
          preview: str, info: str, view: str, params: Params) -> None:
     """Harmonize ``image`` (linear R, G, B of ``view``, the size of its camera in ``cameras``) towards
     ``textured`` (PLY with s t) + ``texture`` (EXR R, G, B, seen) rendered into the view, leaving out the pixels
-    of high colour spread in ``variance`` (the variance mesh: the same vertices with ``std_r/g/b``).
+    of high colour spread in ``variance`` (the variance mesh: the same vertices with ``std_r/g/b``; "": none).
 
     Writes ``harmonized`` (EXR linear R, G, B), ``mask`` (EXR ``vd``: 1 view-dependent, 0 diffuse), ``preview``
     (PNG: original | rendered texture | harmonized | mask) and ``info`` (JSON: global gain, clamped, used and
@@ -34,11 +34,13 @@ def main(image: str, textured: str, texture: str, variance: str, cameras: str, h
     mesh = read_ply(textured)
     if mesh.uv is None or mesh.faces is None:
         raise PipelineError("textured mesh needs faces and s t texture coordinates", textured)
-    var = read_ply(variance)
-    if len(var.vertices) != len(mesh.vertices) or not all(k in (var.vertex_data or {}) for k in STD):
-        raise PipelineError(f"variance mesh must have the {len(mesh.vertices)} vertices of {textured} and the "
-                            f"vertex properties {', '.join(STD)}", variance)
-    std = np.stack([var.vertex_data[k] for k in STD], axis=1)
+    std = np.zeros((len(mesh.vertices), 3), np.float32)
+    if variance:
+        var = read_ply(variance)
+        if len(var.vertices) != len(mesh.vertices) or not all(k in (var.vertex_data or {}) for k in STD):
+            raise PipelineError(f"variance mesh must have the {len(mesh.vertices)} vertices of {textured} and the "
+                                f"vertex properties {', '.join(STD)}", variance)
+        std = np.stack([var.vertex_data[k] for k in STD], axis=1)
     tex = read_texture(texture)
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene

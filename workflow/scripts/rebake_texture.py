@@ -7,9 +7,9 @@ from pathlib import Path
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
+from hybridscene.core.files import atomic_path
 from hybridscene.core.image_io import Texture, exr_size, read_rgb, write_preview, write_texture
 from hybridscene.core.mesh_io import read_ply
-from hybridscene.core.files import atomic_path
 from hybridscene.geometry.texturing import TextureParams as Params
 from hybridscene.geometry.texturing import bake, check_mesh, rasterize_atlas
 

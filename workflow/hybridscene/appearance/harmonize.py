@@ -56,12 +56,19 @@ class HarmonizedImagesParams:
     images: str = param("ours", "images that material_stats.image_source: harmonized and the rebaked texture "
                         "(mesh/textured_harmonized.*) read: raw = mvs/images, baseline = harmonize_baseline/images, "
                         "ours = harmonize/images", choices=IMAGE_SOURCES)
+    passes: int = param(2, "1 = harmonize towards mesh/texture.exr (baked from the raw views); 2 = first scale "
+                        "each view by one global gain per channel towards it (harmonize/normalized), rebake the "
+                        "texture from those and harmonize towards that (the variance mesh too from them)",
+                        minimum=1, maximum=2)
 
 
 @dataclass
 class HarmonizeParams:
     """Parameters of the ``harmonize_view`` stage (diffuse harmonization, view-dependent mask, re-injection)."""
 
+    mode: str = param("local", "local = the Gaussian gain field; global = one gain per channel for the whole view "
+                      "(the ratio of the sums of T and I over the used pixels; the first pass of harmonize.passes 2)",
+                      choices=("local", "global"))
     sigma_fraction: float = param(0.03, "Gaussian G: sigma as a fraction of the larger image side (0.03: 19 px "
                                   "at 640x480)", exclusive_minimum=0.0)
     trim_fraction: float = param(0.02, "the darkest and the brightest fraction of the view's mesh pixels "
@@ -177,6 +184,8 @@ def diffuse_harmonize(image: np.ndarray, target: np.ndarray, valid: np.ndarray, 
     masks = used_pixels(image, valid, spread, params)
     sigma = gaussian_sigma(shape, params)
     gain, g0 = gain_field(image, target, masks["used"], sigma, params)
+    if params.mode == "global":
+        gain = np.broadcast_to(g0.astype(np.float32), image.shape).copy()
     lo, hi = params.min_gain, max(params.max_gain, params.min_gain)
     clamped = (gain < lo) | (gain > hi)
     gain = np.clip(gain, lo, hi).astype(np.float32)
