@@ -1,0 +1,135 @@
+"""Blending weights of the IBR renderers (method Ch. 3.6), on torch tensors (CPU or GPU).
+
+* ULR (Buehler et al. 2001): per pixel and input view the penalty ``acos(cos angle) + w_res * max(1e-4,
+  (d_i - d_n) / d_i)`` (angle between the rays of the input view and of the novel view through the surface point,
+  d_i / d_n their lengths); the ``k`` best views are blended with ``1 - penalty / threshold``.
+* Clustered depth filtering of PVM layers: 2-means on the layers' depths per pixel, a ULR-weighted colour per
+  cluster, spatial support ``W_ik = sum_j G_sigma(i - j) sum_k' exp(-alpha max(0, d_ik - d_jk')) #N_jk'`` (depths in
+  metres) and the colour ``sum_k W_ik^gamma c_ik / sum_k W_ik^gamma``. The method writes the exponent
+  ``-alpha (d_jk' - d_ik)``: taken literally it grows without bound for neighbour clusters in front of cluster k and
+  so favours the farther, occluded cluster (measured on the tests' cube: the background won at 9% of the cube's
+  pixels). Read here as visibility-consistent support: clusters at or behind cluster k support it fully (they may be
+  hidden by it), clusters in front of it (that would hide it) by exp(-alpha x gap).
+* The PVM-H heuristic: ULR blend of the layers within a relative tolerance of the front-most layer.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def ulr_penalty(points, novel_centre, view_centres, resolution_weight: float = 0.1):
+    """(P, K) ULR penalty of the input views with centres ``view_centres`` ((K, 3) or (P, K, 3)) at surface
+    ``points`` (P, 3) seen from ``novel_centre`` (3,) (metres)."""
+    import torch
+
+    to_p = points[:, None, :] - view_centres if view_centres.dim() == 3 else points[:, None, :] - view_centres[None]
+    to_n = (points - novel_centre)[:, None, :]
+    d_i, d_n = to_p.norm(dim=2), to_n.norm(dim=2)
+    cos = (to_p * to_n).sum(2) / torch.clamp(d_i * d_n, min=1e-12)
+    angle = torch.acos(cos.clamp(-1.0, 1.0))
+    return angle + resolution_weight * torch.clamp((d_i - d_n) / torch.clamp(d_i, min=1e-12), min=1e-4)
+
+
+def ulr_weights(penalty, valid, k: int = 4):
+    """(P, K) weights summing to 1 over the ``k`` best (lowest ``penalty``) of the ``valid`` (P, K) views per row,
+    0 elsewhere and on rows without a valid view. Threshold: the (k+1)-th best penalty, or, with k or fewer valid
+    views, 1.001 x the worst of them (so that each of them gets a weight); equal penalties give equal weights."""
+    import torch
+
+    p = torch.where(valid, penalty, torch.full_like(penalty, float("inf")))
+    n = p.shape[1]
+    kk = min(k, n)
+    sv, _ = torch.sort(p, dim=1)
+    kth = sv[:, kk - 1:kk]
+    last_valid = torch.where(torch.isfinite(sv), sv, torch.zeros_like(sv)).max(1, keepdim=True).values
+    thresh = sv[:, kk:kk + 1] if n > kk else torch.full_like(kth, float("inf"))
+    thresh = torch.where(torch.isfinite(thresh), thresh, last_valid * 1.001 + 1e-6)
+    best = valid & (p <= kth)
+    w = torch.where(best, torch.clamp(1.0 - p / torch.clamp(thresh, min=1e-12), min=0.0), torch.zeros_like(p))
+    # Ties at the threshold give all-zero rows: blend the best views equally there.
+    flat = (w.sum(1, keepdim=True) <= 1e-12) & best.any(1, keepdim=True)
+    w = torch.where(flat & best, torch.ones_like(w), w)
+    return w / torch.clamp(w.sum(1, keepdim=True), min=1e-12)
+
+
+def two_means(depth, valid, iterations: int = 8):
+    """2-means of the (P, L) layer depths per pixel (``valid`` (P, L)): returns (label (P, L) int64, 0 the nearer
+    cluster, -1 invalid; centres (P, 2) metres, 0 for an empty cluster; counts (P, 2) float32). Starts from the
+    nearest and farthest depth; identical depths give one cluster (the other empty), a pixel with one layer one
+    single-member cluster."""
+    import torch
+
+    inf = torch.full_like(depth, float("inf"))
+    c0 = torch.where(valid, depth, inf).min(1).values
+    c1 = torch.where(valid, depth, -inf).max(1).values
+    c0 = torch.where(torch.isfinite(c0), c0, torch.zeros_like(c0))
+    c1 = torch.where(torch.isfinite(c1), c1, torch.zeros_like(c1))
+    for _ in range(iterations):
+        far = valid & ((depth - c1[:, None]).abs() < (depth - c0[:, None]).abs())
+        near = valid & ~far
+        n0, n1 = near.sum(1), far.sum(1)
+        c0 = torch.where(n0 > 0, torch.where(near, depth, 0).sum(1) / n0.clamp(min=1), c0)
+        c1 = torch.where(n1 > 0, torch.where(far, depth, 0).sum(1) / n1.clamp(min=1), c1)
+    far = valid & ((depth - c1[:, None]).abs() < (depth - c0[:, None]).abs())
+    label = torch.where(valid, far.long(), torch.full_like(far, -1, dtype=torch.int64))
+    counts = torch.stack([(label == 0).sum(1), (label == 1).sum(1)], 1).float()
+    centres = torch.stack([c0, c1], 1) * (counts > 0)
+    return label, centres, counts
+
+
+def cluster_colours(colour, penalty, label, k: int = 4):
+    """(P, 2, 3) ULR-weighted colour of each cluster (``k`` best layers of the cluster by ``penalty`` (P, L)), from
+    layer colours (P, L, 3) and ``label`` (P, L) of :func:`two_means`; 0 for an empty cluster."""
+    import torch
+
+    out = []
+    for c in (0, 1):
+        w = ulr_weights(penalty, label == c, k)
+        out.append((w[..., None] * colour).sum(1))
+    return torch.stack(out, 1)
+
+
+def spatial_support(centres, counts, query, width: int, height: int, sigma: float, alpha: float, stride: int = 2):
+    """(Q, 2) spatial support ``W_ik`` of the two clusters of the ``query`` pixels (Q,) (flat indices of a ``width``
+    x ``height`` frame) from the per-pixel cluster maps ``centres`` and ``counts`` (H * W, 2) (0 where a pixel has
+    no layer). Neighbours j: a lattice of ``stride`` pixels within 2 ``sigma`` (the pixel itself included), weighted
+    by a Gaussian of ``sigma`` pixels; ``alpha`` per metre of the gap to a neighbour cluster in front."""
+    import torch
+
+    r = max(1, math.ceil(2 * sigma))
+    qy, qx = query // width, query % width
+    d_i = centres[query]  # (Q, 2)
+    support = torch.zeros_like(d_i)
+    offsets = range(-(r // stride) * stride, r + 1, stride)
+    for dy in offsets:
+        for dx in offsets:
+            if dy * dy + dx * dx > r * r:
+                continue
+            g = math.exp(-(dx * dx + dy * dy) / (2 * sigma * sigma))
+            jy, jx = qy + dy, qx + dx
+            inside = (jy >= 0) & (jy < height) & (jx >= 0) & (jx < width)
+            j = torch.where(inside, jy * width + jx, query)
+            d_j, n_j = centres[j], counts[j] * inside[:, None]
+            gap = torch.clamp(d_i[:, :, None] - d_j[:, None, :], min=0.0)
+            support += g * (torch.exp(-alpha * gap) * n_j[:, None, :]).sum(2)
+    return support * (counts[query] > 0)
+
+
+def support_shares(support, gamma: float):
+    """(Q, 2) shares ``W^gamma / sum W^gamma`` of the clusters (0 for empty clusters; rows without support: 0)."""
+    import torch
+
+    w = support / torch.clamp(support.max(1, keepdim=True).values, min=1e-30)
+    w = w ** gamma
+    return w / torch.clamp(w.sum(1, keepdim=True), min=1e-30)
+
+
+def heuristic_blend(depth, valid, colour, penalty, tolerance: float, k: int = 4):
+    """PVM-H: (P, 3) ULR blend of the layers within ``tolerance`` x the front-most depth of the pixel's layers."""
+    import torch
+
+    front = torch.where(valid, depth, torch.full_like(depth, float("inf"))).min(1, keepdim=True).values
+    members = valid & (depth <= front * (1 + tolerance))
+    w = ulr_weights(penalty, members, k)
+    return (w[..., None] * colour).sum(1)

@@ -1,0 +1,524 @@
+"""Novel views by TM, ULR, PVM-H, PVM and the hybrid (method Ch. 3.6-3.7), one process per camera set.
+
+:class:`IbrRenderer` holds what is built once per scene (the global mesh's Mitsuba scene, the input views' global
+depth for ULR visibility, the stacked input images, the per-view meshes as one vertex / face array in tile order,
+the coarse occupancy of the tiles) and renders frames with :meth:`IbrRenderer.render`. Every renderer shares one
+G-buffer of the global mesh per frame (:func:`hybridscene.render.gbuffer.render_gbuffer`).
+
+* TM: the texture of the global mesh at the G-buffer uv.
+* ULR: each pixel's global-mesh point reprojected into the ``ulr_candidates`` input views chosen for the frame,
+  visible where its depth agrees with the input view's global depth, blended by :func:`blend.ulr_weights`.
+* PVM: coarse voxels the view sees (in the frustum, not behind the global mesh), their tiles ranked per fine voxel
+  by the ULR penalty of the tile's view at the voxel centre, the ``layers`` best rasterized as depth layers
+  (layer = rank), colours from each layer's view; clustered depth filtering (:mod:`blend`). PVM-H: the same layers
+  blended by :func:`blend.heuristic_blend`.
+* Hybrid: per pixel outside the grid (or no global surface) -> ULR; geometrically uncertain (the dominant cluster
+  of a PVM depth vote at 1/``mask_downscale`` resolution, share >= ``tau_depth``, differs from the global depth by
+  more than ``geometry_threshold``) -> PVM; else view-dependent texture > ``tau_var`` -> ULR; else TM. The one-hot
+  selection is blurred (``sigma_blur`` px) into weights and each algorithm runs only where its weight is
+  above ``min_weight``.
+
+Pixels no algorithm could colour (no visible input view, no layer) are holes: filled from the nearest coloured
+pixel, marked in the ``hole`` map and counted. Images are linear RGB float32 (H, W, 3).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.cameras import Camera
+from ..core.mesh_io import Mesh
+from ..core.params import param
+from ..core.pixels import pixel_grid
+from . import blend
+from .pvm import TileIndex
+from .raster import ImageStack, rasterize
+
+METHODS = ("tm", "ulr", "pvm_h", "pvm", "hybrid")
+TIMING_KEYS = ("gbuffer", "voxel_lookup", "tile_sort", "view_layers", "cluster_blend", "spatial_filter",
+               "ulr_blend", "texture", "masking")
+
+
+@dataclass
+class IbrParams:
+    """Novel-view renderers (config section ``render_novel_view``); the method's values as defaults."""
+
+    ulr_candidates: int = param(12, "ULR: input views considered per frame (the lowest mean penalty)", minimum=1)
+    ulr_blend: int = param(4, "ULR: best views blended per pixel", minimum=1)
+    resolution_weight: float = param(0.1, "ULR penalty weight of the resolution term max(1e-4, (d_i - d_n) / d_i)",
+                                     minimum=0)
+    visibility_tolerance: float = param(0.01, "ULR: a point is visible in an input view when its depth there agrees "
+                                              "with the view's global-mesh depth within this fraction", minimum=0)
+    layers: int = param(12, "PVM: tiles kept per fine voxel (depth layers)", minimum=1)
+    sigma: float = param(3.0, "PVM spatial filter: Gaussian sigma (pixels)", exclusive_minimum=0)
+    alpha: float = param(7.0, "PVM spatial filter: support exp(-alpha gap) (per metre) from a neighbour cluster "
+                                 "in front of the cluster", minimum=0)
+    gamma: float = param(7.0, "PVM spatial filter: exponent of the cluster support W_ik", exclusive_minimum=0)
+    filter_stride: int = param(2, "PVM spatial filter: neighbours on a lattice of this many pixels within 2 sigma",
+                               minimum=1)
+    kmeans_iterations: int = param(8, "PVM: iterations of the per-pixel 2-means on depth", minimum=1)
+    heuristic_tolerance: float = param(0.02, "PVM-H: layers within this fraction of the front-most depth blend",
+                                       minimum=0)
+    tau_depth: float = param(0.83, "hybrid: share of the dominant cluster for a PVM depth vote", minimum=0, maximum=1)
+    geometry_threshold: float = param(0.03, "hybrid: |PVM depth - global depth| (metres) above which a pixel is "
+                                            "geometrically uncertain (PVM)", minimum=0)
+    tau_var: float = param(0.82, "hybrid: view-dependent texture value above which a pixel uses ULR",
+                           minimum=0, maximum=1)
+    sigma_blur: float = param(4.0, "hybrid: Gaussian blur (pixels) of the selection before compositing", minimum=0)
+    min_weight: float = param(1e-3, "hybrid: an algorithm runs where its blurred weight is above this",
+                              exclusive_minimum=0, maximum=1)
+    mask_downscale: int = param(2, "hybrid: the PVM depth vote of the selection runs at 1/this resolution",
+                                minimum=1)
+    near: float = param(0.01, "near plane of the layer rasterizer (metres)", exclusive_minimum=0)
+    occlusion_block: int = param(16, "voxel lookup: a coarse voxel is visible unless behind the global mesh's "
+                                     "farthest depth in blocks of this many pixels (dilated by one block)", minimum=1)
+
+
+@dataclass
+class IbrInputs:
+    """What :class:`IbrRenderer` is built from: the input ``cameras`` (metric frame) and their linear ``images``
+    (H, W, 3), ``meshes`` {view: per-view mesh}, ``tiles``, ``global_mesh`` (with uv), its linear ``texture``
+    (H_t, W_t, 3) and view-dependent texture ``vd`` (H_t, W_t) in [0, 1] or None (all diffuse)."""
+
+    cameras: list[Camera]
+    images: dict[str, np.ndarray]
+    meshes: dict[str, Mesh]
+    tiles: TileIndex
+    global_mesh: Mesh
+    texture: np.ndarray
+    vd: np.ndarray | None = None
+
+
+class IbrRenderer:
+    """Per-scene state of the novel-view renderers (see the module doc)."""
+
+    def __init__(self, inputs: IbrInputs, params: IbrParams, device=None):
+        import torch
+
+        from ..render.gbuffer import render_depth
+        from ..render.scene import mesh_scene
+
+        self.p, self.dev = params, device or torch.device("cpu")
+        t0 = time.perf_counter()
+        self.tiles = inputs.tiles
+        by_name = {c.name: c for c in inputs.cameras}
+        self.names = list(self.tiles.views)
+        missing = [n for n in self.names if n not in by_name or n not in inputs.images or n not in inputs.meshes]
+        if missing:
+            raise ValueError(f"IbrRenderer: tiled views without a camera, image or mesh: {missing}")
+        self.cams = [by_name[n] for n in self.names]
+        self.texture, self.vd = inputs.texture, inputs.vd
+        self.scene = mesh_scene(inputs.global_mesh, uv=True)
+        self.images = ImageStack.of([np.asarray(inputs.images[n], np.float32) for n in self.names], self.dev)
+        self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
+        T = lambda a, dt=torch.float32: torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)  # noqa: E731
+        self.centres = T([c.center for c in self.cams])
+        self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
+        # Per-view meshes as one vertex array (world, own-view pixel coordinates, view) and faces in tile order.
+        verts, pix, vview, faces, face_offset, v_off, f_off = [], [], [], [], [], 0, 0
+        for i, (n, c) in enumerate(zip(self.names, self.cams)):
+            m = inputs.meshes[n]
+            nf = 0 if m.faces is None else len(m.faces)
+            verts.append(m.vertices)
+            uv = m.uv if m.uv is not None else np.zeros((len(m.vertices), 2), np.float32)
+            pix.append(np.stack([uv[:, 0] * c.width, (1 - uv[:, 1]) * c.height], 1))
+            vview.append(np.full(len(m.vertices), i, np.int64))
+            faces.append(m.faces[self.tiles.order[n]].astype(np.int64) + v_off if nf else np.zeros((0, 3), np.int64))
+            face_offset.append(f_off)
+            v_off += len(m.vertices)
+            f_off += nf
+        self.verts = T(np.concatenate(verts))
+        self.vpix = T(np.concatenate(pix))
+        self.vview = T(np.concatenate(vview), torch.int64)
+        self.faces = T(np.concatenate(faces), torch.int64)
+        g = self.tiles.grid
+        self.grid = g
+        self.tile_start = T(np.asarray(face_offset, np.int64)[self.tiles.view] + self.tiles.start, torch.int64)
+        self.tile_count = T(self.tiles.count, torch.int64)
+        self.tile_view = T(self.tiles.view, torch.int64)
+        self.tile_voxel = T(self.tiles.voxel, torch.int64)
+        self.tile_centre = T(g.centres(self.tiles.voxel, g.fine))
+        self.tile_coarse = T(g.fine_to_coarse(self.tiles.voxel), torch.int64)
+        occupied = np.unique(g.fine_to_coarse(self.tiles.voxel))
+        self.coarse_ids = T(occupied, torch.int64)
+        self.coarse_centre = T(g.centres(occupied, g.coarse))
+        self.coarse_radius = float(0.5 * np.linalg.norm(g.extent / g.coarse))
+        self.fine_radius = float(0.5 * np.linalg.norm(g.extent / g.fine))
+        self.setup_seconds = time.perf_counter() - t0
+
+    # ----------------------------------------------------------------------------------------------------------
+    def render(self, camera: Camera, methods=METHODS) -> dict:
+        """Render ``camera`` with ``methods`` (subset of :data:`METHODS`). Returns {method: {"image" (H, W, 3),
+        "hole" (H, W) bool, "seconds" {step: s}}}, plus for the hybrid "mask" (H, W, 3) selection weights
+        (PVM, TM, ULR) and "share" {algorithm: fraction of the frame}, and "gbuffer" (the global mesh's)."""
+        import torch
+
+        from ..render.gbuffer import render_gbuffer
+
+        methods = [m for m in METHODS if m in methods]
+        w, h = camera.width, camera.height
+        t0 = time.perf_counter()
+        g = render_gbuffer(self.scene, camera)
+        t_g = time.perf_counter() - t0
+        frame = _Frame(self, camera, g)
+        out = {"gbuffer": g}
+        for m in methods:
+            sec = {"gbuffer": t_g}
+            if m == "tm":
+                img, ok = frame.tm(torch.nonzero(frame.valid.view(-1)).squeeze(1), sec)
+                out[m] = _finish(img, ok, w, h, sec)
+            elif m == "ulr":
+                img, ok = frame.ulr(torch.nonzero(frame.valid.view(-1)).squeeze(1), sec)
+                out[m] = _finish(img, ok, w, h, sec)
+            elif m in ("pvm", "pvm_h"):
+                layers = frame.layers(1, None, sec, colour=True)
+                img, ok = frame.pvm_colour(layers, heuristic=(m == "pvm_h"), sec=sec)
+                out[m] = _finish(img, ok, w, h, sec)
+            else:
+                out[m] = frame.hybrid(sec)
+        return out
+
+
+class _Frame:
+    """One frame's shared state: camera tensors and the G-buffer."""
+
+    def __init__(self, r: IbrRenderer, camera: Camera, g: dict):
+        import torch
+
+        self.r, self.cam, p = r, camera, r.p
+        self.p = p
+        self.w, self.h = camera.width, camera.height
+        T = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=r.dev)  # noqa: E731
+        self.valid = torch.as_tensor(g["valid"], device=r.dev)
+        self.depth = T(g["depth"])
+        self.position = T(g["position"]).view(-1, 3)
+        self.uv = g["uv"].reshape(-1, 2)
+        self.centre = T(camera.center)
+        self.Rn, self.tn, self.Kn = T(camera.R), T(camera.t), T(camera.K)
+        self.rays = T(camera.pixel_rays(pixel_grid(self.w, self.h)))
+        self._candidates = None
+
+    # ---- TM and ULR ------------------------------------------------------------------------------------------
+    def tm(self, pix, sec):
+        import torch
+
+        from ..render.scene import sample_atlas
+
+        t0 = time.perf_counter()
+        idx = pix.cpu().numpy()
+        img = torch.zeros((len(idx), 3), device=self.r.dev)
+        img[:] = torch.as_tensor(sample_atlas(self.r.texture[..., :3], self.uv[idx]), device=self.r.dev)
+        _add(sec, "texture", t0)
+        return (pix, img), torch.ones(len(idx), dtype=torch.bool, device=self.r.dev)
+
+    def candidates(self):
+        """Indices of the ``ulr_candidates`` input views of the lowest mean penalty over a sample of the frame's
+        surface points (views that do not see a point count pi there)."""
+        import torch
+
+        if self._candidates is None:
+            n_views = len(self.r.names)
+            pts_idx = torch.nonzero(self.valid.view(-1)).squeeze(1)
+            if len(pts_idx) == 0 or n_views <= self.p.ulr_candidates:
+                self._candidates = torch.arange(n_views, device=self.r.dev)
+            else:
+                step = max(1, len(pts_idx) // 2000)
+                pts = self.position[pts_idx[::step]]
+                allv = torch.arange(n_views, device=self.r.dev)
+                vis, _, _ = self._visible(pts, allv)
+                pen = blend.ulr_penalty(pts, self.centre, self.r.centres, self.p.resolution_weight)
+                pen = torch.where(vis, pen, torch.full_like(pen, math_pi()))
+                self._candidates = torch.argsort(pen.mean(0))[:self.p.ulr_candidates]
+        return self._candidates
+
+    def _visible(self, pts, views):
+        """(P, K) visibility of ``pts`` (P, 3) in input ``views`` (K,) and their pixel coordinates (P, K) x, y."""
+        import torch
+
+        R, t, K = self.r.R[views], self.r.t[views], self.r.K[views]
+        cam = torch.einsum("kij,pj->pki", R, pts) + t[None]
+        z = cam[..., 2]
+        uvw = torch.einsum("kij,pkj->pki", K, cam)
+        zs = torch.where(z.abs() > 1e-9, z, torch.full_like(z, 1e-9))
+        x, y = uvw[..., 0] / zs, uvw[..., 1] / zs
+        wv, hv = self.r.images.width[views].float(), self.r.images.height[views].float()
+        inside = (z > 1e-6) & (x >= 0) & (y >= 0) & (x < wv) & (y < hv)
+        vv = views[None].expand_as(z)
+        dz = self.r.view_depth.nearest(vv.reshape(-1), x.reshape(-1), y.reshape(-1)).view(z.shape)
+        vis = inside & (dz > 0) & ((z - dz).abs() <= self.p.visibility_tolerance * z)
+        return vis, x, y
+
+    def ulr(self, pix, sec):
+        import torch
+
+        t0 = time.perf_counter()
+        views = self.candidates()
+        pts = self.position[pix]
+        vis, x, y = self._visible(pts, views)
+        pen = blend.ulr_penalty(pts, self.centre, self.r.centres[views], self.p.resolution_weight)
+        wgt = blend.ulr_weights(pen, vis, self.p.ulr_blend)
+        img = torch.zeros((len(pix), 3), device=self.r.dev)
+        for k in range(len(views)):
+            use = torch.nonzero(wgt[:, k] > 0).squeeze(1)
+            if len(use):
+                v = views[k].expand(len(use))
+                img[use] += wgt[use, k, None] * self.r.images.bilinear(v, x[use, k], y[use, k])
+        _add(sec, "ulr_blend", t0)
+        return (pix, img), vis.any(1)
+
+    # ---- PVM -------------------------------------------------------------------------------------------------
+    def layers(self, scale: int, region, sec, colour: bool):
+        """PVM depth layers at 1/``scale`` resolution; ``region`` (H, W) bool numpy or None: only tiles that may
+        cover it. Returns a dict with the per-layer raster, colours and penalties of the covered pixels."""
+        import torch
+
+        r, p = self.r, self.p
+        t0 = time.perf_counter()
+        # Voxel lookup: occupied coarse voxels in the frustum and not behind the global mesh.
+        cc = r.coarse_centre
+        cam = cc @ self.Rn.T + self.tn
+        z = cam[:, 2]
+        f = float(self.Kn[0, 0])
+        zs = torch.clamp(z, min=1e-6)
+        x, y = self.Kn[0, 0] * cam[:, 0] / zs + self.Kn[0, 2], self.Kn[1, 1] * cam[:, 1] / zs + self.Kn[1, 2]
+        rad = r.coarse_radius
+        rpx = f * rad / zs
+        inside = (z + rad > p.near) & (x + rpx >= 0) & (y + rpx >= 0) & (x - rpx < self.w) & (y - rpx < self.h)
+        far = self._far_blocks()
+        b = p.occlusion_block
+        bx = torch.clamp((x / b).long(), 0, far.shape[1] - 1)
+        by = torch.clamp((y / b).long(), 0, far.shape[0] - 1)
+        seen = inside & ((z - rad <= far[by, bx]) | (z - rad <= p.near))
+        lut = torch.zeros(r.grid.coarse ** 3, dtype=torch.bool, device=r.dev)
+        lut[r.coarse_ids[seen]] = True
+        tiles = torch.nonzero(lut[r.tile_coarse]).squeeze(1)
+        _add(sec, "voxel_lookup", t0)
+        t0 = time.perf_counter()
+        if region is not None and len(tiles):
+            from scipy.ndimage import distance_transform_edt
+
+            dist = torch.as_tensor(distance_transform_edt(~region).astype(np.float32), device=r.dev)
+            tc = r.tile_centre[tiles] @ self.Rn.T + self.tn
+            tz = torch.clamp(tc[:, 2], min=1e-6)
+            tx = (self.Kn[0, 0] * tc[:, 0] / tz + self.Kn[0, 2]).clamp(0, self.w - 1).long()
+            ty = (self.Kn[1, 1] * tc[:, 1] / tz + self.Kn[1, 2]).clamp(0, self.h - 1).long()
+            near_region = dist[ty, tx] <= f * r.fine_radius / tz + 2.0
+            tiles = tiles[near_region | (tc[:, 2] - r.fine_radius <= p.near)]
+        # Tile sort: per fine voxel, the `layers` tiles of lowest ULR penalty of their view at the voxel centre.
+        pen = blend.ulr_penalty(r.tile_centre[tiles], self.centre, r.centres[r.tile_view[tiles]][:, None, :],
+                                p.resolution_weight)[:, 0] if len(tiles) else torch.zeros(0, device=r.dev)
+        vox = r.tile_voxel[tiles]
+        o1 = torch.argsort(pen, stable=True)
+        o2 = torch.argsort(vox[o1], stable=True)
+        order = o1[o2]
+        vs = vox[order]
+        first = torch.ones_like(vs, dtype=torch.bool)
+        first[1:] = vs[1:] != vs[:-1]
+        pos = torch.arange(len(vs), device=r.dev)
+        group_start = torch.cummax(torch.where(first, pos, torch.zeros_like(pos)), 0).values
+        rank = pos - group_start
+        keep = rank < p.layers
+        kept, kept_rank = tiles[order[keep]], rank[keep]
+        _add(sec, "tile_sort", t0)
+        t0 = time.perf_counter()
+        cnt = r.tile_count[kept]
+        face_idx = torch.repeat_interleave(r.tile_start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
+            torch.arange(int(cnt.sum()), device=r.dev)
+        face_layer = torch.repeat_interleave(kept_rank, cnt)
+        tri = r.faces[face_idx]
+        corners = r.verts[tri]  # (F, 3, 3)
+        cam = corners @ self.Rn.T + self.tn
+        zc = cam[..., 2]
+        zsafe = torch.where(zc.abs() > 1e-9, zc, torch.full_like(zc, 1e-9))
+        xy = torch.stack([self.Kn[0, 0] * cam[..., 0] / zsafe + self.Kn[0, 2],
+                          self.Kn[1, 1] * cam[..., 1] / zsafe + self.Kn[1, 2]], -1) / scale
+        ws, hs = -(-self.w // scale), -(-self.h // scale)
+        ras = rasterize(xy, zc, face_layer, p.layers, ws, hs, p.near)
+        # Covered pixels (any layer): per layer depth, view, colour, penalty.
+        fl = ras.face.permute(1, 2, 0).reshape(ws * hs, p.layers)
+        valid = fl >= 0
+        pix = torch.nonzero(valid.any(1)).squeeze(1)
+        fl, valid = fl[pix], valid[pix]
+        depth = ras.depth.permute(1, 2, 0).reshape(-1, p.layers)[pix]
+        safe_f = torch.where(valid, fl, torch.zeros_like(fl))
+        vt = tri[safe_f]  # (P, L, 3) vertex ids
+        view = r.vview[vt[..., 0]]
+        # Surface point of each layer from the novel view's ray (scaled pixel centres) and its depth.
+        py, px = pix // ws, pix % ws
+        full = (torch.clamp(py * scale + scale // 2, max=self.h - 1) * self.w
+                + torch.clamp(px * scale + scale // 2, max=self.w - 1))
+        ray = self.rays[full]
+        cosf = torch.clamp(ray @ self.Rn[2], min=1e-6)
+        pts = self.centre + ray[:, None, :] * (depth / cosf[:, None])[..., None]
+        pen = blend.ulr_penalty(pts.reshape(-1, 3), self.centre, r.centres[view].reshape(-1, 1, 3),
+                                p.resolution_weight).view(depth.shape)
+        out = {"pix": pix, "width": ws, "height": hs, "scale": scale, "depth": depth, "valid": valid, "penalty": pen}
+        if colour:
+            bary = ras.bary.permute(1, 2, 0, 3).reshape(-1, p.layers, 3)[pix]
+            vp = (r.vpix[vt] * bary[..., None]).sum(2)  # (P, L, 2) pixel coordinates in the layer's view
+            col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
+            out["colour"] = col.view(len(pix), p.layers, 3) * valid[..., None]
+        _add(sec, "view_layers", t0)
+        return out
+
+    def _far_blocks(self):
+        """(H / b, W / b) farthest global-mesh depth per block of ``occlusion_block`` pixels, dilated by one block;
+        inf where a block has a pixel without surface."""
+        import torch
+
+        b = self.p.occlusion_block
+        d = torch.where(self.valid, self.depth, torch.full_like(self.depth, float("inf")))
+        hp, wp = -(-self.h // b) * b, -(-self.w // b) * b
+        d = torch.nn.functional.pad(d[None, None], (0, wp - self.w, 0, hp - self.h), value=float("inf"))
+        m = torch.nn.functional.max_pool2d(d, b)
+        m = torch.nn.functional.max_pool2d(m, 3, stride=1, padding=1)
+        return m[0, 0]
+
+    def cluster(self, L, sec, query=None, colour: bool = True):
+        """Clustered depth filtering of layers ``L`` (:meth:`layers`) at the ``query`` positions (indices into
+        ``L["pix"]``; None: all). Returns (colour (Q, 3) or None, vote depth (Q,) (0: no dominant cluster),
+        shares (Q, 2), centres (Q, 2))."""
+        import torch
+
+        p = self.p
+        t0 = time.perf_counter()
+        label, centres, counts = blend.two_means(L["depth"], L["valid"], p.kmeans_iterations)
+        col = blend.cluster_colours(L["colour"], L["penalty"], label, p.ulr_blend) if colour else None
+        _add(sec, "cluster_blend", t0)
+        t0 = time.perf_counter()
+        n = L["width"] * L["height"]
+        cmap = torch.zeros((n, 2), device=self.r.dev)
+        nmap = torch.zeros((n, 2), device=self.r.dev)
+        cmap[L["pix"]], nmap[L["pix"]] = centres, counts
+        q = torch.arange(len(L["pix"]), device=self.r.dev) if query is None else query
+        scale = L["scale"]
+        support = blend.spatial_support(cmap, nmap, L["pix"][q], L["width"], L["height"], p.sigma / scale, p.alpha,
+                                        max(1, p.filter_stride // scale))
+        share = blend.support_shares(support, p.gamma)
+        best = share.argmax(1)
+        vote = torch.where(share.max(1).values >= p.tau_depth, centres[q].gather(1, best[:, None])[:, 0],
+                           torch.zeros(len(q), device=self.r.dev))
+        c = (share[..., None] * col[q]).sum(1) if colour else None
+        _add(sec, "spatial_filter", t0)
+        return c, vote, share, centres[q]
+
+    def pvm_colour(self, L, heuristic: bool, sec, region_pix=None):
+        """PVM (or PVM-H) colours of the covered pixels of ``L`` at full resolution: ((pixel indices, (P, 3)),
+        ok (P,)); ``region_pix``: only those frame pixels."""
+        import torch
+
+        q = None
+        if region_pix is not None:
+            want = torch.zeros(self.w * self.h, dtype=torch.bool, device=self.r.dev)
+            want[region_pix] = True
+            q = torch.nonzero(want[L["pix"]]).squeeze(1)
+        if heuristic:
+            t0 = time.perf_counter()
+            sel = slice(None) if q is None else q
+            img = blend.heuristic_blend(L["depth"][sel], L["valid"][sel], L["colour"][sel], L["penalty"][sel],
+                                        self.p.heuristic_tolerance, self.p.ulr_blend)
+            _add(sec, "cluster_blend", t0)
+        else:
+            img, _, _, _ = self.cluster(L, sec, q)
+        pix = L["pix"] if q is None else L["pix"][q]
+        return (pix, img), torch.ones(len(pix), dtype=torch.bool, device=self.r.dev)
+
+    # ---- Hybrid ----------------------------------------------------------------------------------------------
+    def hybrid(self, sec):
+        import torch
+        from scipy.ndimage import gaussian_filter
+
+        p, r = self.p, self.r
+        w, h, s = self.w, self.h, p.mask_downscale
+        L = self.layers(s, None, sec, colour=False)
+        t0 = time.perf_counter()
+        _, vote, _, _ = self.cluster(L, {}, None, colour=False)
+        vmap = torch.zeros(L["width"] * L["height"], device=r.dev)
+        vmap[L["pix"]] = vote
+        vmap = vmap.view(L["height"], L["width"]).repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
+        valid = self.valid
+        pos = self.position.view(h, w, 3)
+        rel = (pos - torch.as_tensor(r.grid.origin, dtype=torch.float32, device=r.dev)) / \
+            torch.as_tensor(r.grid.extent, dtype=torch.float32, device=r.dev)
+        in_grid = valid & ((rel >= 0) & (rel <= 1)).all(2)
+        voted = vmap > 0
+        uncertain = voted & (~valid | ((vmap - self.depth).abs() > p.geometry_threshold))
+        vd = torch.zeros((h, w), device=r.dev)
+        if r.vd is not None:
+            from ..render.scene import sample_atlas
+
+            idx = torch.nonzero(valid.view(-1)).squeeze(1).cpu().numpy()
+            vd.view(-1)[idx] = torch.as_tensor(sample_atlas(r.vd, self.uv[idx]), device=r.dev)
+        use_pvm = uncertain
+        use_ulr = ~use_pvm & (~in_grid | (vd > p.tau_var))
+        use_tm = ~use_pvm & ~use_ulr & valid
+        onehot = torch.stack([use_pvm, use_tm, use_ulr], -1).float().cpu().numpy()
+        if p.sigma_blur > 0:
+            onehot = np.stack([gaussian_filter(onehot[..., c], p.sigma_blur, mode="nearest") for c in range(3)], -1)
+        weights = torch.as_tensor(onehot, device=r.dev)
+        _add(sec, "masking", t0)
+        results = []
+        need = weights > p.min_weight
+        pvm_pix = torch.nonzero(need[..., 0].reshape(-1)).squeeze(1)
+        if len(pvm_pix):
+            region = need[..., 0].cpu().numpy()
+            Lf = self.layers(1, region, sec, colour=True)
+            results.append((0,) + self.pvm_colour(Lf, False, sec, pvm_pix))
+        tm_pix = torch.nonzero((need[..., 1] & valid).reshape(-1)).squeeze(1)
+        results.append((1,) + self.tm(tm_pix, sec))
+        ulr_pix = torch.nonzero((need[..., 2] & valid).reshape(-1)).squeeze(1)
+        if len(ulr_pix):
+            results.append((2,) + self.ulr(ulr_pix, sec))
+        t0 = time.perf_counter()
+        acc = torch.zeros((h * w, 3), device=r.dev)
+        wsum = torch.zeros(h * w, device=r.dev)
+        wf = weights.view(-1, 3)
+        for k, (pix, img), ok in results:
+            pix, img = pix[ok], img[ok]
+            acc[pix] += wf[pix, k, None] * img
+            wsum[pix] += wf[pix, k]
+        got = wsum > 1e-6
+        img = acc / torch.clamp(wsum, min=1e-6)[:, None]
+        _add(sec, "masking", t0)
+        res = _finish((torch.nonzero(got).squeeze(1), img[got]), torch.ones(int(got.sum()), dtype=torch.bool),
+                      w, h, sec)
+        res["mask"] = onehot.astype(np.float32)
+        hard = np.stack([use_pvm.cpu().numpy(), use_tm.cpu().numpy(), use_ulr.cpu().numpy()], -1)
+        res["share"] = {"pvm": float(hard[..., 0].mean()), "tm": float(hard[..., 1].mean()),
+                        "ulr": float(hard[..., 2].mean()),
+                        "computed_pvm": float(len(pvm_pix)) / (w * h), "computed_ulr": float(len(ulr_pix)) / (w * h)}
+        return res
+
+
+def math_pi() -> float:
+    return float(np.pi)
+
+
+def _add(sec: dict, key: str, t0: float) -> None:
+    sec[key] = sec.get(key, 0.0) + time.perf_counter() - t0
+
+
+def _finish(result, ok, w: int, h: int, sec: dict) -> dict:
+    """Scatter ((pixel indices, (P, 3) colours), ok (P,)) into a frame; fill the holes (pixels without a colour)
+    from the nearest coloured pixel. Returns {"image", "hole", "seconds" (with "total")}."""
+    from scipy.ndimage import distance_transform_edt
+
+    t0 = time.perf_counter()
+    (pix, img) = result
+    pix, img, ok = pix.cpu().numpy(), img.cpu().numpy(), np.asarray(ok.cpu().numpy(), bool)
+    out = np.zeros((h * w, 3), np.float32)
+    have = np.zeros(h * w, bool)
+    out[pix[ok]] = img[ok]
+    have[pix[ok]] = True
+    out, have = out.reshape(h, w, 3), have.reshape(h, w)
+    hole = ~have
+    if hole.any() and have.any():
+        _, (iy, ix) = distance_transform_edt(hole, return_indices=True)
+        out = out[iy, ix]
+    out = np.nan_to_num(np.clip(out, 0.0, None), nan=0.0, posinf=0.0)
+    _add(sec, "masking", t0)
+    sec["total"] = float(sum(v for k, v in sec.items() if k != "total"))
+    return {"image": out.astype(np.float32), "hole": hole, "seconds": dict(sec)}
