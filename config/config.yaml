@@ -283,6 +283,7 @@ merge_materials:
 predict_materials:
   model: ours
   weights: shipped
+  scale: 0.5
 material_network:
   width: 32
   levels: 4

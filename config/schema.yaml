@@ -1242,6 +1242,13 @@ properties:
         type: string
         enum: [shipped, trained]
         default: shipped
+      scale:
+        description: 'the networks run at this fraction of the view''s resolution (the training views are 320x192:
+          0.5 brings a 640x480 view to their pixel scale at a quarter of the time)'
+        type: number
+        maximum: 1.0
+        exclusiveMinimum: 0.0
+        default: 0.5
   material_network:
     description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
     type: object

@@ -245,6 +245,9 @@ def test_predict_view_from_saved_weights(tiny_dataset, tmp_path, load_stage):
         assert not m[~out.valid].any()
     assert read_photo(tmp_path / "preview.png").shape == (40, 4 * 64, 3)
     nets, net_params, _ = load_weights(tmp_path / "model/weights.pt")
+    full = predict_view(nets, net_params, cam, read_photo(tmp_path / "preview.png")[:, :64].astype(np.float32) / 255,
+                        st, scale=1.0)[0]
+    assert full.diffuse.shape == (40, 64, 3) and np.isfinite(full.diffuse).all()
     with pytest.raises(ValueError, match="geometry"):
         predict_view(nets, net_params, cam, np.zeros((40, 64, 3), np.float32), replace(st, normals=None))
 

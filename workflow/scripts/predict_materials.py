@@ -24,10 +24,11 @@ def main(cameras: str, image: str, stats: str, weights: str, maps: str, preview:
     cam = find_camera(load_cameras(cameras), view, cameras)[1]
     nets, net_params, info = load_weights(weights, torch_device())
     rgb = read_rgb(image, cam)
-    result, seconds = predict_view(nets, net_params, cam, rgb, read_statistics(stats, cam, geometry=True))
-    log.info("%s: %s model (%s, trained %s of %s steps), %dx%d in %.2f s on %s; %d pixels with maps", view,
-             params.model, weights, info.get("step"), info.get("total_steps"), cam.width, cam.height, seconds,
-             torch_device(), int(result.valid.sum()))
+    result, seconds = predict_view(nets, net_params, cam, rgb, read_statistics(stats, cam, geometry=True),
+                                   scale=params.scale)
+    log.info("%s: %s model (%s, trained %s of %s steps), %dx%d at scale %g in %.2f s on %s; %d pixels with maps",
+             view, params.model, weights, info.get("step"), info.get("total_steps"), cam.width, cam.height,
+             params.scale, seconds, torch_device(), int(result.valid.sum()))
     write_material_view(maps, result)
     grey = np.repeat(np.round(np.clip(result.roughness, 0, 1) * 255).astype(np.uint8)[..., None], 3, axis=-1)
     write_photo(preview, np.concatenate([encode_8bit(rgb), encode_8bit(result.diffuse), encode_8bit(result.specular),

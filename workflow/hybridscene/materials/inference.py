@@ -2,8 +2,10 @@
 
 One view's photograph (linear RGB, the colours its statistics were computed from) and its reprojected statistics
 (:class:`~hybridscene.core.image_io.ViewStatistics`, with geometry) go through the trained networks
-(:func:`~.training.load_weights`) at the view's resolution (zero padded to ``2**levels``, cropped back); the maps
-are kept where the view sees the mesh (``valid``) and zeroed elsewhere.
+(:func:`~.training.load_weights`) at ``scale`` times the view's resolution (area-averaged inputs; depth and
+normals averaged over the pixels that see the surface; zero padded to ``2**levels``, cropped back); the maps are
+brought back to the view's resolution bilinearly, kept where the view sees the mesh (``valid``) and zeroed
+elsewhere.
 """
 
 from __future__ import annotations
@@ -31,12 +33,30 @@ class PredictParams:
     weights: str = param("shipped", "shipped: resources/models/materials_<model>.pt (no training needed); trained: "
                          "results/models/materials/<model>/weights.pt (the train_materials rule)",
                          choices=WEIGHT_SOURCES)
+    scale: float = param(0.5, "the networks run at this fraction of the view's resolution (the training views are "
+                         "320x192: 0.5 brings a 640x480 view to their pixel scale at a quarter of the time)",
+                         exclusive_minimum=0.0, maximum=1.0)
+
+
+def _resample(x, size, valid=None):
+    """(B, C, h, w) -> (B, C, H', W') area-averaged (down) or bilinear (up); with ``valid`` (B, 1, h, w) the average
+    runs over the valid pixels only (depth, normals)."""
+    import torch.nn.functional as F
+
+    if tuple(x.shape[-2:]) == tuple(size):
+        return x
+    if size[0] > x.shape[-2]:
+        return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
+    if valid is None:
+        return F.interpolate(x, size=size, mode="area")
+    return F.interpolate(x * valid, size=size, mode="area") / F.interpolate(valid, size=size, mode="area").clamp_min(
+        1e-6)
 
 
 def predict_view(nets, net_params: NetworkParams, camera: Camera, image: np.ndarray, stats: ViewStatistics,
-                 device=None) -> tuple[MaterialView, float]:
+                 device=None, scale: float = 1.0) -> tuple[MaterialView, float]:
     """(:class:`MaterialView` of ``camera``'s size, seconds). ``image`` (H, W, 3) linear RGB; ``stats`` with
-    its geometry (normals, depth, valid)."""
+    its geometry (normals, depth, valid); ``scale``: see :class:`PredictParams`."""
     import torch
 
     if stats.valid is None or stats.normals is None or stats.depth is None:
@@ -51,11 +71,16 @@ def predict_view(nets, net_params: NetworkParams, camera: Camera, image: np.ndar
         a = np.asarray(a, np.float32)
         return torch.as_tensor((a[..., None] if a.ndim == 2 else a).transpose(2, 0, 1)[None].copy(), device=device)
 
-    valid = stats.valid.astype(np.float32)
+    size = (max(1, round(h * scale)), max(1, round(w * scale)))
     with torch.no_grad():
-        d_in, s_in = network_inputs(t(image), t(stats.min), t(stats.median), t(stats.max), t(stats.depth),
-                                    t(camera_normals(stats.normals, camera.R)), t(valid), net_params)
-        d, s, r = predict_maps(nets, d_in, s_in, net_params)
+        v = _resample(t(stats.valid.astype(np.float32)), size)
+        colours = [_resample(t(a), size) for a in (image, stats.min, stats.median, stats.max)]
+        depth = _resample(t(stats.depth), size, t(stats.valid.astype(np.float32)))
+        normal = _resample(t(camera_normals(stats.normals, camera.R)), size, t(stats.valid.astype(np.float32)))
+        normal = normal / normal.norm(dim=1, keepdim=True).clamp_min(1e-6)
+        valid = (v > 0.5).float()
+        d_in, s_in = network_inputs(*colours, depth, normal, valid, net_params)
+        d, s, r = (_resample(x, (h, w)).clamp(0.0, 1.0) for x in predict_maps(nets, d_in, s_in, net_params))
     m = stats.valid[..., None]
 
     def back(x):

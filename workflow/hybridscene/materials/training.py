@@ -247,7 +247,9 @@ def plot_curves(history: dict, path: Path, title: str) -> None:
     for s in history.get("stage_starts", []):
         for ax in (a, b):
             ax.axvline(s["step"], color="grey", lw=0.8, ls="--")
-    b.set_xlabel("step"), b.set_ylabel("validation MSE"), b.set_yscale("log"), b.legend(), b.grid(alpha=0.3)
+    b.set_xlabel("step"), b.set_ylabel("validation MSE"), b.set_yscale("log"), b.grid(alpha=0.3)
+    if va:
+        b.legend()
     fig.suptitle(title)
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
