@@ -142,3 +142,14 @@ def tiny_dataset(tmp_path_factory):
         stats.main(cameras=str(out / "capture/gt/cameras.json"), capture=str(out / "capture"),
                    stats=str(out / "stats"), params=StatsParams())
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """The tiny toy configuration run by Snakemake from capture to the textured mesh and its reports, once per
+    session, in a temporary folder (tests/tiny_pipeline.py). Read-only for the tests that share it."""
+    from tiny_pipeline import TARGETS, snakemake
+
+    workdir = tmp_path_factory.mktemp("tiny")
+    snakemake(workdir, "--cores", "2", *TARGETS)
+    return workdir

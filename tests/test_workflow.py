@@ -5,18 +5,11 @@ from __future__ import annotations
 import json
 import re
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import REPO
-
-SNAKEMAKE = [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile")]
-TARGET = "results/toy_tiny/report/sfm.json"
-TARGETS = [TARGET, "results/toy_tiny/report/mvs.json", "results/toy_tiny/report/texture.json"]
-
+from tiny_pipeline import TARGET, TARGETS, snakemake
 
 # Thresholds of the tiny configuration (14 train views 320x240, 8 spp, depth at 160x120), measured with
 # margin: within 1% 0.60, within 5% 0.96, completeness 0.23, F-score 0.54 (precision 0.99, recall 0.37),
@@ -26,14 +19,6 @@ MVS_WITHIN_5PCT = 0.9
 MVS_COMPLETENESS = 0.15
 MESH_FSCORE = 0.45
 TEXTURE_PSNR_GAIN_DB = 21.0
-
-
-def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-    res = subprocess.run(SNAKEMAKE + ["--directory", str(workdir), *args], capture_output=True, text=True,
-                         timeout=1800)
-    if check and res.returncode != 0:
-        raise AssertionError(f"snakemake {' '.join(args)} failed:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
-    return res
 
 
 def planned_jobs(res: subprocess.CompletedProcess) -> dict[str, int]:
@@ -70,14 +55,6 @@ def test_dry_run_plans_one_job_per_batch_of_views(tmp_path):
     renders = {k: v for k, v in jobs.items() if k.startswith("render_toy_views_")}
     assert renders == {"render_toy_views_toy_tiny_000": 1, "render_toy_views_toy_tiny_001": 1}, jobs
     assert jobs["run_sfm"] == 1 and jobs["evaluate_sfm"] == 1, jobs
-
-
-@pytest.fixture(scope="session")
-def tiny_run(tmp_path_factory):
-    """Run the tiny toy configuration from capture to the textured mesh and its reports, once per session."""
-    workdir = tmp_path_factory.mktemp("tiny")
-    snakemake(workdir, "--cores", "2", *TARGETS)
-    return workdir
 
 
 @pytest.mark.slow

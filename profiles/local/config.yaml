@@ -1,0 +1,7 @@
+# The local default: `snakemake --workflow-profile profiles/local <target>` (README "Quick start").
+# Every rule declares threads and resources (mem_mb, runtime, gpu: README "On a cluster or a GPU").
+cores: 2                  # this machine's cores; --cores N on the command line wins
+resources:
+  gpu: 1                  # one job at a time of the rules that use a GPU when one is visible (torch, Mitsuba)
+rerun-incomplete: true    # after a crash (kill -9, power loss) the same command reruns the unfinished jobs
+latency-wait: 5
