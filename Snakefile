@@ -22,6 +22,7 @@ include: "rules/dataset.smk"
 include: "rules/materials.smk"
 include: "rules/training.smk"
 include: "rules/evaluate_materials.smk"
+include: "rules/ibr.smk"
 
 
 rule all:

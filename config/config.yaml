@@ -340,3 +340,42 @@ evaluate_materials:
   capture_light_scale: 0.5
   exposure_key: 0.18
   preview_texels: 256
+# Hybrid IBR (rules/ibr.smk): per-view meshes, PVM tiles, novel views (TM, ULR, PVM-H, PVM, hybrid), camera
+# path, held-out evaluation (results/<scene>/report/ibr.json).
+pvm_mesh:
+  depth_jump: 0.03
+  min_island_faces: 100
+pvm_tiles:
+  coarse_resolution: 32
+  fine_factor: 4
+  padding: 0.01
+render_novel_view:
+  cameras: ""
+  ulr_candidates: 12
+  ulr_blend: 4
+  resolution_weight: 0.1
+  visibility_tolerance: 0.01
+  layers: 12
+  sigma: 3.0
+  alpha: 7.0
+  gamma: 7.0
+  filter_stride: 2
+  kmeans_iterations: 8
+  heuristic_tolerance: 0.02
+  tau_depth: 0.83
+  geometry_threshold: 0.03
+  tau_var: 0.82
+  sigma_blur: 4.0
+  min_weight: 0.001
+  mask_downscale: 2
+  near: 0.01
+  occlusion_block: 16
+render_camera_path:
+  frames_between: 8
+  fps: 12
+evaluate_ibr:
+  inputs: [raw, harmonized]
+  specular_min: 0.04
+  roughness_max: 0.5
+  geometry_threshold: 0.03
+  pvm_margin_db: 0.5

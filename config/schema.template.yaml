@@ -153,3 +153,20 @@ properties:
       scene's report/materials.json): MSE of D, S, R per view and in the atlas, all and glossy pixels, with the
       baselines (No RP, Ours Im., Texture, constant), seconds per stage, re-rendering PSNR and DSSIM.
     x-params: hybridscene.eval.material_metrics:EvaluateMaterialsParams
+  pvm_mesh:
+    description: Per-view meshes (ibr/pvm/{view}.ply) from the filtered depth maps, discontinuities cut.
+    x-params: hybridscene.ibr.pvm:PvmMeshParams
+  pvm_tiles:
+    description: The two-level voxel grid slicing the per-view meshes into tiles (ibr/tiles/index.npz).
+    x-params: hybridscene.ibr.pvm:TileParams
+  render_novel_view:
+    description: >
+      Novel views by TM, ULR, PVM-H, PVM (clustered depth filtering) and the hybrid (ibr/{inputs}/{method}/{view}),
+      the method's values as defaults.
+    x-params: hybridscene.ibr.novel_view:IbrParams
+  render_camera_path:
+    description: The hybrid's camera path through the held-out views (ibr/{inputs}/path/, MP4 with imageio-ffmpeg).
+    x-params: hybridscene.ibr.novel_view:PathParams
+  evaluate_ibr:
+    description: Held-out evaluation of the IBR renderers (report/ibr.{json,md,png}).
+    x-params: hybridscene.eval.ibr_metrics:EvaluateIbrParams

@@ -1550,3 +1550,205 @@ properties:
         type: integer
         minimum: 16
         default: 256
+  pvm_mesh:
+    description: Per-view meshes (ibr/pvm/{view}.ply) from the filtered depth maps, discontinuities cut.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      depth_jump:
+        description: cut an edge between neighbouring pixels whose depths differ by more than this fraction of the
+          nearer depth (a depth discontinuity)
+        type: number
+        exclusiveMinimum: 0
+        default: 0.03
+      min_island_faces:
+        description: drop connected pieces of the mesh with fewer triangles than this
+        type: integer
+        minimum: 0
+        default: 100
+  pvm_tiles:
+    description: The two-level voxel grid slicing the per-view meshes into tiles (ibr/tiles/index.npz).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      coarse_resolution:
+        description: coarse grid voxels per axis (finds the voxels a novel view sees)
+        type: integer
+        minimum: 1
+        default: 32
+      fine_factor:
+        description: fine voxels per coarse voxel and axis (the fine grid slices the meshes into tiles)
+        type: integer
+        minimum: 1
+        default: 4
+      padding:
+        description: 'grid bounds: the meshes'' bounding box grown by this fraction of its diagonal'
+        type: number
+        minimum: 0
+        default: 0.01
+  render_novel_view:
+    description: Novel views by TM, ULR, PVM-H, PVM (clustered depth filtering) and the hybrid (ibr/{inputs}/{method}/{view}),
+      the method's values as defaults.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      cameras:
+        description: 'cameras.json of the novel views (metric frame; read by the rules); empty: the synthetic scene''s
+          held-out views (capture/gt/cameras.json)'
+        type: string
+        default: ''
+      ulr_candidates:
+        description: 'ULR: input views considered per frame (the lowest mean penalty)'
+        type: integer
+        minimum: 1
+        default: 12
+      ulr_blend:
+        description: 'ULR: best views blended per pixel'
+        type: integer
+        minimum: 1
+        default: 4
+      resolution_weight:
+        description: ULR penalty weight of the resolution term max(1e-4, (d_i - d_n) / d_i)
+        type: number
+        minimum: 0
+        default: 0.1
+      visibility_tolerance:
+        description: 'ULR: a point is visible in an input view when its depth there agrees with the view''s global-mesh
+          depth within this fraction'
+        type: number
+        minimum: 0
+        default: 0.01
+      layers:
+        description: 'PVM: tiles kept per fine voxel (depth layers)'
+        type: integer
+        minimum: 1
+        default: 12
+      sigma:
+        description: 'PVM spatial filter: Gaussian sigma (pixels)'
+        type: number
+        exclusiveMinimum: 0
+        default: 3.0
+      alpha:
+        description: 'PVM spatial filter: support exp(-alpha gap) (per metre) from a neighbour cluster in front
+          of the cluster'
+        type: number
+        minimum: 0
+        default: 7.0
+      gamma:
+        description: 'PVM spatial filter: exponent of the cluster support W_ik'
+        type: number
+        exclusiveMinimum: 0
+        default: 7.0
+      filter_stride:
+        description: 'PVM spatial filter: neighbours on a lattice of this many pixels within 2 sigma'
+        type: integer
+        minimum: 1
+        default: 2
+      kmeans_iterations:
+        description: 'PVM: iterations of the per-pixel 2-means on depth'
+        type: integer
+        minimum: 1
+        default: 8
+      heuristic_tolerance:
+        description: 'PVM-H: layers within this fraction of the front-most depth blend'
+        type: number
+        minimum: 0
+        default: 0.02
+      tau_depth:
+        description: 'hybrid: share of the dominant cluster for a PVM depth vote'
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.83
+      geometry_threshold:
+        description: 'hybrid: |PVM depth - global depth| (metres) above which a pixel is geometrically uncertain
+          (PVM)'
+        type: number
+        minimum: 0
+        default: 0.03
+      tau_var:
+        description: 'hybrid: view-dependent texture value above which a pixel uses ULR'
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.82
+      sigma_blur:
+        description: 'hybrid: Gaussian blur (pixels) of the selection before compositing'
+        type: number
+        minimum: 0
+        default: 4.0
+      min_weight:
+        description: 'hybrid: an algorithm runs where its blurred weight is above this'
+        type: number
+        maximum: 1
+        exclusiveMinimum: 0
+        default: 0.001
+      mask_downscale:
+        description: 'hybrid: the PVM depth vote of the selection runs at 1/this resolution'
+        type: integer
+        minimum: 1
+        default: 2
+      near:
+        description: near plane of the layer rasterizer (metres)
+        type: number
+        exclusiveMinimum: 0
+        default: 0.01
+      occlusion_block:
+        description: 'voxel lookup: a coarse voxel is visible unless behind the global mesh''s farthest depth in
+          blocks of this many pixels (dilated by one block)'
+        type: integer
+        minimum: 1
+        default: 16
+  render_camera_path:
+    description: The hybrid's camera path through the held-out views (ibr/{inputs}/path/, MP4 with imageio-ffmpeg).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      frames_between:
+        description: frames between consecutive held-out views (each held-out view is a key frame)
+        type: integer
+        minimum: 0
+        default: 8
+      fps:
+        description: frames per second of the MP4
+        type: integer
+        minimum: 1
+        default: 12
+  evaluate_ibr:
+    description: Held-out evaluation of the IBR renderers (report/ibr.{json,md,png}).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      inputs:
+        description: 'input sets evaluated (ibr/{inputs}/): raw = linear images and texture, harmonized = harmonize.images''
+          images, the rebaked texture and the view-dependent texture (read by the rules)'
+        type: array
+        items:
+          type: string
+        default: [raw, harmonized]
+      specular_min:
+        description: 'true view-dependent region: mean true specular albedo at least this'
+        type: number
+        minimum: 0
+        default: 0.04
+      roughness_max:
+        description: 'true view-dependent region: true roughness at most this'
+        type: number
+        minimum: 0
+        default: 0.5
+      geometry_threshold:
+        description: 'geometrically hard region: |global mesh depth - true depth| above this (metres; pixels the
+          global mesh misses count too)'
+        type: number
+        minimum: 0
+        default: 0.03
+      pvm_margin_db:
+        description: 'goal: hybrid PSNR within this many dB of PVM on every view'
+        type: number
+        minimum: 0
+        default: 0.5

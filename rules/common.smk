@@ -243,3 +243,54 @@ def variance_images(w):
 def normalized_images(w):
     return expand("results/{scene}/harmonize/normalized/images/{view}.exr", scene=w.scene,
                   view=registered_views(w.scene))
+
+
+# IBR (rules/ibr.smk). IBR_METHODS: the renderers, in the order of hybridscene.ibr.novel_view.METHODS.
+IBR_METHODS = ("tm", "ulr", "pvm_h", "pvm", "hybrid")
+
+
+def pvm_meshes(w):
+    return expand("results/{scene}/ibr/pvm/{view}.ply", scene=w.scene, view=registered_views(w.scene))
+
+
+def ibr_images_folder(w):
+    """Input images of the IBR renderers: linear ("raw") or those harmonize.images selects ("harmonized")."""
+    return harmonized_folder(w) if w.inputs == "harmonized" else f"results/{w.scene}/mvs/images"
+
+
+def ibr_inputs(w):
+    """The images, global mesh, texture and (harmonized) view-dependent texture of the {inputs} set."""
+    out = {"images": expand("{folder}/{view}.exr", folder=ibr_images_folder(w), view=registered_views(w.scene)),
+           "textured": f"results/{w.scene}/mesh/textured.ply"}
+    if w.inputs == "harmonized":
+        out.update(texture=f"results/{w.scene}/mesh/textured_harmonized.exr",
+                   vd_texture=f"results/{w.scene}/harmonize/vd_texture.exr")
+    else:
+        out["texture"] = f"results/{w.scene}/mesh/texture.exr"
+    return out
+
+
+def novel_cameras(w):
+    """render_novel_view.cameras (metric frame), or the synthetic scene's true cameras (its held-out views)."""
+    return config["render_novel_view"]["cameras"] or f"results/{w.scene}/capture/gt/cameras.json"
+
+
+def novel_views(w):
+    """The novel views: every camera of render_novel_view.cameras, or the scene's held-out views."""
+    if config["render_novel_view"]["cameras"]:
+        import json
+
+        with open(config["render_novel_view"]["cameras"]) as f:
+            return [v["name"] for v in json.load(f)["views"]]
+    return _scenes.scene_views(scene_cfg(w.scene))[1]
+
+
+def ibr_frames(w):
+    """The frames, info files and path of every evaluate_ibr.inputs set at the held-out views, and their truth."""
+    views = novel_views(w)
+    return (expand("results/{scene}/ibr/{inputs}/{method}/{view}.exr", scene=w.scene,
+                   inputs=config["evaluate_ibr"]["inputs"], method=IBR_METHODS, view=views)
+            + expand("results/{scene}/ibr/{inputs}/info/{view}.json", scene=w.scene,
+                     inputs=config["evaluate_ibr"]["inputs"], view=views)
+            + expand("results/{scene}/ibr/{inputs}/path.json", scene=w.scene, inputs=config["evaluate_ibr"]["inputs"])
+            + expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene, view=views))

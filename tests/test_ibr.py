@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at
 from hybridscene.core.mesh_io import Mesh
-from hybridscene.ibr import blend
-from hybridscene.ibr.pvm import PvmMeshParams, TileParams, build_tiles, depth_mesh, read_tiles, write_tiles
-
+from hybridscene.ibr.pvm import PvmMeshParams, TileParams, build_tiles, depth_mesh
 from test_texturing import colour_fn, cube, psnr_of
 
 W, H = 96, 72
@@ -81,8 +79,8 @@ def world():
     tiles = build_tiles(meshes, TileParams(coarse_resolution=8, fine_factor=4))
     textured, bake = bake_texture(mesh, cams, images.__getitem__, TextureParams(resolution=192, padding=2))
     no_cube, bake2 = bake_texture(ground(), cams, images.__getitem__, TextureParams(resolution=128, padding=2))
-    return dict(mesh=mesh, scene=scene, cams=cams, images=images, depths=depths, meshes=meshes, tiles=tiles,
-                textured=textured, texture=bake.rgb, no_cube=no_cube, no_cube_texture=bake2.rgb)
+    return {"mesh": mesh, "scene": scene, "cams": cams, "images": images, "depths": depths, "meshes": meshes,
+            "tiles": tiles, "textured": textured, "texture": bake.rgb, "no_cube": no_cube, "no_cube_texture": bake2.rgb}
 
 
 def renderer(world, global_mesh="textured", vd=None, **params):

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -45,6 +46,9 @@ TIMING_KEYS = ("gbuffer", "voxel_lookup", "tile_sort", "view_layers", "cluster_b
 @dataclass
 class IbrParams:
     """Novel-view renderers (config section ``render_novel_view``); the method's values as defaults."""
+
+    cameras: str = param("", "cameras.json of the novel views (metric frame; read by the rules); empty: the "
+                         "synthetic scene's held-out views (capture/gt/cameras.json)")
 
     ulr_candidates: int = param(12, "ULR: input views considered per frame (the lowest mean penalty)", minimum=1)
     ulr_blend: int = param(4, "ULR: best views blended per pixel", minimum=1)
@@ -114,7 +118,9 @@ class IbrRenderer:
         self.scene = mesh_scene(inputs.global_mesh, uv=True)
         self.images = ImageStack.of([np.asarray(inputs.images[n], np.float32) for n in self.names], self.dev)
         self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
-        T = lambda a, dt=torch.float32: torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)  # noqa: E731
+        def T(a, dt=torch.float32):
+            return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
+
         self.centres = T([c.center for c in self.cams])
         self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
         # Per-view meshes as one vertex array (world, own-view pixel coordinates, view) and faces in tile order.
@@ -191,7 +197,9 @@ class _Frame:
         self.r, self.cam, p = r, camera, r.p
         self.p = p
         self.w, self.h = camera.width, camera.height
-        T = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=r.dev)  # noqa: E731
+        def T(a):
+            return torch.as_tensor(np.asarray(a), dtype=torch.float32, device=r.dev)
+
         self.valid = torch.as_tensor(g["valid"], device=r.dev)
         self.depth = T(g["depth"])
         self.position = T(g["position"]).view(-1, 3)
@@ -522,3 +530,76 @@ def _finish(result, ok, w: int, h: int, sec: dict) -> dict:
     _add(sec, "masking", t0)
     sec["total"] = float(sum(v for k, v in sec.items() if k != "total"))
     return {"image": out.astype(np.float32), "hole": hole, "seconds": dict(sec)}
+
+
+def load_inputs(cameras: str, images: str, meshes: str, tiles: str, textured: str, texture: str,
+                vd: str | None = None) -> IbrInputs:
+    """Read an :class:`IbrInputs`: metric ``cameras``, ``<images>/<view>.exr`` (linear RGB) and ``<meshes>/<view>.ply``
+    of the tiled views, the ``tiles`` index, the global mesh ``textured`` (PLY with s t) and its ``texture`` (EXR
+    R G B), ``vd`` the view-dependent texture (EXR ``vd``, same uv) or None."""
+    from pathlib import Path
+
+    from ..core.cameras import load_cameras
+    from ..core.errors import PipelineError
+    from ..core.image_io import read_rgb, read_texture, read_vd
+    from ..core.mesh_io import read_ply
+    from .pvm import read_tiles
+
+    t = read_tiles(tiles)
+    cams = {c.name: c for c in load_cameras(cameras)}
+    missing = [v for v in t.views if v not in cams]
+    if missing:
+        raise PipelineError(f"tiled views without a camera: {missing}", cameras)
+    mesh = read_ply(textured)
+    if mesh.uv is None or mesh.faces is None or len(mesh.faces) == 0:
+        raise PipelineError("the global mesh needs faces and s t texture coordinates", textured)
+    return IbrInputs([cams[v] for v in t.views], {v: read_rgb(Path(images) / f"{v}.exr", cams[v]) for v in t.views},
+                     {v: read_ply(Path(meshes) / f"{v}.ply") for v in t.views}, t, mesh,
+                     read_texture(texture).channels()[..., :3], None if vd is None else read_vd(vd))
+
+
+def write_frame(folder: str, method: str, name: str, result: dict) -> None:
+    """``<folder>/<method>/<name>.exr`` (linear ``R G B`` and ``hole``: 1 where no algorithm had a colour and the
+    nearest coloured pixel's was copied) and ``.png`` (sRGB); the hybrid adds ``<name>_mask.png`` (red PVM, green
+    TM, blue ULR: the blurred selection weights)."""
+    from pathlib import Path
+
+    from ..core.image_io import write_exr, write_photo, write_preview
+
+    out = Path(folder) / method
+    out.mkdir(parents=True, exist_ok=True)
+    img = result["image"]
+    write_exr(out / f"{name}.exr", {"R": img[..., 0], "G": img[..., 1], "B": img[..., 2],
+                                    "hole": result["hole"].astype(np.float32)})
+    write_preview(out / f"{name}.png", img)
+    if "mask" in result:
+        write_photo(out / f"{name}_mask.png", np.clip(np.rint(result["mask"] * 255), 0, 255).astype(np.uint8))
+
+
+@dataclass
+class PathParams:
+    """Camera path through the scene (config section ``render_camera_path``)."""
+
+    frames_between: int = param(8, "frames between consecutive held-out views (each held-out view is a key frame)",
+                                minimum=0)
+    fps: int = param(12, "frames per second of the MP4", minimum=1)
+
+
+def camera_path(keys: list[Camera], frames_between: int) -> list[Camera]:
+    """Cameras through ``keys`` (in order; intrinsics and size of the first): centres linearly interpolated,
+    rotations by quaternion slerp, ``frames_between`` in-between frames per pair; named ``frame_NNNN``."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    if not keys:
+        return []
+    out = []
+    k0 = keys[0]
+    for a, b in pairwise(keys):
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([a.R, b.R])))
+        for s in np.arange(frames_between + 1) / (frames_between + 1):
+            R = slerp([s]).as_matrix()[0]
+            c = (1 - s) * a.center + s * b.center
+            out.append(Camera(f"frame_{len(out):04d}", k0.width, k0.height, k0.K, R, -R @ c))
+    last = keys[-1]
+    out.append(Camera(f"frame_{len(out):04d}", k0.width, k0.height, k0.K, last.R, last.t))
+    return out

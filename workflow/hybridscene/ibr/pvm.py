@@ -194,9 +194,8 @@ def write_tiles(path: str | Path, tiles: TileIndex) -> None:
               "views": np.array(tiles.views, dtype="U"), "view": tiles.view, "voxel": tiles.voxel,
               "start": tiles.start, "count": tiles.count}
     arrays.update({f"order/{n}": o for n, o in tiles.order.items()})
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
 
 
 def read_tiles(path: str | Path) -> TileIndex:

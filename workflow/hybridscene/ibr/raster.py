@@ -112,7 +112,7 @@ class ImageStack:
     height: object
 
     @staticmethod
-    def of(images: list[np.ndarray], device=None) -> "ImageStack":
+    def of(images: list[np.ndarray], device=None) -> ImageStack:
         """Stack (H_v, W_v, C) float32 arrays (C the same for all)."""
         import torch
 
