@@ -276,3 +276,31 @@ def test_a_mesh_that_the_description_does_not_build_is_refused(tiny_dataset, loa
     moved = replace(mesh, vertices=mesh.vertices + np.float32(0.01))
     with pytest.raises(PipelineError, match="differs from the true mesh"):
         stage.true_scene(desc, moved, "")
+
+
+@pytest.mark.requires_vectorized
+def test_per_view_truth_of_an_estimated_camera_comes_from_the_true_atlas(tiny_dataset, load_stage):
+    """With the capture's camera the truth is the capture's ground truth; with another camera (SfM: the toy
+    pipeline's undistorted views are one pixel smaller, their principal point half a pixel off) the true atlas
+    through that camera, which for the capture's own camera agrees with the ground truth."""
+    from hybridscene.core.cameras import Camera, load_cameras
+    from hybridscene.render.gbuffer import render_gbuffer
+    from hybridscene.render.scene import mesh_scene
+
+    stage = load_stage("evaluate_materials")
+    d = tiny_dataset / "eval_000"
+    cam = load_cameras(d / "capture/gt/cameras.json")[0]
+    built = _true_atlas(tiny_dataset)
+    atlas = MaterialAtlas(built.atlas["diffuse"], built.atlas["specular"], built.atlas["roughness"])
+    scene = mesh_scene(built.mesh, uv=True)
+    gt, valid, source = stage.view_truth(cam, cam, d / "capture/gt", atlas, render_gbuffer(scene, cam))
+    assert source == "capture ground truth"
+    K = cam.K.copy()
+    K[0, 2] -= 0.5
+    K[1, 2] -= 0.5
+    sfm = Camera(cam.name, cam.width - 1, cam.height - 1, K, cam.R, cam.t)
+    est, est_valid, source = stage.view_truth(sfm, cam, d / "capture/gt", atlas, render_gbuffer(scene, sfm))
+    assert source == "true atlas through the view's camera" and est.diffuse.shape == (39, 63, 3)
+    both = valid[:-1, :-1] & est_valid
+    assert both.mean() > 0.5
+    assert np.abs(est.diffuse[both] - gt.diffuse[:-1, :-1][both]).mean() < 0.05  # the same surface, half a pixel off

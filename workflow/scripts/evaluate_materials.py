@@ -94,6 +94,16 @@ def true_scene(description: dict, mesh, true_atlas: str):
     return MaterialAtlas(a["diffuse"], a["specular"], a["roughness"]), "rebuilt from the description (data.toy_scene)"
 
 
+def view_truth(cam, true_cam, truth: Path, atlas_true: MaterialAtlas, gbuffer: dict):
+    """(true maps of the view, (H, W) bool valid, source): ``<truth>/<view>.exr`` when ``cam`` is the capture's
+    camera ``true_cam``, else (an estimated camera: SfM) the true atlas looked up through ``gbuffer`` (the true
+    mesh seen by ``cam``)."""
+    if true_cam is not None and same_camera(cam, true_cam):
+        gt = read_ground_truth(truth / f"{cam.name}.exr", cam)
+        return Maps(gt.diffuse, gt.specular, gt.roughness), gt.valid, "capture ground truth"
+    return atlas_in_view(atlas_true, gbuffer), gbuffer["valid"], "true atlas through the view's camera"
+
+
 def grey(values: np.ndarray) -> np.ndarray:
     """(H, W) values in [0, 1] -> (H, W, 3) linear RGB that displays as that grey level."""
     return np.repeat(srgb_to_linear(np.clip(values, 0, 1))[..., None], 3, axis=-1).astype(np.float32)
@@ -166,13 +176,8 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
                                                   np.ones(image.shape[:2], np.float32), st.valid.copy())
         g = render_gbuffer(scene, cam)
         gbufs[cam.name] = {"valid": g["valid"], "uv": g["uv"]}
-        if cam.name in true_cams and same_camera(cam, true_cams[cam.name]):
-            gt = read_ground_truth(Path(truth) / f"{cam.name}.exr", cam)
-            truths[cam.name], valid = Maps(gt.diffuse, gt.specular, gt.roughness), gt.valid
-            truth_source.add("capture ground truth")
-        else:
-            truths[cam.name], valid = atlas_in_view(atlas_true, g), g["valid"]
-            truth_source.add("true atlas through the view's camera")
+        truths[cam.name], valid, source = view_truth(cam, true_cams.get(cam.name), Path(truth), atlas_true, g)
+        truth_source.add(source)
         masks[cam.name] = valid & st.valid & g["valid"]
         if (i + 1) % 10 == 0 or i + 1 == len(cams):
             log.info("predicted %d / %d views (ours %.2f s, no_rp %.2f s per view)", i + 1, len(cams),
