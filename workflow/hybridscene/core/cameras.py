@@ -17,6 +17,9 @@ import numpy as np
 from .errors import PipelineError
 from .files import atomic_path
 
+# The largest image side a camera may have, in pixels (a larger one in cameras.json is taken as corrupt).
+MAX_SIDE = 65536
+
 # OpenCV camera axes expressed in Mitsuba camera axes (x and y flipped): x_mi = FLIP @ x_cv.
 _FLIP = np.diag([-1.0, -1.0, 1.0])
 
@@ -99,6 +102,13 @@ class Camera:
 
     @staticmethod
     def from_dict(d: dict) -> "Camera":
+        """A view of ``cameras.json``; ``ValueError`` for a size that is not a whole number of pixels in
+        1..:data:`MAX_SIDE`, or a K, R or t of the wrong shape or not finite."""
+        for key in ("width", "height"):
+            v = d[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or not 0 < v <= MAX_SIDE:
+                raise ValueError(f"camera {d.get('name')}: {key} {v!r} is not a whole number of pixels in "
+                                 f"1..{MAX_SIDE}")
         return Camera(str(d["name"]), int(d["width"]), int(d["height"]), d["K"], d["R"], d["t"])
 
 

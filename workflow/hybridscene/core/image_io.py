@@ -47,17 +47,17 @@ def write_exr(path: str | Path, channels: dict[str, np.ndarray], half: bool = Fa
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None or not out.open(str(tmp), spec):
-            raise PipelineError(f"cannot open for writing: {oiio.geterror()}", path)
+            raise PipelineError(f"cannot open for writing: {_one_line(oiio.geterror())}", path)
         ok = out.write_image(data)
         out.close()
         if not ok:
-            raise PipelineError(f"write failed: {oiio.geterror()}", path)
+            raise PipelineError(f"write failed: {_one_line(oiio.geterror())}", path)
 
 
 def exr_channel_names(path: str | Path) -> list[str]:
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise PipelineError(f"cannot read image: {oiio.geterror().strip()}", path)
+        raise PipelineError(f"cannot read image: {_one_line(oiio.geterror())}", path)
     names = list(inp.spec().channelnames)
     inp.close()
     return names
@@ -67,7 +67,7 @@ def exr_size(path: str | Path) -> tuple[int, int]:
     """(width, height) of an image file, from its header."""
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise PipelineError(f"cannot read image: {oiio.geterror().strip()}", path)
+        raise PipelineError(f"cannot read image: {_one_line(oiio.geterror())}", path)
     spec = inp.spec()
     inp.close()
     return int(spec.width), int(spec.height)
@@ -84,12 +84,12 @@ def read_exr(path: str | Path, channels: tuple[str, ...] | list[str], camera=Non
         raise PipelineError("file not found", path)
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise PipelineError(f"cannot read image: {oiio.geterror().strip()}", path)
+        raise PipelineError(f"cannot read image: {_one_line(oiio.geterror())}", path)
     names = list(inp.spec().channelnames)
     data = inp.read_image(format="float")
     inp.close()
     if data is None:
-        raise PipelineError(f"cannot read pixels: {oiio.geterror().strip()}", path)
+        raise PipelineError(f"cannot read pixels: {_one_line(oiio.geterror())}", path)
     data = np.asarray(data, dtype=np.float32)
     if data.ndim == 2:
         data = data[..., None]
@@ -226,11 +226,15 @@ def write_photo(path: str | Path, image_u8: np.ndarray, quality: int = 95) -> No
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None or not out.open(str(tmp), spec):
-            raise PipelineError(f"cannot open for writing: {oiio.geterror()}", path)
+            raise PipelineError(f"cannot open for writing: {_one_line(oiio.geterror())}", path)
         ok = out.write_image(np.ascontiguousarray(image_u8))
         out.close()
         if not ok:
-            raise PipelineError(f"write failed: {oiio.geterror()}", path)
+            raise PipelineError(f"write failed: {_one_line(oiio.geterror())}", path)
+        # OpenImageIO's PNG writer does not report a failed write (disk full): the file is checked instead.
+        problem = photo_file_problem(tmp)
+        if problem is not None:
+            raise PipelineError(f"write failed (disk full?): {problem}", path)
 
 
 def write_preview(path: str | Path, linear_rgb: np.ndarray) -> None:

@@ -102,6 +102,9 @@ def read_ply(path: str | Path) -> Mesh:
     v = stack("x", "y", "z", dtype=np.float32)
     if v is None:
         raise PipelineError("PLY vertex element lacks x, y, z", path)
+    if not np.all(np.isfinite(v)):
+        raise PipelineError(f"vertex coordinates contain NaN or Inf ({int(np.sum(~np.isfinite(v).all(1)))} vertices)",
+                            path)
     faces = None
     if "face" in ply:
         fd = ply["face"].data
@@ -109,6 +112,9 @@ def read_ply(path: str | Path) -> Mesh:
         faces = np.stack(fd[key]).astype(np.int32) if len(fd) else np.zeros((0, 3), np.int32)
         if faces.ndim != 2 or faces.shape[1] != 3:
             raise PipelineError("only triangle faces are supported", path)
+        if faces.size and (faces.min() < 0 or faces.max() >= len(v)):
+            raise PipelineError(f"face vertex index out of range: {faces.min()}..{faces.max()} for {len(v)} vertices",
+                                path)
         face_data = {n: np.asarray(fd[n]).astype(np.int32) for n in fd.dtype.names
                      if n != key and np.issubdtype(fd.dtype[n], np.integer) and fd.dtype[n].shape == ()} or None
     else:

@@ -11,7 +11,8 @@ Inputs and outputs are passed to ``main`` by name (the Snakemake rule names them
 ``params`` is built from the rule's ``params.stage`` dict (the stage's config section). The job's thread
 count (the rule's ``threads:``, or ``--threads N`` on the command line, default 1) is handed once, before
 ``main`` runs, to :func:`hybridscene.core.threads.set_threads`, which torch, Dr.Jit, pycolmap and pymeshlab
-read. A :class:`PipelineError` becomes one ``error:`` line on stderr (and the log) and exit status 1.
+read. A :class:`PipelineError`, or an ``OSError`` of a file the code opened itself (disk full, read-only
+folder), becomes one ``error:`` line on stderr (and the log) naming the file, and exit status 1.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import PipelineError
+from .files import read_yaml
 from .params import default_of, from_mapping, is_union
 from .threads import set_threads
 
@@ -53,9 +55,10 @@ def _guard(fn: Callable[[], None], name: str) -> None:
     start = time.perf_counter()
     try:
         fn()
-    except PipelineError as e:
-        log.error("%s failed: %s", name, e)
-        print(f"error: {e}", file=sys.stderr)
+    except (PipelineError, OSError) as e:  # OSError: a file the code opened itself (disk full, read-only, gone)
+        message = e if isinstance(e, PipelineError) or not e.filename else f"{e.filename}: {e.strerror}"
+        log.error("%s failed: %s", name, message)
+        print(f"error: {message}", file=sys.stderr)
         sys.exit(1)
     log.info("%s finished in %.1f s", name, time.perf_counter() - start)
 
@@ -122,9 +125,9 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
     def go():
         values = {}
         if params_file:
-            import yaml
-
-            values = yaml.safe_load(Path(params_file).read_text()) or {}
+            values = read_yaml(params_file) or {}
+            if not isinstance(values, dict):
+                raise PipelineError("a parameter file must map parameter names to values", params_file)
         # Flags given on the command line (the only fields in ``args``) override the file.
         values.update({f.name: args[f.name] for f in dataclasses.fields(params_cls) if f.name in args})
         params = params_from_dict(params_cls, values)

@@ -9,7 +9,7 @@ from pathlib import Path
 import yaml
 
 from ..core.errors import PipelineError
-from ..core.files import read_json
+from ..core.files import read_json, read_yaml
 from ..core.params import param
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png")
@@ -42,10 +42,7 @@ def _load_description(path: Path, chain: tuple[Path, ...]) -> dict:
     if key in chain:
         cycle = " -> ".join(str(p) for p in chain[chain.index(key):] + (key,))
         raise PipelineError(f"scene descriptions extend each other in a cycle: {cycle}", path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise PipelineError(f"invalid YAML ({e})", path) from None
+    data = read_yaml(path) or {}
     if not isinstance(data, dict):
         raise PipelineError("a scene description must be a mapping", path)
     base_ref = data.pop("extends", None)
