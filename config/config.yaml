@@ -284,6 +284,7 @@ predict_materials:
   model: ours
   weights: shipped
   scale: 0.5
+  precision: auto
 material_network:
   width: 32
   levels: 4
@@ -320,6 +321,7 @@ train_materials:
   checkpoint_every: 100
   log_every: 20
   validation_views: 32
+  precision: auto
   compile_loss: true
   cache_mb: 6000
 # Evaluation of the material estimation (rules/evaluate_materials.smk): results/<dataset>/report/materials.json
@@ -361,6 +363,7 @@ render_novel_view:
   gamma: 7.0
   filter_stride: 2
   kmeans_iterations: 8
+  merge_distance: 0.01
   heuristic_tolerance: 0.02
   tau_depth: 0.83
   geometry_threshold: 0.03

@@ -1249,6 +1249,11 @@ properties:
         maximum: 1.0
         exclusiveMinimum: 0.0
         default: 0.5
+      precision:
+        description: the networks' arithmetic (as train_materials.precision)
+        type: string
+        enum: [auto, float32, bfloat16]
+        default: auto
   material_network:
     description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
     type: object
@@ -1448,6 +1453,12 @@ properties:
         type: integer
         minimum: 1
         default: 32
+      precision:
+        description: 'the networks'' arithmetic: bfloat16 autocast (auto: where the device computes it natively,
+          e.g. CPUs with AMX; measured 2.1x faster steps here) or float32'
+        type: string
+        enum: [auto, float32, bfloat16]
+        default: auto
       compile_loss:
         description: 'compile the renderings of the loss with torch.compile (measured: 3x faster on the CPU; the
           first steps of each stage take about 2 minutes to compile)'
@@ -1652,6 +1663,11 @@ properties:
         type: integer
         minimum: 1
         default: 8
+      merge_distance:
+        description: 'PVM: two clusters whose depths are closer than this (metres) are one'
+        type: number
+        minimum: 0
+        default: 0.01
       heuristic_tolerance:
         description: 'PVM-H: layers within this fraction of the front-most depth blend'
         type: number

@@ -25,7 +25,7 @@ def main(cameras: str, image: str, stats: str, weights: str, maps: str, preview:
     nets, net_params, info = load_weights(weights, torch_device())
     rgb = read_rgb(image, cam)
     result, seconds = predict_view(nets, net_params, cam, rgb, read_statistics(stats, cam, geometry=True),
-                                   scale=params.scale)
+                                   scale=params.scale, precision=params.precision)
     log.info("%s: %s model (%s, trained %s of %s steps), %dx%d at scale %g in %.2f s on %s; %d pixels with maps",
              view, params.model, weights, info.get("step"), info.get("total_steps"), cam.width, cam.height,
              params.scale, seconds, torch_device(), int(result.valid.sum()))

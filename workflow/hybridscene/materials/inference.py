@@ -18,7 +18,7 @@ import numpy as np
 from ..core.cameras import Camera
 from ..core.image_io import MaterialView, ViewStatistics
 from ..core.params import param
-from .networks import NetworkParams, camera_normals, network_inputs, predict_maps
+from .networks import PRECISIONS, NetworkParams, autocast, camera_normals, network_inputs, predict_maps
 
 MODELS = ("ours", "no_rp")
 WEIGHT_SOURCES = ("shipped", "trained")
@@ -36,6 +36,7 @@ class PredictParams:
     scale: float = param(0.5, "the networks run at this fraction of the view's resolution (the training views are "
                          "320x192: 0.5 brings a 640x480 view to their pixel scale at a quarter of the time)",
                          exclusive_minimum=0.0, maximum=1.0)
+    precision: str = param("auto", "the networks' arithmetic (as train_materials.precision)", choices=PRECISIONS)
 
 
 def _resample(x, size, valid=None):
@@ -54,9 +55,9 @@ def _resample(x, size, valid=None):
 
 
 def predict_view(nets, net_params: NetworkParams, camera: Camera, image: np.ndarray, stats: ViewStatistics,
-                 device=None, scale: float = 1.0) -> tuple[MaterialView, float]:
+                 device=None, scale: float = 1.0, precision: str = "float32") -> tuple[MaterialView, float]:
     """(:class:`MaterialView` of ``camera``'s size, seconds). ``image`` (H, W, 3) linear RGB; ``stats`` with
-    its geometry (normals, depth, valid); ``scale``: see :class:`PredictParams`."""
+    its geometry (normals, depth, valid); ``scale``, ``precision``: see :class:`PredictParams`."""
     import torch
 
     if stats.valid is None or stats.normals is None or stats.depth is None:
@@ -80,7 +81,9 @@ def predict_view(nets, net_params: NetworkParams, camera: Camera, image: np.ndar
         normal = normal / normal.norm(dim=1, keepdim=True).clamp_min(1e-6)
         valid = (v > 0.5).float()
         d_in, s_in = network_inputs(*colours, depth, normal, valid, net_params)
-        d, s, r = (_resample(x, (h, w)).clamp(0.0, 1.0) for x in predict_maps(nets, d_in, s_in, net_params))
+        with autocast(device, precision):
+            maps = predict_maps(nets, d_in, s_in, net_params)
+        d, s, r = (_resample(x, (h, w)).clamp(0.0, 1.0) for x in maps)
     m = stats.valid[..., None]
 
     def back(x):

@@ -34,7 +34,8 @@ from ..core.errors import PipelineError
 from ..core.image_io import read_ground_truth, read_photo, read_statistics
 from ..core.params import param
 from .losses import MAPS, LossParams, draw_lights, material_loss, render_maps
-from .networks import NetworkParams, build_networks, camera_normals, network_inputs, predict_maps
+from .networks import (PRECISIONS, NetworkParams, autocast, build_networks, camera_normals, network_inputs,
+                       predict_maps)
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +69,9 @@ class TrainParams:
     checkpoint_every: int = param(100, "steps between checkpoints", minimum=1)
     log_every: int = param(20, "steps between progress lines", minimum=1)
     validation_views: int = param(32, "validation views, spread over the evaluation configurations", minimum=1)
+    precision: str = param("auto", "the networks' arithmetic: bfloat16 autocast (auto: where the device computes it "
+                           "natively, e.g. CPUs with AMX; measured 2.1x faster steps here) or float32",
+                           choices=PRECISIONS)
     compile_loss: bool = param(True, "compile the renderings of the loss with torch.compile (measured: 3x faster "
                                "on the CPU; the first steps of each stage take about 2 minutes to compile)")
     cache_mb: int = param(6000, "views kept in memory (float16) up to this size; the rest are read per step",
@@ -157,8 +161,10 @@ def run_networks(nets, batch: dict, net_params: NetworkParams, refined: bool | N
     return {"diffuse": d, "specular": s, "roughness": r}
 
 
-def validate(nets, cache: ViewCache, net_params: NetworkParams, device, refined: bool | None = None) -> dict:
-    """MSE per map over the valid pixels of all validation views (whole images), nets in eval mode."""
+def validate(nets, cache: ViewCache, net_params: NetworkParams, device, refined: bool | None = None,
+             precision: str = "float32") -> dict:
+    """MSE per map over the valid pixels of all validation views (whole images), nets in eval mode, in
+    ``precision`` (:func:`~.networks.autocast`)."""
     import torch
 
     nets.eval()
@@ -167,7 +173,8 @@ def validate(nets, cache: ViewCache, net_params: NetworkParams, device, refined:
     with torch.no_grad():
         for i in range(len(cache)):
             b = split(torch.as_tensor(cache[i][None].astype(np.float32), device=device))
-            pred = run_networks(nets, b, net_params, refined)
+            with autocast(device, precision):
+                pred = run_networks(nets, b, net_params, refined)
             v = b["valid"]
             for m in MAPS:
                 se[m] += float((((pred[m] - b[m]) ** 2) * v).sum() / pred[m].shape[1])
@@ -371,7 +378,8 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
             batch = split(torch.as_tensor(sample_batch(cache, params, step), device=device))
             # the refinement in the joint stage only (the confidences learn on trained tracks)
             refined = net_params.bilateral and stage == "joint"
-            pred = run_networks(nets, batch, net_params, refined)
+            with autocast(device, params.precision):
+                pred = run_networks(nets, batch, net_params, refined)
             # the maps of the track not trained in this stage are the truth (they only enter the renderings)
             used = {m: pred[m] if m in MAPS_OF_STAGE[stage] else batch[m] for m in MAPS}
             lights = draw_lights(params.batch, loss_params, gen, device)
@@ -395,7 +403,8 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
                 window, t_window = [], time.perf_counter()
             stage_end = stage_at(step, params)[0] != stage
             if step % params.validate_every == 0 or stage_end or step == total:
-                val = validate(nets, val_cache, net_params, device, net_params.bilateral and stage == "joint")
+                val = validate(nets, val_cache, net_params, device, net_params.bilateral and stage == "joint",
+                               params.precision)
                 history["validation"].append({"step": step, "stage": stage, **val})
                 log.info("%s validation at step %d: MSE %s", name, step,
                          ", ".join(f"{m} {v:.4f}" for m, v in val.items()))

@@ -1,7 +1,7 @@
 """Export the weights, report and curves of a material-network checkpoint (a run in progress, stopped or done):
 what is shipped in resources/models/ (README, "Material networks"). Not a Snakemake stage: people run it.
 
-    python workflow/scripts/export_material_weights.py --checkpoint results/models/materials/ours/checkpoint.pt \\
+    python -m hybridscene.materials.export --checkpoint results/models/materials/ours/checkpoint.pt \\
         --model ours --dataset results/dataset --out resources/models/materials_ours
 writes ``<out>.pt`` (float16 weights + summary), ``<out>.json`` (the report) and ``<out>_curves.png``.
 """
@@ -10,8 +10,8 @@ import argparse
 import logging
 from pathlib import Path
 
-from hybridscene.core import stage
-from hybridscene.materials.training import dataset_views, export_checkpoint, plot_curves
+from ..core import stage
+from .training import dataset_views, export_checkpoint, plot_curves
 
 log = logging.getLogger(__name__)
 
