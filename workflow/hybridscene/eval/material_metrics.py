@@ -432,7 +432,7 @@ def plot_report(report: dict, path: str | Path) -> None:
         ax.set_xticks(np.arange(3) + 0.4 - width / 2, ["diffuse", "specular", "roughness"])
         ax.set_yscale("log")
         ax.set_title(f"MSE {level}, {subset} pixels")
-    axes[0].legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
     ax = axes[-1]
     if "rerender" in report:
         lightings = list(report["rerender"])
@@ -442,10 +442,10 @@ def plot_report(report: dict, path: str | Path) -> None:
                    label=LABELS[m], color=colours[m])
         ax.set_xticks(np.arange(len(lightings)) + 0.25, lightings)
         ax.set_ylabel("PSNR (dB)")
-        ax.legend(fontsize=7)
     ax.set_title("re-rendering, all views")
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     fig.suptitle(f"material estimation on {', '.join(report['scenes'])}")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
     plt.close(fig)
