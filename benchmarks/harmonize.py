@@ -1,10 +1,11 @@
 """Harmonization accuracy against time: the Gaussian size, the graph-cut grid (full or downscaled), lambda, and
 the variance exclusion, on views of a synthetic scene after the pipeline's harmonize stages inputs exist.
 
-Per view, once: the G-buffer of the textured mesh (``mesh/textured.ply`` + ``mesh/texture.exr``), the rendered
-texture, the back-projected spread of ``harmonize/variance.ply`` and the true radiance and materials resampled
-into the metric camera (:func:`hybridscene.eval.harmonization_metrics.truth_in_view`). Then, per setting,
-:func:`hybridscene.appearance.harmonize.harmonize_image` on every view (timed on one thread) and the errors of
+Per view, once: the G-buffer of the textured mesh (``mesh/textured.ply``), the rendered textures (the reference
+of ``harmonize.passes`` 2, ``harmonize/normalized/texture.exr``, and of passes 1, ``mesh/texture.exr``), the
+back-projected spread of ``harmonize/variance.ply`` and the true radiance and materials resampled into the
+metric camera (:func:`hybridscene.eval.harmonization_metrics.truth_in_view`). Then, per setting,
+:func:`hybridscene.appearance.harmonize.harmonize_image` on every view (CPU seconds, one thread) and the errors of
 :class:`~hybridscene.eval.harmonization_metrics.HarmonizationErrors` (one global scale per setting over the
 views used). Writes ``results/<scene>/report/benchmark_harmonize.{json,md,png}``.
 
@@ -46,28 +47,33 @@ def prepare(scene_dir: Path, n_views: int):
     mesh = read_ply(scene_dir / "mesh/textured.ply")
     var = read_ply(scene_dir / "harmonize/variance.ply")
     std = np.stack([var.vertex_data[k] for k in ("std_r", "std_g", "std_b")], axis=1)
-    tex = read_texture(scene_dir / "mesh/texture.exr")
+    # The reference of harmonize.passes 2 (the bake of the globally normalized views) and of passes 1 (raw bake).
+    tex2 = read_texture(scene_dir / "harmonize/normalized/texture.exr")
+    tex1 = read_texture(scene_dir / "mesh/texture.exr")
     scene = mesh_scene(mesh, uv=True)
     true_scene = mesh_scene(read_ply(scene_dir / "capture/gt/mesh.ply"), "gt")
     views = []
     for cam in cams:
         g = render_gbuffer(scene, cam)
-        rendered, covered = render_textured(None, cam, tex.channels(), gbuffer=g)
-        valid = covered & (rendered[..., 3] >= 0.5) if tex.seen is not None else covered
+        refs = {}
+        for passes, tex in ((2, tex2), (1, tex1)):
+            rendered, covered = render_textured(None, cam, tex.channels(), gbuffer=g)
+            refs[passes] = (rendered[..., :3], covered & (rendered[..., 3] >= 0.5) if tex.seen is not None
+                            else covered)
         spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
         gt = read_ground_truth(scene_dir / "capture/gt" / f"{cam.name}.exr", true_cams[cam.name])
         truth = truth_in_view(true_scene, true_cams[cam.name], cam, gt.radiance, gt.depth, gt.valid, gt.specular,
                               gt.roughness, 0.01)
-        views.append((cam, read_rgb(scene_dir / "mvs/images" / f"{cam.name}.exr", cam), rendered[..., :3], valid,
-                      spread, truth))
+        views.append((cam, read_rgb(scene_dir / "mvs/images" / f"{cam.name}.exr", cam), refs, spread, truth))
         print(f"prepared {cam.name}", flush=True)
     return views
 
 
-def run_setting(views, params: HarmonizeParams) -> dict:
+def run_setting(views, params: HarmonizeParams, passes: int = 2) -> dict:
     errors = HarmonizationErrors(["raw", "ours"], EvaluateHarmonizeParams())
     seconds = []
-    for cam, raw, rendered, valid, spread, truth in views:
+    for cam, raw, refs, spread, truth in views:
+        rendered, valid = refs[passes]
         t0 = time.process_time()
         out, mask, _ = harmonize_image(raw, rendered, valid, spread, params)
         seconds.append(time.process_time() - t0)
@@ -81,9 +87,12 @@ def run_setting(views, params: HarmonizeParams) -> dict:
             "cpu_s_per_view": float(np.mean(seconds))}
 
 
-def settings(quick: bool) -> list[tuple[str, str, HarmonizeParams]]:
+def settings(quick: bool) -> list[tuple[str, str, HarmonizeParams, int]]:
+    """(group, name, parameters, passes) of every setting; passes 1 harmonizes towards the raw bake."""
     base = HarmonizeParams()
-    out = [("default", "default", base)]
+    out = [("default", "default", base), ("passes", "passes 1 (raw bake)", base, 1),
+           ("passes", "passes 1, global gain only", replace(base, mode="global", vd_mask=False), 1),
+           ("passes", "passes 2, global gain only", replace(base, mode="global", vd_mask=False))]
     for s in ((0.03, 0.1) if quick else (0.01, 0.02, 0.06, 0.1)):
         out.append(("sigma_fraction", f"sigma {s}", replace(base, sigma_fraction=s)))
     for k in ((2,) if quick else (2, 4)):
@@ -93,7 +102,7 @@ def settings(quick: bool) -> list[tuple[str, str, HarmonizeParams]]:
     out.append(("ablation", "no variance exclusion", replace(base, variance_threshold=1e9)))
     out.append(("ablation", "no trim", replace(base, trim_fraction=0.0)))
     out.append(("ablation", "no vd mask", replace(base, vd_mask=False)))
-    return out
+    return [o if len(o) == 4 else o + (2,) for o in out]
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -129,8 +138,8 @@ def main() -> None:
     scene_dir = REPO / "results" / args.scene
     views = prepare(scene_dir, args.views)
     rows = []
-    for group, name, params in settings(args.quick):
-        r = {"group": group, "setting": name, **run_setting(views, params)}
+    for group, name, params, passes in settings(args.quick):
+        r = {"group": group, "setting": name, **run_setting(views, params, passes)}
         rows.append(r)
         print(json.dumps(r), flush=True)
     report = scene_dir / "report"

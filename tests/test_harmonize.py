@@ -63,7 +63,8 @@ def test_hard_inputs_give_finite_outputs(case):
         np.testing.assert_allclose(out, image, atol=1e-6)
     else:
         np.testing.assert_allclose(out, target, atol=1e-4)
-    assert not mask.any()
+    if case != "saturated":  # an all-saturated view is brighter than the texture: it may be marked, unchanged
+        assert not mask.any()
 
 
 def test_gains_are_clamped_and_reported():
@@ -128,8 +129,8 @@ def test_mask_is_empty_on_diffuse_constant_and_random_images():
                   rng.uniform(0, 0.9, (40, 60, 3)).astype(np.float32)):
         valid = np.ones(image.shape[:2], bool)
         diffuse, info = diffuse_harmonize(image, image, valid, np.zeros(image.shape[:2]), p)
-        mask = view_dependent_mask(image, diffuse, np.zeros(image.shape[:2]), valid,
-                                   info["saturated"] | info["high_spread"], p)
+        mask = view_dependent_mask(image, diffuse, image, np.zeros(image.shape[:2]), valid,
+                                   info["saturated"] | info["high_spread"] | info["trimmed"], p)
         assert not mask.any()
 
 
@@ -138,8 +139,11 @@ def test_mask_of_black_and_saturated_images():
     for value in (0.0, 1.0):
         image = np.full((40, 60, 3), value, np.float32)
         valid = np.ones((40, 60), bool)
-        _, mask, _ = harmonize_image(image, np.full_like(image, 0.4), valid, np.zeros((40, 60)), p)
-        assert not mask.any()  # saturated but no brighter than its diffuse version: nothing view-dependent
+        out, mask, _ = harmonize_image(image, np.full_like(image, 0.4), valid, np.zeros((40, 60)), p)
+        # Black: darker than the texture, nothing view-dependent. Saturated everywhere: nothing to fit a gain on,
+        # brighter than the texture, so marked inside the confidence region; the image stays as it is.
+        assert mask.any() == (value == 1.0)
+        np.testing.assert_allclose(out, image, atol=1e-5)
     # Random view-dependence evidence: the mask stays inside the allowed region and the image border margin.
     rng = np.random.default_rng(2)
     image = rng.uniform(0, 1, (50, 70, 3)).astype(np.float32)

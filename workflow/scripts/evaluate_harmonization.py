@@ -85,6 +85,11 @@ def main(cameras: str, true_cameras: str, true_mesh: str, textured: str, texture
                                                               "poisson")}
     out["seconds_per_view"] = {f"median_{k}": float(np.median(v)) for k, v in secs.items()}
     out["seconds_per_view"]["max_total"] = float(np.max(secs["total"]))
+    cpu = [i["cpu_seconds"]["harmonize"] for i in infos_all if isinstance(i.get("cpu_seconds"), dict)]
+    if cpu:  # process CPU seconds of the harmonization alone (G-buffer excluded), one thread
+        out["seconds_per_view"]["median_cpu_harmonize"] = float(np.median(cpu))
+        out["seconds_per_view"]["median_cpu_render"] = float(np.median(
+            [i["cpu_seconds"]["render"] for i in infos_all if isinstance(i.get("cpu_seconds"), dict)]))
     out["clamped_fraction_max"] = float(max(i["clamped_fraction"] for i in infos_all))
     out["vd_fraction_mean"] = float(np.mean([i["vd_fraction"] for i in infos_all]))
     out["views"] = [c.name for c in cams]

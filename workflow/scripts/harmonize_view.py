@@ -45,12 +45,12 @@ def main(image: str, textured: str, texture: str, variance: str, cameras: str, h
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
 
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     g = render_gbuffer(mesh_scene(mesh, uv=True), cam)
     rendered, covered = render_textured(None, cam, tex.channels(), gbuffer=g)
     valid = covered & (rendered[..., 3] >= 0.5) if tex.seen is not None else covered
     spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     out, vd, summary = harmonize_image(img, rendered[..., :3], valid, spread, params)
     t3 = time.perf_counter()
     write_harmonized(harmonized, out)
@@ -59,6 +59,7 @@ def main(image: str, textured: str, texture: str, variance: str, cameras: str, h
     write_preview(preview, np.concatenate([img, rendered[..., :3], out, grey], axis=1))
     summary["seconds"].update({"load": t1 - t0, "render": t2 - t1, "harmonize": t3 - t2,
                                "total": time.perf_counter() - t0})
+    summary["cpu_seconds"] = {"render": c2 - c1, "harmonize": summary["cpu_seconds"]}
     summary.update({"view": view, "width": cam.width, "height": cam.height,
                     "valid_fraction": float(valid.mean())})
     log.info("%s: global gain %s, %.1f%% of the pixels used, %.2f%% gains clamped, %.2f%% view-dependent; "

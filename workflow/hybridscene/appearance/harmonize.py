@@ -14,15 +14,18 @@ All images are linear RGB float32 (H, W, 3) of one camera; ``colour_range`` (def
    ``[min_gain, max_gain]`` (the clamped fraction is reported).
 2. :func:`view_dependent_mask` - a binary graph cut (PyMaxflow) with labels {diffuse, view-dependent} on the
    4-neighbourhood grid (optionally a grid ``cut_downscale`` times smaller). With ``x = (s + lambda d) / (1 +
-   lambda)`` in [0, 1], ``s`` the colour spread and ``d`` the original-minus-harmonized luminance, each divided by
-   its scale and clipped to [0, 1]: the view-dependent label costs ``exp(1 - x)`` inside the confidence region
+   lambda)`` in [0, 1], ``s`` the colour spread and ``d`` the luminance of the harmonized image minus the
+   rendered texture (how much brighter the view is than the multi-view diffuse estimate; the issue's "original
+   minus harmonized" is about ``(1 - gain) I`` because the smooth gain keeps a highlight, so it cannot tell one),
+   each divided by its scale and clipped to [0, 1]: the view-dependent label costs ``exp(1 - x)`` inside the confidence region
    R (on the mesh, ``border_fraction`` of the larger side away from the image border) and is forbidden outside
    it, the diffuse label costs ``exp(x)``. (The issue writes the two exponentials the other way round; as
    written a large spread and a bright original would favour *diffuse*, so they are swapped here.) Pairwise:
    ``exp(c)`` for equal labels and ``exp(1 - c)`` for different ones, ``c = |c_p - c_q|^2 / contrast^2``
    clipped to [0, 1]; only the difference ``max(exp(1 - c) - exp(c), 0)`` (times ``pairwise_weight``) matters
    for a binary cut (the constant of equal labels cancels; the clip keeps the energy submodular). The cut is ANDed
-   with the pixels step 1 left out for being saturated or of high spread (grown by ``grow_px``), and regions
+   with the pixels step 1 left out for being saturated, of high spread or among the brightest ``trim_fraction``
+   (grown by ``grow_px``), and regions
    smaller than ``min_region_px`` are dropped.
 3. :func:`poisson_blend` - inside the mask the original's gradients, on its boundary the diffuse-harmonized
    image: one sparse solve (SciPy SuperLU) for all regions together (the system is block-diagonal, one block
@@ -234,22 +237,24 @@ def graph_cut(x: np.ndarray, allowed: np.ndarray, colour: np.ndarray, params: Ha
     return np.asarray(g.get_grid_segments(ids), bool) & allowed
 
 
-def view_dependent_mask(image: np.ndarray, harmonized: np.ndarray, spread: np.ndarray, valid: np.ndarray,
-                        candidates: np.ndarray, params: HarmonizeParams) -> np.ndarray:
-    """Step 2. (H, W) bool view-dependent pixels of ``image`` against its diffuse ``harmonized`` version;
-    ``spread`` (H, W) colour std, ``valid`` (H, W) bool on the mesh, ``candidates`` (H, W) bool the
-    saturated / high-spread pixels step 1 left out (the result is a subset of them, grown by ``grow_px``)."""
+def view_dependent_mask(image: np.ndarray, harmonized: np.ndarray, target: np.ndarray, spread: np.ndarray,
+                        valid: np.ndarray, candidates: np.ndarray, params: HarmonizeParams) -> np.ndarray:
+    """Step 2. (H, W) bool view-dependent pixels of ``image`` (H, W, 3): ``harmonized`` its diffuse-harmonized
+    version, ``target`` the rendered texture (the multi-view diffuse estimate), ``spread`` (H, W) colour std,
+    ``valid`` (H, W) bool on the mesh, ``candidates`` (H, W) bool the pixels step 1 left out for being saturated,
+    of high spread or among the brightest (the result is a subset of them, grown by ``grow_px``)."""
     from scipy import ndimage
 
     image = _check_rgb(image, "image")
     harmonized = _check_rgb(harmonized, "harmonized image")
+    target = _check_rgb(target, "rendered texture")
     shape = image.shape[:2]
     spread = _check_map(spread, shape, "spread", np.float32)
     valid = _check_map(valid, shape, "valid", bool)
     candidates = _check_map(candidates, shape, "candidates", bool)
     rng = params.colour_range
     s = np.clip(spread / (params.spread_scale * rng), 0.0, 1.0)
-    d = np.clip(luminance(image - harmonized) / (params.difference_scale * rng), 0.0, 1.0)
+    d = np.clip(luminance(harmonized - target) / (params.difference_scale * rng), 0.0, 1.0)
     x = (s + params.cut_lambda * d) / (1.0 + params.cut_lambda)
     margin = int(round(params.border_fraction * max(shape)))
     region = valid.copy()
@@ -325,13 +330,15 @@ def harmonize_image(image: np.ndarray, target: np.ndarray, valid: np.ndarray, sp
                     params: HarmonizeParams) -> tuple[np.ndarray, np.ndarray, dict]:
     """Steps 1-3 for one view (arguments as :func:`diffuse_harmonize`). Returns ((H, W, 3) float32 harmonized
     image, (H, W) bool view-dependent mask, info: ``global_gain``, ``clamped_fraction``, ``used_fraction``,
-    ``vd_fraction``, ``sigma_px``, ``seconds`` per step)."""
-    t0 = time.perf_counter()
+    ``vd_fraction``, ``sigma_px``, ``seconds`` per step (wall), ``cpu_seconds`` (process CPU time, all steps))."""
+    t0, c0 = time.perf_counter(), time.process_time()
     diffuse, info = diffuse_harmonize(image, target, valid, spread, params)
     t1 = time.perf_counter()
     mask = np.zeros(diffuse.shape[:2], bool)
     if params.vd_mask:
-        mask = view_dependent_mask(image, diffuse, spread, valid, info["saturated"] | info["high_spread"], params)
+        bright = info["trimmed"] & (luminance(image) > np.median(luminance(image)[valid]) if valid.any() else False)
+        candidates = info["saturated"] | info["high_spread"] | bright
+        mask = view_dependent_mask(image, diffuse, target, spread, valid, candidates, params)
     t2 = time.perf_counter()
     out = poisson_blend(image, diffuse, mask) if mask.any() else diffuse
     t3 = time.perf_counter()
@@ -339,7 +346,8 @@ def harmonize_image(image: np.ndarray, target: np.ndarray, valid: np.ndarray, sp
     summary = {"global_gain": [float(g) for g in info["global_gain"]], "clamped_fraction": info["clamped_fraction"],
                "used_fraction": float(info["used"].mean()), "vd_fraction": float(mask.mean()),
                "sigma_px": info["sigma_px"],
-               "seconds": {"diffuse": t1 - t0, "mask": t2 - t1, "poisson": t3 - t2}}
+               "seconds": {"diffuse": t1 - t0, "mask": t2 - t1, "poisson": t3 - t2},
+               "cpu_seconds": time.process_time() - c0}
     return out, mask, summary
 
 

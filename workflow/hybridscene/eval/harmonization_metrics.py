@@ -188,8 +188,13 @@ def write_report_table(path, report: dict) -> None:
              f"recall {mask.get('recall', 0):.3f}."]
     t = report.get("seconds_per_view")
     if t:
-        lines.append(f"Seconds per view (harmonize_view, median): {t.get('median_total', 0):.2f} total, "
-                     f"{t.get('median_harmonize', 0):.2f} harmonization alone.")
+        lines.append(f"Seconds per view (harmonize_view, median, wall): {t.get('median_total', 0):.2f} job, "
+                     f"{t.get('median_render', 0):.2f} G-buffer and texture lookup, {t.get('median_harmonize', 0):.2f} "
+                     f"harmonization (diffuse {t.get('median_diffuse', 0):.2f}, mask {t.get('median_mask', 0):.2f}, "
+                     f"Poisson {t.get('median_poisson', 0):.2f}).")
+        if "median_cpu_harmonize" in t:
+            lines.append(f"CPU seconds per view (median): {t['median_cpu_harmonize']:.2f} harmonization, "
+                         f"{t['median_cpu_render']:.2f} G-buffer.")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
 
