@@ -185,6 +185,46 @@ def test_select_neighbours_prefers_good_angles():
     assert 2.0 < out["a"]["depth_min"] < 2.8 and 3.2 < out["a"]["depth_max"] < 4.5
 
 
+def _pair_scores_loop(cams, pts, p):
+    """The pair scores as select_neighbours computed them before vectorization (one pair at a time)."""
+    from hybridscene.geometry.view_selection import angle_weight, visibility
+
+    vis, _ = visibility(cams, pts)
+    centers, fwd = np.stack([c.center for c in cams]), np.stack([c.forward for c in cams])
+    rays = centers[:, None, :] - pts[None]
+    rays /= np.maximum(np.linalg.norm(rays, axis=2, keepdims=True), 1e-12)
+    score = np.zeros((len(cams), len(cams)))
+    for i in range(len(cams)):
+        for j in range(i + 1, len(cams)):
+            both = vis[i] & vis[j]
+            if fwd[i] @ fwd[j] < np.cos(np.radians(p.max_view_angle_deg)) or not both.any():
+                continue
+            theta = np.degrees(np.arccos(np.clip(np.einsum("pk,pk->p", rays[i, both], rays[j, both]), -1, 1)))
+            score[i, j] = score[j, i] = angle_weight(theta, p.min_angle_deg, p.max_angle_deg, p.angle_sigma_deg).sum()
+    return score
+
+
+@pytest.mark.parametrize("max_block", [1 << 21, 500])  # one block of points, and many small ones
+def test_pair_scores_vectorized_equal_the_pairwise_loop(max_block):
+    from hybridscene.geometry.view_selection import SelectParams, pair_scores, visibility
+
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([-1, -1, -1], [1, 1, 1], (700, 3))
+    cams = []
+    for k in range(30):  # a ring, with views looking away (view angle gate) and views seeing nothing
+        a = 2 * np.pi * k / 30
+        target = [0, 0, 0] if k % 7 else [6 * np.sin(a), 0.5, 6 * np.cos(a)]
+        R, t = look_at([3 * np.sin(a), 0.3 * (k % 3), 3 * np.cos(a)], target, up=(0, 1, 0))
+        cams.append(Camera(f"v{k:02d}", 64, 48, intrinsics_from_fov(64, 48, 50 + k), R, t))
+    p = SelectParams()
+    vis, _ = visibility(cams, pts)
+    got = pair_scores(cams, pts, vis, p, max_block=max_block)
+    want = _pair_scores_loop(cams, pts, p)
+    assert (want > 0).sum() > 100 and (want == 0).sum() > 30
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(got, got.T)
+
+
 @pytest.mark.requires_vectorized
 def test_stages_end_to_end(synth, tmp_path, load_stage):
     """select_views -> estimate_depth (all views) -> refine_depth -> filter_depth -> fuse_depth; the refined

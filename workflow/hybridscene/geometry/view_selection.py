@@ -51,6 +51,40 @@ def visibility(cameras: list[Camera], points: np.ndarray) -> tuple[np.ndarray, n
     return vis, depth
 
 
+def pair_scores(cameras: list[Camera], points: np.ndarray, vis: np.ndarray, p: SelectParams,
+                max_block: int = 1 << 21) -> np.ndarray:
+    """(V, V) symmetric pair scores: per pair of views, the sum over the points both see (``vis``: (V, P)
+    bool) of :func:`angle_weight` of the triangulation angle at the point; 0 on the diagonal and for pairs whose
+    viewing directions differ by more than ``p.max_view_angle_deg``.
+
+    Vectorized per view over all its partners and the points it sees, in blocks of points of at most
+    ``max_block`` (view, point) unit rays (memory bounded at hundreds of views); the arc cosine and the fall-off
+    are evaluated only at co-visible entries outside [min_angle_deg, max_angle_deg] (weight 1 inside)."""
+    v = len(cameras)
+    centers = np.stack([c.center for c in cameras])
+    fwd = np.stack([c.forward for c in cameras])
+    usable = np.triu(fwd @ fwd.T >= math.cos(math.radians(p.max_view_angle_deg)), 1)  # (V, V), i < j
+    cos_lo, cos_hi = math.cos(math.radians(p.min_angle_deg)), math.cos(math.radians(p.max_angle_deg))
+    score = np.zeros((v, v))
+    step = max(1, max_block // v)
+    for start in range(0, len(points), step):
+        rays = centers[:, None, :] - points[None, start:start + step]  # (V, C, 3) unit rays point -> camera
+        rays /= np.maximum(np.linalg.norm(rays, axis=2, keepdims=True), 1e-12)
+        seen = vis[:, start:start + step]
+        for i in range(v):
+            partners, cols = np.nonzero(usable[i])[0], np.nonzero(seen[i])[0]
+            if not len(partners) or not len(cols):
+                continue
+            cos = np.clip(np.einsum("pk,jpk->jp", rays[i, cols], rays[partners][:, cols]), -1.0, 1.0)
+            both = seen[partners][:, cols]  # (J, Pi)
+            weight = both.astype(np.float64)
+            outside = both & ((cos > cos_lo) | (cos < cos_hi))
+            weight[outside] = angle_weight(np.degrees(np.arccos(cos[outside])), p.min_angle_deg, p.max_angle_deg,
+                                           p.angle_sigma_deg)
+            score[i, partners] += weight.sum(axis=1)
+    return score + score.T
+
+
 def select_neighbours(cameras: list[Camera], points: np.ndarray, p: SelectParams) -> dict:
     """Per view: the best ``p.num_neighbours`` source views and a depth range.
 
@@ -63,25 +97,7 @@ def select_neighbours(cameras: list[Camera], points: np.ndarray, p: SelectParams
         raise PipelineError(f"multi-view stereo needs at least 2 views, got {len(cameras)}")
     points = np.asarray(points, np.float64).reshape(-1, 3)
     vis, depth = visibility(cameras, points)
-    centers = np.stack([c.center for c in cameras])
-    fwd = np.stack([c.forward for c in cameras])
-    # Unit rays from each point to each camera centre, (V, P, 3), only where needed (small V * P).
-    rays = centers[:, None, :] - points[None]
-    rays /= np.maximum(np.linalg.norm(rays, axis=2, keepdims=True), 1e-12)
-    v = len(cameras)
-    score = np.zeros((v, v))
-    max_cos = math.cos(math.radians(p.max_view_angle_deg))
-    for i in range(v):
-        for j in range(i + 1, v):
-            if fwd[i] @ fwd[j] < max_cos:
-                continue
-            both = vis[i] & vis[j]
-            if not both.any():
-                continue
-            cosang = np.clip(np.einsum("pk,pk->p", rays[i, both], rays[j, both]), -1.0, 1.0)
-            theta = np.degrees(np.arccos(cosang))
-            score[i, j] = score[j, i] = angle_weight(theta, p.min_angle_deg, p.max_angle_deg,
-                                                     p.angle_sigma_deg).sum()
+    score = pair_scores(cameras, points, vis, p)
     out = {}
     lo_pct, hi_pct = p.depth_percentiles
     for i, c in enumerate(cameras):
