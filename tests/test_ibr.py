@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at
 from hybridscene.core.mesh_io import Mesh
-from hybridscene.ibr.pvm import PvmMeshParams, TileParams, build_tiles, depth_mesh
+from hybridscene.ibr import blend
+from hybridscene.ibr.pvm import PvmMeshParams, TileParams, build_tiles, depth_mesh, read_tiles, write_tiles
 from test_texturing import colour_fn, cube, psnr_of
 
 W, H = 96, 72
@@ -103,4 +104,168 @@ def test_renderers_match_truth(world):
     scores = {k: psnr_of(out[k]["image"][m], ref[m]) for k in ("tm", "ulr", "pvm_h", "pvm", "hybrid")}
     print(scores)
     assert all(v > 24 for v in scores.values()), scores
-    assert out["hybrid"]["share"]["tm"] > 0.5  # diffuse and well reconstructed: mostly TM
+    share = out["hybrid"]["share"]
+    assert share["tm"] > 0.5 and share["computed_pvm"] < 0.5, share  # diffuse, well reconstructed: mostly TM
+
+
+def test_depth_mesh_cuts_discontinuities_and_drops_islands():
+    cam = cameras(1, w=40, h=30)[0]
+    z = np.full((30, 40), 2.0, np.float32)
+    z[:, 20:] = 3.0  # a step: cut, not bridged
+    z[5:7, 5:7] = 1.0  # a 2x2 island (2 triangles): dropped
+    valid = np.ones_like(z, bool)
+    valid[0, 0] = False
+    m = depth_mesh(z, valid, cam, PvmMeshParams(depth_jump=0.03, min_island_faces=10))
+    zf = cam.world_to_camera(m.vertices[m.faces].reshape(-1, 3))[:, 2].reshape(-1, 3)
+    assert np.all(zf.max(1) - zf.min(1) < 0.05)  # no triangle spans the step
+    assert not np.any(np.abs(zf - 1.0) < 1e-3)  # the island is gone
+    # Every remaining vertex unprojects its own pixel: its s t give back the pixel it came from.
+    px = np.stack([m.uv[:, 0] * 40, (1 - m.uv[:, 1]) * 30], 1)
+    back, depth = cam.project(m.vertices)
+    assert np.allclose(back, px, atol=1e-3) and np.all(depth > 0)
+    # Faces are counter-clockwise on screen (positive signed area with y down means clockwise: check one sign).
+    p = back[m.faces]
+    area = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
+    assert np.all(area < 0) or np.all(area > 0)
+    empty = depth_mesh(z, np.zeros_like(valid), cam, PvmMeshParams())
+    assert len(empty.vertices) == 0 and len(empty.faces) == 0
+
+
+def test_tiles_partition_faces_and_round_trip(world, tmp_path):
+    t = world["tiles"]
+    for i, name in enumerate(t.views):
+        n_faces = len(world["meshes"][name].faces)
+        sel = t.view == i
+        assert t.count[sel].sum() == n_faces
+        assert sorted(t.order[name].tolist()) == list(range(n_faces))
+    write_tiles(tmp_path / "index.npz", t)
+    back = read_tiles(tmp_path / "index.npz")
+    assert back.views == t.views and np.array_equal(back.voxel, t.voxel) and np.array_equal(back.start, t.start)
+    assert np.allclose(back.grid.origin, t.grid.origin) and back.grid.fine == t.grid.fine
+    with np.load(tmp_path / "index.npz", allow_pickle=False) as z:
+        assert "order/view_000" in z.files
+
+
+def test_rasterizer_coverage_and_depth_test():
+    import torch
+    from hybridscene.ibr.raster import rasterize
+
+    # Two full-screen quads (as 4 triangles) at depths 2 and 1 in layer 0, the far one alone in layer 1.
+    quad = torch.tensor([[[0, 0], [8, 0], [0, 6]], [[8, 0], [8, 6], [0, 6]]], dtype=torch.float32)
+    xy = torch.cat([quad, quad, quad])
+    z = torch.tensor([[2.0] * 3, [2.0] * 3, [1.0] * 3, [1.0] * 3, [2.0] * 3, [2.0] * 3])
+    layer = torch.tensor([0, 0, 0, 0, 1, 1])
+    r = rasterize(xy, z, layer, 2, 8, 6)
+    assert torch.all(r.depth[0] == 1.0) and torch.all(r.depth[1] == 2.0)
+    assert torch.all((r.face[0] == 2) | (r.face[0] == 3))
+    assert torch.allclose(r.bary.sum(-1), torch.ones(2, 6, 8))
+    # A small triangle covers exactly the pixel centres inside it; one behind the near plane is dropped.
+    tri = torch.tensor([[[1.0, 1.0], [4.2, 1.0], [1.0, 3.2]], [[0, 0], [8, 0], [0, 6]]])
+    r = rasterize(tri, torch.tensor([[1.0] * 3, [-1.0] * 3]), torch.tensor([0, 0]), 1, 8, 6)
+    gy, gx = np.mgrid[0:6, 0:8] + 0.5
+    inside = (gx >= 1) & (gy >= 1) & ((gx - 1) / 3.2 + (gy - 1) / 2.2 <= 1)
+    assert np.array_equal(r.face[0].numpy() >= 0, inside) and inside.sum() == 3
+    empty = rasterize(torch.zeros((0, 3, 2)), torch.zeros((0, 3)), torch.zeros(0, dtype=torch.long), 3, 5, 4)
+    assert torch.all(empty.face == -1) and torch.all(empty.depth == 0)
+
+
+def test_ulr_weights_fewer_views_and_ties():
+    import torch
+
+    pen = torch.tensor([[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], [0.3, 0.1, 9, 9, 9, 9], [0.2, 9, 9, 9, 9, 9],
+                        [0.5, 0.5, 0.5, 0.5, 0.5, 0.5], [1, 1, 1, 1, 1, 1]])
+    valid = torch.tensor([[1, 1, 1, 1, 1, 1], [1, 1, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0], [1, 1, 1, 1, 1, 1],
+                          [0, 0, 0, 0, 0, 0]], dtype=torch.bool)
+    w = blend.ulr_weights(pen, valid, 4)
+    assert torch.allclose(w[:4].sum(1), torch.ones(4)) and float(w[4].sum()) == 0.0
+    assert (w[0] > 0).sum() == 4 and w[0, 4] == 0 and w[0, 0] > w[0, 3]  # the 4 best, better views weigh more
+    assert torch.all(w[1, :2] > 0) and w[1, 1] > w[1, 0]  # 2 candidates: both used
+    assert w[2, 0] == 1.0  # a single candidate
+    assert torch.allclose(w[3], torch.full((6,), 1 / 6))  # equal penalties (all tied for the best): equal weights
+    assert torch.isfinite(w).all()
+
+
+def test_ulr_penalty_grazing_and_degenerate():
+    import torch
+
+    pts = torch.tensor([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    novel = torch.tensor([0.0, 0.0, 1.0])
+    views = torch.tensor([[0.0, 0.0, 2.0], [5.0, 0.0, 1e-4], [1.0, 0.0, 0.0]])  # same ray; grazing; at the point
+    p = blend.ulr_penalty(pts, novel, views)
+    assert torch.isfinite(p).all() and p[0, 0] < 1e-3 + 0.1 and p[0, 1] > 1.4
+
+
+def test_two_means_empty_single_and_identical_clusters():
+    import torch
+
+    d = torch.tensor([[2.0, 2.0, 2.0, 0.0], [1.0, 0.0, 0.0, 0.0], [1.0, 1.01, 3.0, 3.02], [0.0, 0.0, 0.0, 0.0]])
+    v = torch.tensor([[1, 1, 1, 0], [1, 0, 0, 0], [1, 1, 1, 1], [0, 0, 0, 0]], dtype=torch.bool)
+    label, centres, counts = blend.two_means(d, v)
+    assert counts[0].tolist() == [3, 0] and centres[0, 0] == 2.0  # identical depths: one cluster, one empty
+    assert counts[1].tolist() == [1, 0]  # a single member
+    assert counts[2].tolist() == [2, 2] and abs(centres[2, 0] - 1.005) < 1e-5 and abs(centres[2, 1] - 3.01) < 1e-5
+    assert counts[3].tolist() == [0, 0] and torch.all(label[3] == -1)
+    col = torch.rand(4, 4, 3)
+    cc = blend.cluster_colours(col, torch.rand(4, 4), label)
+    assert torch.allclose(cc[1, 0], col[1, 0]) and torch.all(cc[0, 1] == 0) and torch.isfinite(cc).all()
+    # Spatial support over a 3x3 frame of one pixel each: empty clusters get none; shares finite and sum to 1.
+    cm, nm = torch.zeros(9, 2), torch.zeros(9, 2)
+    cm[:4], nm[:4] = centres, counts
+    s = blend.support_shares(blend.spatial_support(cm, nm, torch.arange(4), 3, 3, 3.0, 7.0), 7.0)
+    assert s[0, 1] == 0 and torch.allclose(s[:3].sum(1), torch.ones(3)) and float(s[3].sum()) == 0
+    # The front cluster of pixel 2 (supported by the one behind it, which it may hide) wins.
+    assert s[2, 0] > 0.83
+
+
+@pytest.mark.requires_vectorized
+def test_hybrid_picks_pvm_where_the_global_mesh_is_wrong(world):
+    """Global mesh without the cube: TM paints the ground on the cube; the hybrid switches to PVM there."""
+    r = renderer(world, "no_cube")
+    cam = cameras(1, phase=np.pi / 8, prefix="novel")[0]
+    ref, g = truth(world["scene"], cam)
+    out = r.render(cam)
+    from hybridscene.render.gbuffer import render_gbuffer
+    from hybridscene.render.scene import mesh_scene
+
+    cube_only = render_gbuffer(mesh_scene(cube(3)), cam)["valid"] & interior(g["depth"], g["valid"])
+    scores = {k: psnr_of(out[k]["image"][cube_only], ref[cube_only]) for k in ("tm", "ulr", "pvm", "hybrid")}
+    assert scores["hybrid"] > scores["tm"] + 10 and scores["hybrid"] > scores["ulr"] + 10, scores
+    assert abs(scores["hybrid"] - scores["pvm"]) < 3, scores
+    mask = out["hybrid"]["mask"]
+    assert mask[cube_only][:, 0].mean() > 0.9  # red = PVM on the cube
+    share = out["hybrid"]["share"]
+    assert 0 < share["pvm"] <= share["computed_pvm"] <= 1
+
+
+@pytest.mark.requires_vectorized
+def test_view_dependent_texture_selects_ulr(world):
+    r = renderer(world, vd=np.ones((8, 8), np.float32))
+    cam = cameras(1, phase=np.pi / 8, prefix="novel")[0]
+    share = r.render(cam, ("hybrid",))["hybrid"]["share"]
+    assert share["ulr"] > 0.8 and share["tm"] == 0.0
+
+
+@pytest.mark.requires_vectorized
+@pytest.mark.parametrize("case", ["unseen", "outside_grid", "looking_away", "inside_geometry", "grazing"])
+def test_hard_cameras(world, case):
+    """Pixels no input view sees are holes (marked, filled, counted); odd cameras give finite frames."""
+    r = renderer(world)
+    k = intrinsics_from_fov(W, H, 50.0)
+    eye, target = {"unseen": ([1.2, 0.4, 1.2], [1.45, -0.5, 1.45]), "outside_grid": ([30.0, 10.0, 0.0], [0, -0.2, 0]),
+                   "looking_away": ([0.0, 0.0, 3.0], [0.0, 0.0, 10.0]),
+                   "inside_geometry": ([0.05, 0.0, 0.05], [1.0, 0.0, 0.0]),
+                   "grazing": ([0.0, -0.47, 2.9], [0.0, -0.5, 0.0])}[case]
+    R, t = look_at(eye, target)
+    cam = Camera("novel", W, H, k, R, t)
+    out = r.render(cam)
+    for m in ("tm", "ulr", "pvm_h", "pvm", "hybrid"):
+        img, hole = out[m]["image"], out[m]["hole"]
+        assert img.shape == (H, W, 3) and np.isfinite(img).all() and hole.shape == (H, W)
+        if hole.any() and not hole.all():
+            assert np.all(img[hole].max(1) > 0)  # filled from the nearest coloured pixel
+    if case == "unseen":
+        assert out["ulr"]["hole"].sum() > 0
+    if case == "looking_away":
+        assert all(out[m]["hole"].all() for m in ("tm", "ulr", "pvm", "hybrid"))
+    if case == "outside_grid":
+        assert out["hybrid"]["share"]["pvm"] < 0.05

@@ -53,11 +53,11 @@ def ulr_weights(penalty, valid, k: int = 4):
     return w / torch.clamp(w.sum(1, keepdim=True), min=1e-12)
 
 
-def two_means(depth, valid, iterations: int = 8):
+def two_means(depth, valid, iterations: int = 8, merge: float = 0.0):
     """2-means of the (P, L) layer depths per pixel (``valid`` (P, L)): returns (label (P, L) int64, 0 the nearer
     cluster, -1 invalid; centres (P, 2) metres, 0 for an empty cluster; counts (P, 2) float32). Starts from the
-    nearest and farthest depth; identical depths give one cluster (the other empty), a pixel with one layer one
-    single-member cluster."""
+    nearest and farthest depth; identical depths, or centres closer than ``merge`` metres, give one cluster (the
+    other empty), a pixel with one layer one single-member cluster."""
     import torch
 
     inf = torch.full_like(depth, float("inf"))
@@ -72,6 +72,10 @@ def two_means(depth, valid, iterations: int = 8):
         c0 = torch.where(n0 > 0, torch.where(near, depth, 0).sum(1) / n0.clamp(min=1), c0)
         c1 = torch.where(n1 > 0, torch.where(far, depth, 0).sum(1) / n1.clamp(min=1), c1)
     far = valid & ((depth - c1[:, None]).abs() < (depth - c0[:, None]).abs())
+    far &= ((c1 - c0).abs() >= merge)[:, None]
+    if merge > 0:
+        n0 = (valid & ~far).sum(1)
+        c0 = torch.where(n0 > 0, torch.where(valid & ~far, depth, 0).sum(1) / n0.clamp(min=1), c0)
     label = torch.where(valid, far.long(), torch.full_like(far, -1, dtype=torch.int64))
     counts = torch.stack([(label == 0).sum(1), (label == 1).sum(1)], 1).float()
     centres = torch.stack([c0, c1], 1) * (counts > 0)

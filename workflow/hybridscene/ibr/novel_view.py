@@ -14,9 +14,9 @@ G-buffer of the global mesh per frame (:func:`hybridscene.render.gbuffer.render_
   blended by :func:`blend.heuristic_blend`.
 * Hybrid: per pixel outside the grid (or no global surface) -> ULR; geometrically uncertain (the dominant cluster
   of a PVM depth vote at 1/``mask_downscale`` resolution, share >= ``tau_depth``, differs from the global depth by
-  more than ``geometry_threshold``) -> PVM; else view-dependent texture > ``tau_var`` -> ULR; else TM. The one-hot
-  selection is blurred (``sigma_blur`` px) into weights and each algorithm runs only where its weight is
-  above ``min_weight``.
+  more than ``geometry_threshold``) -> PVM; else view-dependent texture > ``tau_var`` -> ULR; else TM. The PVM and
+  ULR regions grow by 2 ``sigma_blur`` (so that blurring does not mix TM into them), the one-hot selection is
+  blurred (``sigma_blur`` px) into weights and each algorithm runs only where its weight is above ``min_weight``.
 
 Pixels no algorithm could colour (no visible input view, no layer) are holes: filled from the nearest coloured
 pixel, marked in the ``hole`` map and counted. Images are linear RGB float32 (H, W, 3).
@@ -64,6 +64,8 @@ class IbrParams:
     filter_stride: int = param(2, "PVM spatial filter: neighbours on a lattice of this many pixels within 2 sigma",
                                minimum=1)
     kmeans_iterations: int = param(8, "PVM: iterations of the per-pixel 2-means on depth", minimum=1)
+    merge_distance: float = param(0.01, "PVM: two clusters whose depths are closer than this (metres) are one",
+                                  minimum=0)
     heuristic_tolerance: float = param(0.02, "PVM-H: layers within this fraction of the front-most depth blend",
                                        minimum=0)
     tau_depth: float = param(0.83, "hybrid: share of the dominant cluster for a PVM depth vote", minimum=0, maximum=1)
@@ -393,7 +395,7 @@ class _Frame:
 
         p = self.p
         t0 = time.perf_counter()
-        label, centres, counts = blend.two_means(L["depth"], L["valid"], p.kmeans_iterations)
+        label, centres, counts = blend.two_means(L["depth"], L["valid"], p.kmeans_iterations, p.merge_distance)
         col = blend.cluster_colours(L["colour"], L["penalty"], label, p.ulr_blend) if colour else None
         _add(sec, "cluster_blend", t0)
         t0 = time.perf_counter()
@@ -453,15 +455,23 @@ class _Frame:
             torch.as_tensor(r.grid.extent, dtype=torch.float32, device=r.dev)
         in_grid = valid & ((rel >= 0) & (rel <= 1)).all(2)
         voted = vmap > 0
-        uncertain = voted & (~valid | ((vmap - self.depth).abs() > p.geometry_threshold))
+        # The vote of a block of s x s pixels is compared with the range of the global depth over the block.
+        lo, hi = _block_range(torch.where(valid, self.depth, torch.full_like(self.depth, float("nan"))), s, h, w)
+        off = (vmap < lo - p.geometry_threshold) | (vmap > hi + p.geometry_threshold) | torch.isnan(lo)
+        uncertain = voted & (~valid | off)
+        # Strips thinner than 3 pixels (a silhouette seen one pixel off by the vote) are not uncertain geometry.
+        from scipy.ndimage import binary_opening
+
+        uncertain = torch.as_tensor(binary_opening(uncertain.cpu().numpy(), np.ones((3, 3), bool)), device=r.dev)
         vd = torch.zeros((h, w), device=r.dev)
         if r.vd is not None:
             from ..render.scene import sample_atlas
 
             idx = torch.nonzero(valid.view(-1)).squeeze(1).cpu().numpy()
             vd.view(-1)[idx] = torch.as_tensor(sample_atlas(r.vd, self.uv[idx]), device=r.dev)
-        use_pvm = uncertain
-        use_ulr = ~use_pvm & (~in_grid | (vd > p.tau_var))
+        # PVM and ULR regions grow by 2 sigma_blur before the blur, so that they keep their full weight inside.
+        use_pvm = _grow(uncertain, 2 * p.sigma_blur)
+        use_ulr = _grow(~uncertain & (~in_grid | (vd > p.tau_var)), 2 * p.sigma_blur) & ~use_pvm
         use_tm = ~use_pvm & ~use_ulr & valid
         onehot = torch.stack([use_pvm, use_tm, use_ulr], -1).float().cpu().numpy()
         if p.sigma_blur > 0:
@@ -499,6 +509,35 @@ class _Frame:
                         "ulr": float(hard[..., 2].mean()),
                         "computed_pvm": float(len(pvm_pix)) / (w * h), "computed_ulr": float(len(ulr_pix)) / (w * h)}
         return res
+
+
+def _block_range(depth, s: int, h: int, w: int):
+    """(H, W) min and max of ``depth`` (NaN = no surface, ignored; NaN where a block has none) over the s x s block
+    of each pixel."""
+    import torch
+
+    if s == 1:
+        return depth, depth
+    hp, wp = -(-h // s) * s, -(-w // s) * s
+    d = torch.nn.functional.pad(depth[None, None], (0, wp - w, 0, hp - h), value=float("nan"))
+    inf = torch.full_like(d, float("inf"))
+    hi = torch.nn.functional.max_pool2d(torch.where(torch.isnan(d), -inf, d), s)
+    lo = -torch.nn.functional.max_pool2d(torch.where(torch.isnan(d), -inf, -d), s)
+    nan = torch.isinf(hi)
+    hi, lo = torch.where(nan, float("nan"), hi), torch.where(nan, float("nan"), lo)
+    up = [x[0, 0].repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w] for x in (lo, hi)]
+    return up[0], up[1]
+
+
+def _grow(mask, radius: float):
+    """(H, W) bool torch mask grown by ``radius`` pixels (Euclidean)."""
+    import torch
+    from scipy.ndimage import distance_transform_edt
+
+    m = mask.cpu().numpy()
+    if radius <= 0 or not m.any():
+        return mask
+    return torch.as_tensor(distance_transform_edt(~m) <= radius, device=mask.device)
 
 
 def math_pi() -> float:
