@@ -337,6 +337,7 @@ evaluate_materials:
   novel_views: 4
   novel_height: 0.3
   rerender_spp: 16
+  rerender_width: 320
   added_light: [0.3, 0.85, 0.7]
   added_light_intensity: 2.0
   capture_light_scale: 0.5

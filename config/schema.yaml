@@ -1531,6 +1531,11 @@ properties:
         type: integer
         minimum: 1
         default: 16
+      rerender_width:
+        description: re-renderings at most this many pixels wide (wider cameras downscaled by an integer factor)
+        type: integer
+        minimum: 16
+        default: 320
       added_light:
         description: 'modified lighting: a point light added at these fractions (x, y, z; 0 = min, 1 = max) of the
           mesh''s bounding box'

@@ -116,7 +116,7 @@ def test_goals_dssim_and_helpers(tmp_path):
     assert dssim(img, img) == pytest.approx(0.0, abs=1e-9)
     a, b = dssim(np.clip(img + 0.05 * rng.normal(size=img.shape), 0, 1), img), dssim(np.zeros_like(img), img)
     assert 0 < a < b <= 0.5 + 1e-6
-    assert evenly_spaced(list("abcdefghij"), 3) == ["a", "e", "j"] and evenly_spaced(list("ab"), 5) == ["a", "b"]
+    assert evenly_spaced(list("abcdefghij"), 3) == ["a", "d", "g"] and evenly_spaced(list("ab"), 5) == ["a", "b"]
     (tmp_path / "b.tsv").write_text("s\th:m:s\tmax_rss\n43.59\t0:00:43\t617.08\n")
     (tmp_path / "x.log").write_text("2026 __main__ INFO: view_037: 34 candidate views, 61440 pixels, 0 seen by no "
                                     "other view, mean 9.09 views, 0.29 s\n2026 __main__ INFO: 40 views in 39.2 s\n")

@@ -64,6 +64,8 @@ class EvaluateMaterialsParams:
     novel_height: float = param(0.3, "novel views: camera heights raised by this, m")
     rerender_spp: int = param(16, "samples per pixel of the re-renderings (then OIDN, the capture's quality)",
                               minimum=1)
+    rerender_width: int = param(320, "re-renderings at most this many pixels wide (wider cameras downscaled by an "
+                                "integer factor)", minimum=16)
     added_light: list[float] = param([0.3, 0.85, 0.7], "modified lighting: a point light added at these fractions "
                                      "(x, y, z; 0 = min, 1 = max) of the mesh's bounding box",
                                      items={"minimum": 0, "maximum": 1})
@@ -216,11 +218,12 @@ def atlas_in_view(atlas, gbuffer: dict) -> Maps:
     return Maps(*out)
 
 
-def evenly_spaced(names: list[str], k: int) -> list[str]:
-    """``k`` of ``names`` spread evenly over the list (all of them when k >= len)."""
+def evenly_spaced(names: list, k: int) -> list:
+    """``k`` of ``names`` spread evenly round the list (every ``len / k``-th from the first; views on a closed
+    camera path), all of them when k >= len."""
     if k >= len(names):
         return list(names)
-    return [names[i] for i in np.linspace(0, len(names) - 1, k).round().astype(int)]
+    return [names[i * len(names) // k] for i in range(k)]
 
 
 def goals(overall: dict) -> dict:

@@ -137,10 +137,13 @@ def rerender_scores(mesh: Mesh, true_atlas: dict, atlases: dict[str, dict], desc
                     input_cameras: list[Camera], a_min: float, max_depth: int, denoise_quality: str,
                     params: EvaluateMaterialsParams) -> tuple[dict, dict]:
     """Re-render the truth and each of ``atlases`` at ``rerender_views`` of ``input_cameras`` and at the
-    :func:`novel_cameras`, under both lightings. Returns (report {lighting: {"exposure", "seconds", "views":
-    {kind: [names]}, "scores": {kind: {method: {"psnr", "dssim"} (means over the views)}}, "per_view"}},
-    previews {lighting: {method: [display images of the first input and the first novel view]}})."""
-    cams = {"input": evenly_spaced(input_cameras, params.rerender_views), "novel": novel_cameras(description, params)}
+    :func:`novel_cameras` (at most ``rerender_width`` pixels wide), under both lightings. Returns (report
+    {lighting: {"exposure", "seconds", "views": {kind: [names]}, "scores": {kind: {method: {"psnr", "dssim"}
+    (means over the views)}}, "per_view"}}, previews {lighting: {method: [display images of the first input and
+    the first novel view]}})."""
+    cams = {k: [c.scaled(-(-c.width // params.rerender_width)) for c in v] for k, v in
+            (("input", evenly_spaced(input_cameras, params.rerender_views)),
+             ("novel", novel_cameras(description, params)))}
     ordered = cams["input"] + cams["novel"]
     capture = capture_lighting(description)
     lightings = {"capture": capture, "modified": modified_lighting(capture, mesh, params)}
