@@ -147,9 +147,13 @@ def tiny_dataset(tmp_path_factory):
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
     """The tiny toy configuration run by Snakemake from capture to the textured mesh and its reports, once per
-    session, in a temporary folder (tests/tiny_pipeline.py). Read-only for the tests that share it."""
+    session, in a temporary folder (tests/tiny_pipeline.py). Read-only for the tests that share it.
+    ``HYBRIDSCENE_TEST_TINY_RUN=DIR``: use the run already in DIR (a finished run of the same code, for
+    developers rerunning the slow tests; CI never sets it)."""
     from tiny_pipeline import TARGETS, snakemake
 
+    if os.environ.get("HYBRIDSCENE_TEST_TINY_RUN"):
+        return Path(os.environ["HYBRIDSCENE_TEST_TINY_RUN"])
     workdir = tmp_path_factory.mktemp("tiny")
     snakemake(workdir, "--cores", "2", *TARGETS)
     return workdir

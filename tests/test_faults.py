@@ -34,7 +34,7 @@ KILLED = [
     ("meshing", f"{SCENE}/mvs/global_mesh.ply", "mesh_points.tsv"),
     ("texturing", f"{SCENE}/mesh/textured.ply", "texture_mesh.tsv"),
 ]
-KILL_AT = 0.5
+KILL_AT, KILL_MAX_S = 0.5, 20.0  # at half of the job's time, at most 20 s after it started
 
 
 def checksums(*roots: Path) -> dict[str, str]:
@@ -86,7 +86,7 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
     files = result_files(tiny_run)
     inputs = checksums(REPO / "resources/scenes", REPO / "config")
     (work / target).unlink()
-    delay = KILL_AT * _job_seconds(tiny_run, benchmark)
+    delay = min(KILL_AT * _job_seconds(tiny_run, benchmark), KILL_MAX_S)
     command = _command(work, target)
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     started = _wait_for_job(proc, work, family)
