@@ -41,6 +41,8 @@ rule evaluate_materials_config:
     params:
         stage=lambda w: stage_params("evaluate_materials"),
         merge=lambda w: stage_params("merge_materials"),
+        # The dataset's views are at the training resolution: the networks run at their full size.
+        predict=lambda w: {**stage_params("predict_materials"), "scale": 1.0},
         name=lambda w: w.config,
         truth=lambda w: f"results/{w.dataset}/{w.config}/capture/gt",
         images=lambda w: f"results/{w.dataset}/{w.config}/capture/images",
@@ -82,6 +84,7 @@ rule evaluate_materials_scene:
     params:
         stage=lambda w: stage_params("evaluate_materials"),
         merge=lambda w: stage_params("merge_materials"),
+        predict=lambda w: stage_params("predict_materials"),
         name=lambda w: w.scene,
         truth=lambda w: f"results/{w.scene}/capture/gt",
         images=stats_image_folder,

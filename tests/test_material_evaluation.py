@@ -217,7 +217,7 @@ def test_stage_on_a_held_out_tiny_configuration(tiny_dataset, tiny_weights, tmp_
                cameras=str(d / "capture/gt/cameras.json"), true_cameras=str(d / "capture/gt/cameras.json"),
                truth=str(d / "capture/gt"), images=str(d / "capture/images"), stats=str(d / "stats"),
                weights_ours=str(tiny_weights["ours"]), weights_no_rp=str(tiny_weights["no_rp"]),
-               means=str(tmp_path / "means.json"), params=params, name="eval_000",
+               means=str(tmp_path / "means.json"), params=params, name="eval_000", predict={"scale": 1.0},
                stats_benchmark=str(tmp_path / "missing.tsv"), **files)
     rep = read_json(out / "eval_000.json")
     assert rep["per_view_truth"] == ["capture ground truth"] and "rebuilt" in rep["true_atlas"]
@@ -240,7 +240,7 @@ def test_stage_on_a_held_out_tiny_configuration(tiny_dataset, tiny_weights, tmp_
     assert abs(view["texture"]["pixels"] - n) <= 0.01 * n
     assert view["texture"]["specular"] == pytest.approx(sse_s / n, rel=0.02)
     assert view["constant"]["roughness"] == pytest.approx(sse_c / n, rel=0.02)
-    assert rep["seconds"]["statistics"]["per_view_benchmark"] is None
+    assert rep["seconds"]["statistics"]["per_view_benchmark"] is None and rep["seconds"]["network_scale"] == 1.0
     assert [r["views"] for r in rep["seconds"]["merge_by_view_count"]] == [1, 3]
     rr = rep["rerender"]
     assert set(rr) >= {"capture", "modified"} and rr["modified"]["views"] == {"input": ["view_000"],

@@ -119,8 +119,8 @@ def maps_strip(maps, size: tuple[int, int] | None = None) -> np.ndarray:
 
 def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: str, images: str, stats: str,
          weights_ours: str, weights_no_rp: str, means: str, report: str, preview_atlas: str, preview_views: str,
-         preview_rerender: str, params: Params, name: str = "", merge: dict | None = None, true_atlas: str = "",
-         stats_benchmark: str = "", stats_log: str = "") -> None:
+         preview_rerender: str, params: Params, name: str = "", merge: dict | None = None,
+         predict: dict | None = None, true_atlas: str = "", stats_benchmark: str = "", stats_log: str = "") -> None:
     """Evaluate the scene ``name`` (see the module docstring).
 
     Inputs: ``description`` (scene YAML), ``mesh`` (true mesh PLY with s t), ``cameras`` (cameras.json of the
@@ -128,7 +128,9 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     GroundTruthView), ``images`` (folder: linear ``.exr`` or 8-bit ``.png``), ``stats`` (folder of
     ``material_stats`` EXRs with geometry), ``weights_ours`` / ``weights_no_rp`` (network files), ``means`` (JSON
     of the training set's mean maps), optional ``true_atlas`` (EXR), ``stats_benchmark`` / ``stats_log``
-    (Snakemake benchmark and log of the statistics, file or folder; read where they exist).
+    (Snakemake benchmark and log of the statistics, file or folder; read where they exist); ``merge`` and
+    ``predict``: the merge_materials and predict_materials settings (of the latter the networks' ``scale`` and
+    ``precision``; the models and weights are this stage's).
 
     Outputs: ``report`` (JSON), ``preview_atlas`` (PNG: rows truth, ours, no_rp, texture; columns D, S, R),
     ``preview_views`` (PNG of the first view: photo row, then truth, ours, ours_im, no_rp, no_rp_im, texture,
@@ -136,7 +138,7 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     texture; a 1-pixel placeholder without re-rendering).
     """
     from hybridscene.core.threads import torch_device
-    from hybridscene.materials.inference import predict_view
+    from hybridscene.materials.inference import PredictParams, predict_view
     from hybridscene.materials.training import load_weights
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
@@ -154,6 +156,7 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     atlas_true, how = true_scene(desc, m, true_atlas)
     size = (atlas_true.diffuse.shape[1], atlas_true.diffuse.shape[0])
     merge_params = from_mapping(MergeParams, merge or {}, "merge_materials")
+    pp = from_mapping(PredictParams, predict or {}, "predict_materials")
     mean_maps = read_json(means)
     log.info("%s: %d views, true atlas %dx%d %s; glossy: specular luminance > %g and roughness < %g", name,
              len(cams), size[0], size[1], how, params.glossy_specular, params.glossy_roughness)
@@ -170,7 +173,8 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
         st = read_statistics(Path(stats) / f"{cam.name}.exr", cam, geometry=True)
         image = load_image(Path(images), cam)
         for k, (n, net_params, _) in nets.items():
-            views[k][cam.name], seconds = predict_view(n, net_params, cam, image, st, device)
+            views[k][cam.name], seconds = predict_view(n, net_params, cam, image, st, device, scale=pp.scale,
+                                                       precision=pp.precision)
             predict_seconds[k].append(seconds)
         views["texture"][cam.name] = MaterialView(np.clip(image, 0, 1), np.zeros_like(image),
                                                   np.ones(image.shape[:2], np.float32), st.valid.copy())
@@ -236,7 +240,7 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
         "merge": {k: {"seconds": v, "per_view": v / len(cams)} for k, v in merge_seconds.items()},
         "merge_by_view_count": by_count,
         "pixels_per_view": int(cams[0].width * cams[0].height),
-        "device": str(device),
+        "device": str(device), "network_scale": pp.scale, "precision": pp.precision,
     }
     stat_s = bench if bench is not None else (seconds["statistics"]["per_view_compute"] or 0.0)
     seconds["ours_per_view"] = {"statistics": stat_s, "prediction": pred["ours"],
