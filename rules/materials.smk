@@ -63,7 +63,7 @@ rule predict_materials:
         image=lambda w: f"{stats_image_folder(w)}/{w.view}.exr",
         stats="results/{scene}/materials/stats/{view}.exr",
         cameras=rules.metric_cameras.output.metric,
-        weights=lambda w: material_weights(),
+        network=lambda w: material_weights(),
     output:
         maps="results/{scene}/materials/views/{view}.exr",
         preview="results/{scene}/materials/previews/{view}.png",

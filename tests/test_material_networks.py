@@ -218,6 +218,11 @@ def test_predict_view_from_saved_weights(tiny_dataset, tmp_path, load_stage):
     """The predict_materials stage on a dataset view (64x40: padded to the network's multiple and cropped back)
     with weights from a short training: maps of the view's size in [0, 1], zero where the view sees no surface,
     a preview strip; statistics without geometry are a clear error."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
     from hybridscene.core.cameras import load_cameras
     from hybridscene.core.colour import decode_8bit
     from hybridscene.core.image_io import read_material_view, read_photo, read_statistics, write_rgb
@@ -234,7 +239,7 @@ def test_predict_view_from_saved_weights(tiny_dataset, tmp_path, load_stage):
     write_rgb(image, decode_8bit(read_photo(tiny_dataset / f"eval_000/capture/images/{cam.name}.png")))
     stats = tiny_dataset / f"eval_000/stats/{cam.name}.exr"
     stage = load_stage("predict_materials")
-    stage.main(cameras=str(cams), image=str(image), stats=str(stats), weights=str(tmp_path / "model/weights.pt"),
+    stage.main(cameras=str(cams), image=str(image), stats=str(stats), network=str(tmp_path / "model/weights.pt"),
                maps=str(tmp_path / "maps.exr"), preview=str(tmp_path / "preview.png"), view=cam.name,
                params=PredictParams())
     out = read_material_view(tmp_path / "maps.exr", cam)
@@ -244,6 +249,9 @@ def test_predict_view_from_saved_weights(tiny_dataset, tmp_path, load_stage):
         assert np.isfinite(m).all() and m.min() >= 0 and m.max() <= 1
         assert not m[~out.valid].any()
     assert read_photo(tmp_path / "preview.png").shape == (40, 4 * 64, 3)
+    res = subprocess.run([sys.executable, str(REPO / "workflow/scripts/predict_materials.py"), "--help"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0 and "--network" in res.stdout
     nets, net_params, _ = load_weights(tmp_path / "model/weights.pt")
     full = predict_view(nets, net_params, cam, read_photo(tmp_path / "preview.png")[:, :64].astype(np.float32) / 255,
                         st, scale=1.0)[0]
