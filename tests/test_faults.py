@@ -35,6 +35,8 @@ KILLED = [
     ("texturing", f"{SCENE}/mesh/textured.ply", "texture_mesh.tsv"),
 ]
 KILL_AT, KILL_MAX_S = 0.5, 20.0  # at half of the job's time, at most 20 s after it started
+# What the tiny toy runs read of the repository: the scene descriptions and the configuration.
+INPUTS = (REPO / "resources/scenes", REPO / "config/config.yaml")
 
 
 def checksums(*roots: Path) -> dict[str, str]:
@@ -84,7 +86,7 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
     """SIGKILL to Snakemake and its job (every process of the run at once, as a crash or an OOM kill would),
     then the same command again: it completes, and every file equals the uninterrupted run's."""
     files = result_files(tiny_run)
-    inputs = checksums(REPO / "resources/scenes", REPO / "config")
+    inputs = checksums(*INPUTS)
     (work / target).unlink()
     delay = min(KILL_AT * _job_seconds(tiny_run, benchmark), KILL_MAX_S)
     command = _command(work, target)
@@ -99,15 +101,22 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
         except ProcessLookupError:
             pass
     proc.wait(30)
-    assert not (work / target).exists(), "a killed job left its output at the final path"
+    # No partial file at a final path: what the killed job had written there is complete (its other
+    # outputs, e.g. the first views of a render batch) or absent.
+    present = [f for f in files if (work / f).exists()]
+    assert target not in present or family == "capture", f"{target} written before the kill at {delay:.1f} s"
+    partial = compare_runs(tiny_run, work, present)
+    assert not partial, partial
     assert any((work / ".snakemake/incomplete").iterdir()), "Snakemake did not mark the killed job incomplete"
-    res = snakemake(work, *LOCAL, target)  # the same command
+    # Snakemake's lock outlives a killed run (it cannot tell a stale lock): --unlock, then the same command.
+    snakemake(work, "--unlock", target)
+    res = snakemake(work, *LOCAL, target)
     assert "Finished job" in res.stdout + res.stderr
     leftovers = [p for p in (work / SCENE).rglob(".*.tmp-*")]
     assert not leftovers, leftovers
     diffs = compare_runs(tiny_run, work, sorted(set(files) | set(result_files(work))))
     assert not diffs, diffs
-    assert checksums(REPO / "resources/scenes", REPO / "config") == inputs
+    assert checksums(*INPUTS) == inputs
     print(f"\n{family}: killed {len(victims)} processes after {delay:.1f} s, rerun equal in {len(files)} files")
 
 
@@ -139,12 +148,12 @@ def _wait_for_job(proc: subprocess.Popen, work: Path, family: str, timeout: floa
 def test_two_runs_give_identical_files(tiny_run, tmp_path):
     """The tiny toy scene run again from scratch in another folder: every file the same (tests/tiny_pipeline.py:
     bytes, EXR pixels, JSON values without timings); the scene description and configuration unchanged."""
-    inputs = checksums(REPO / "resources/scenes", REPO / "config")
+    inputs = checksums(*INPUTS)
     snakemake(tmp_path, *LOCAL, *TARGETS)
     files = sorted(set(result_files(tiny_run)) | set(result_files(tmp_path)))
     diffs = compare_runs(tiny_run, tmp_path, files)
     assert not diffs, diffs
-    assert checksums(REPO / "resources/scenes", REPO / "config") == inputs
+    assert checksums(*INPUTS) == inputs
     print(f"\ntwo runs: {len(files)} files compared, all equal")
 
 
