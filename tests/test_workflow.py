@@ -124,8 +124,15 @@ def test_photo_folder_through_sfm(tiny_run, tmp_path):
     cfg.write_text(yaml.safe_dump({"scenes": {"room": {"kind": "photos", "path": str(photos),
                                                         "heldout": [f"photo_{images[-1].stem}"],
                                                         "metres_per_unit": 2.0}}}))
+    import hashlib
+
+    def checksums():  # the photo folder is an input: never modified
+        return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(photos.iterdir())}
+
+    before = checksums()
     snakemake(tmp_path, "--cores", "2", "results/room/mvs/cameras.json", "--configfile",
               str(REPO / "config/config.yaml"), str(cfg))
+    assert checksums() == before
     cameras = json.loads((tmp_path / "results/room/sfm/cameras.json").read_text())["views"]
     assert len(cameras) == 9 and all(v["name"].startswith("photo_") for v in cameras)
     transform = json.loads((tmp_path / "results/room/mvs/transform.json").read_text())
