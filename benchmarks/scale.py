@@ -1,0 +1,86 @@
+"""Memory and time per stage against the number of views: the toy scene at 24, 96 and 200 views of a cheap
+configuration (160x120, 2 spp), each run by Snakemake in its own folder, then per rule the peak RSS (the
+largest ``max_rss`` of its jobs' benchmark files), the jobs and their summed wall seconds.
+
+    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json]
+    .venv/bin/python benchmarks/scale.py --table RUN_DIR/results/SCENE   # the table of a finished run only
+
+Writes ``<work>/scale.md`` (and prints it). Long: 200 views are 200 renders and 3 x 175 depth jobs."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def stage_table(scene_dir: Path) -> dict[str, dict]:
+    """rule -> {"jobs", "wall_s", "max_rss_mb"} from ``scene_dir/benchmarks`` (per-view rules: one folder)."""
+    rows: dict[str, dict] = {}
+    for tsv in sorted((scene_dir / "benchmarks").rglob("*.tsv")):
+        rel = tsv.relative_to(scene_dir / "benchmarks")
+        rule = rel.parts[0] if len(rel.parts) > 1 else tsv.stem
+        with open(tsv) as f:
+            rec = next(csv.DictReader(f, delimiter="\t"))
+        r = rows.setdefault(rule, {"jobs": 0, "wall_s": 0.0, "max_rss_mb": 0.0})
+        r["jobs"] += 1
+        r["wall_s"] += float(rec["s"])
+        rss = rec.get("max_rss", "NA")
+        r["max_rss_mb"] = max(r["max_rss_mb"], float(rss) if rss not in ("NA", "-", "") else 0.0)
+    return rows
+
+
+def markdown(tables: dict[int, dict[str, dict]]) -> str:
+    counts = sorted(tables)
+    rules = sorted({r for t in tables.values() for r in t})
+    head = "| rule | " + " | ".join(f"{n} views: jobs, wall s, peak RSS MB" for n in counts) + " |"
+    lines = [head, "| --- |" + " --- |" * len(counts)]
+    for rule in rules:
+        cells = []
+        for n in counts:
+            r = tables[n].get(rule)
+            cells.append(f"{r['jobs']}, {r['wall_s']:.0f}, {r['max_rss_mb']:.0f}" if r else "-")
+        lines.append(f"| {rule} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--work", type=Path)
+    ap.add_argument("--views", type=int, nargs="+", default=[24, 96, 200])
+    ap.add_argument("--target", default="report/texture.json")
+    ap.add_argument("--cores", default="2")
+    ap.add_argument("--table", type=Path, help="only print the table of this finished scene folder")
+    args = ap.parse_args()
+    if args.table:
+        views = yaml.safe_load((args.table / "capture/views.json").read_text())
+        print(markdown({len(views["train"]) + len(views["heldout"]): stage_table(args.table)}))
+        return
+    if args.work is None:
+        ap.error("--work is required")
+    tables = {}
+    for n in args.views:
+        scene = f"toy_scale_{n}"
+        work = args.work / scene
+        work.mkdir(parents=True, exist_ok=True)
+        cfg = work / "scale.yaml"
+        cfg.write_text(yaml.safe_dump({"scenes": {scene: {
+            "kind": "toy", "description": str(REPO / "resources/scenes/toy/scene.yaml"),
+            "overrides": {"camera_rig": {"n_views": n, "width": 160, "height": 120}, "render": {"spp": 2}}}}}))
+        subprocess.run([sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "--directory", str(work),
+                        "--workflow-profile", str(REPO / "profiles/local"), "--cores", args.cores, "--configfile",
+                        str(REPO / "config/config.yaml"), str(cfg), f"results/{scene}/{args.target}"], check=True)
+        tables[n] = stage_table(work / "results" / scene)
+    text = markdown(tables)
+    (args.work / "scale.md").write_text(text + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
