@@ -1,6 +1,7 @@
 """The material networks, their loss and their training (issue 11, parts 1 and 2)."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -286,3 +287,27 @@ def test_training_stopped_by_a_signal_checkpoints_and_fails(tiny_dataset, tmp_pa
     assert torch.load(tmp_path / "checkpoint.pt", weights_only=False)["step"] == 3
     monkeypatch.setattr(training, "sample_batch", real)
     assert training.train(tr, va, tmp_path, p, SMALL, LossParams(), device=torch.device("cpu"))["step"] == 12
+
+
+SHIPPED = {m: Path(__file__).resolve().parents[1] / "resources" / "models" / f"materials_{m}.pt" for m in ("ours",)}
+
+
+@pytest.mark.requires_vectorized
+@pytest.mark.parametrize("model", sorted(SHIPPED))
+def test_shipped_weights_give_their_documented_validation_error(model, tiny_dataset):
+    """The shipped weights load, and on the fixed tiny set (dataset_tiny's eval_000, rebuilt here) give the MSE
+    their report documents (written by ``python -m hybridscene.materials.export --tiny``)."""
+    import json
+
+    from hybridscene.materials.export import TINY_CONFIGURATION
+    from hybridscene.materials.training import ViewCache, dataset_views, load_weights, validate
+
+    path = SHIPPED[model]
+    assert path.is_file(), f"{path}: the shipped weights are missing"
+    report = json.loads(path.with_suffix(".json").read_text())
+    nets, net_params, info = load_weights(path, torch.device("cpu"))
+    assert info["step"] == report["step"]
+    views = dataset_views(tiny_dataset / TINY_CONFIGURATION)
+    mse = validate(nets, ViewCache(views, 1000), net_params, torch.device("cpu"), None, "float32")
+    for m in MAPS:
+        assert mse[m] == pytest.approx(report["tiny_validation"]["mse"][m], rel=0.05, abs=2e-4), m
