@@ -23,6 +23,7 @@ include: "rules/materials.smk"
 include: "rules/training.smk"
 include: "rules/evaluate_materials.smk"
 include: "rules/ibr.smk"
+include: "rules/rerender.smk"
 
 
 rule all:

@@ -383,3 +383,22 @@ evaluate_ibr:
   roughness_max: 0.5
   geometry_threshold: 0.03
   pvm_margin_db: 0.5
+rerender:
+  asset: truth
+  edits: [relight, insert_objects, camera_path]
+  a_min: 0.001
+  depth_tolerance: 0.05
+  dielectric_depth: 4
+  pilot_spp: 2
+  noise_psnr_db: 27.0
+  min_spp: 4
+  max_spp: 64
+  caustic_spp_factor: 2.0
+  enclosed_fraction: 0.75
+  denoise_quality: high
+  full_max_depth: 64
+  full_rr_depth: 8
+  full_spp: 256
+  reference_spp: 1024
+  compare_scale: 0.5
+  seed: 0

@@ -170,3 +170,9 @@ properties:
   evaluate_ibr:
     description: Held-out evaluation of the IBR renderers (report/ibr.{json,md,png}).
     x-params: hybridscene.eval.ibr_metrics:EvaluateIbrParams
+  rerender:
+    description: >
+      Re-rendering of the recovered asset with the edits of config/edits/ (rerender/{edit}/{view}.exr|png|json, the
+      path's MP4, the edited scene as Mitsuba XML) and the chosen settings against the full setting
+      (report/rerender.{json,md}).
+    x-params: hybridscene.render.simulate:RerenderParams

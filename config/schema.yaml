@@ -1773,3 +1773,109 @@ properties:
         type: number
         minimum: 0
         default: 0.5
+  rerender:
+    description: Re-rendering of the recovered asset with the edits of config/edits/ (rerender/{edit}/{view}.exr|png|json,
+      the path's MP4, the edited scene as Mitsuba XML) and the chosen settings against the full setting (report/rerender.{json,md}).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      asset:
+        description: 'which asset to render: truth (capture/gt/mesh.ply + atlas.exr, true cameras) or estimated
+          (the scene''s mesh.ply + atlas.exr of merge_materials, metric cameras)'
+        type: string
+        enum: [truth, estimated]
+        default: truth
+      edits:
+        description: edits (config/edits/<name>.yaml) that the rerender_all target renders
+        type: array
+        items:
+          type: string
+        default: [relight, insert_objects, camera_path]
+      a_min:
+        description: minimum Beckmann a of the project BSDF (docs/conventions.md)
+        type: number
+        exclusiveMinimum: 0
+        default: 0.001
+      depth_tolerance:
+        description: fraction of the interreflected light the chosen path depth may lose
+        type: number
+        maximum: 0.5
+        exclusiveMinimum: 0
+        default: 0.05
+      dielectric_depth:
+        description: path vertices added for a dielectric object (interfaces of a glass)
+        type: integer
+        minimum: 0
+        default: 4
+      pilot_spp:
+        description: samples per pixel of each of the two pilot renders that measure the noise
+        type: integer
+        minimum: 1
+        default: 2
+      noise_psnr_db:
+        description: noise target before denoising (PSNR of the display image against its expectation, dB) that
+          sets the spp
+        type: number
+        exclusiveMinimum: 0
+        default: 27.0
+      min_spp:
+        description: fewest samples per pixel of the chosen setting
+        type: integer
+        minimum: 1
+        default: 4
+      max_spp:
+        description: 'most samples per pixel of the chosen setting: the measured threshold below which OIDN helps
+          (render.denoise_below_spp)'
+        type: integer
+        minimum: 1
+        default: 64
+      caustic_spp_factor:
+        description: spp factor where a dielectric or metal object can cast caustics on diffuse surfaces
+        type: number
+        minimum: 1
+        default: 2.0
+      enclosed_fraction:
+        description: 'an emitter whose rays hit back faces at least this often is inside geometry and dropped (an
+          object resting on the floor: its bottom is coplanar with the floor, ~1/6 of the rays hit the floor)'
+        type: number
+        maximum: 1
+        exclusiveMinimum: 0
+        default: 0.75
+      denoise_quality:
+        description: OIDN quality
+        type: string
+        enum: [high, balanced, fast]
+        default: high
+      full_max_depth:
+        description: path depth of the full setting
+        type: integer
+        minimum: 2
+        default: 64
+      full_rr_depth:
+        description: Russian roulette from this depth in the full setting
+        type: integer
+        minimum: 1
+        default: 8
+      full_spp:
+        description: samples per pixel of the full setting (no denoiser)
+        type: integer
+        minimum: 1
+        default: 256
+      reference_spp:
+        description: samples per pixel of the reference (full depth, another seed)
+        type: integer
+        minimum: 1
+        default: 1024
+      compare_scale:
+        description: 'resolution factor of the comparison renders relative to the edit''s first view (0.5: 160x120
+          of 320x240)'
+        type: number
+        maximum: 1
+        exclusiveMinimum: 0
+        default: 0.5
+      seed:
+        description: sample seed of the first view; view i gets seed + i
+        type: integer
+        minimum: 0
+        default: 0

@@ -49,7 +49,8 @@ def test_every_stage_section_is_generated():
                              "evaluate_harmonization",
                              "material_stats", "merge_materials", "dataset", "dataset_tiny", "material_network",
                              "predict_materials", "material_loss", "train_materials", "evaluate_materials",
-                             "pvm_mesh", "pvm_tiles", "render_novel_view", "render_camera_path", "evaluate_ibr"}
+                             "pvm_mesh", "pvm_tiles", "render_novel_view", "render_camera_path", "evaluate_ibr",
+                             "rerender"}
 
 
 def test_config_validates(schema, config):

@@ -285,3 +285,16 @@ def face_material_data(scene: ToyScene, params: GroundTruthParams) -> dict[str, 
     classes = part_material_classes(scene, params)
     lut = np.array([class_index(classes[p]["material_class"]) for p in scene.parts], np.int32)
     return {"bsdf_id": scene.face_part.astype(np.int32), "material_class": lut[scene.face_part]}
+
+
+def description_lights(path: str | None) -> list[dict]:
+    """The lights (:func:`scene_lights`) of the scene description file ``path``; [] when ``path`` is empty
+    (a scene without a description: photos). Errors name the file."""
+    from .scenes import resolve_description
+
+    if not path:
+        return []
+    try:
+        return scene_lights(resolve_description(path, None))
+    except PipelineError as e:
+        raise PipelineError(e.problem, path) from None

@@ -1,0 +1,175 @@
+# Re-rendering and editing of the recovered asset (issue 12): one job per edit and view (edits in
+# config/edits/<edit>.yaml), the MP4 of a camera path, the edited scene as Mitsuba XML with its mesh and textures,
+# and the chosen settings against the full setting per edit. rerender.asset: truth (capture/gt/ of a synthetic
+# scene) or estimated (the merge_materials asset at the scene root, metric cameras).
+
+
+def rerender_asset(w):
+    """Mesh, atlas and cameras the edits apply to (rerender.asset), plus the scene description (capture lights)."""
+    if config["rerender"]["asset"] == "truth":
+        if not is_synthetic(w.scene):
+            raise ValueError(f"rerender.asset: truth needs a synthetic scene, {w.scene} is of kind "
+                             f"{scene_cfg(w.scene)['kind']}")
+        out = {"mesh": f"results/{w.scene}/capture/gt/mesh.ply", "atlas": f"results/{w.scene}/capture/gt/atlas.exr",
+               "cameras": f"results/{w.scene}/capture/gt/cameras.json"}
+    else:
+        out = {"mesh": f"results/{w.scene}/mesh.ply", "atlas": f"results/{w.scene}/atlas.exr",
+               "cameras": f"results/{w.scene}/mvs/cameras.json"}
+    if is_synthetic(w.scene):
+        out["description"] = f"results/{w.scene}/capture/description.yaml"
+    return out
+
+
+def edit_file(w):
+    return f"config/edits/{w.edit}.yaml"
+
+
+def edit_inputs(w):
+    """The edit file and the files it names (objects, environment maps)."""
+    from hybridscene.render.edits import load_edit
+
+    return [edit_file(w)] + [str(p) for p in load_edit(edit_file(w)).files]
+
+
+def edit_views(edit):
+    from hybridscene.render.edits import load_edit, view_names
+
+    return view_names(load_edit(f"config/edits/{edit}.yaml"))
+
+
+def edit_frames(edit):
+    from hybridscene.render.edits import load_edit, path_frames
+
+    return path_frames(load_edit(f"config/edits/{edit}.yaml"))
+
+
+rule rerender:
+    input:
+        unpack(rerender_asset),
+        edit_inputs,
+        edit=edit_file,
+    output:
+        exr="results/{scene}/rerender/{edit}/{view}.exr",
+        png="results/{scene}/rerender/{edit}/{view}.png",
+        info="results/{scene}/rerender/{edit}/{view}.json",
+    params:
+        stage=lambda w: stage_params("rerender"),
+        view=lambda w: w.view,
+        description=lambda w: rerender_asset(w).get("description", ""),
+    log:
+        "results/{scene}/logs/rerender/{edit}/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/rerender/{edit}/{view}.tsv"
+    wildcard_constraints:
+        view="[A-Za-z0-9_]+",
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=30,
+        # gpu: Mitsuba's cuda_ad_rgb variant renders there when a GPU is usable.
+        gpu=1,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/rerender.py"
+
+
+rule rerender_video:
+    input:
+        frames=lambda w: expand("results/{scene}/rerender/{edit}/{view}.png", scene=w.scene, edit=w.edit,
+                                view=edit_frames(w.edit)),
+        edit=edit_file,
+    output:
+        video="results/{scene}/rerender/{edit}/path.mp4",
+    params:
+        stage=lambda w: stage_params("rerender"),
+    log:
+        "results/{scene}/logs/rerender_video/{edit}.log",
+    benchmark:
+        "results/{scene}/benchmarks/rerender_video/{edit}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/rerender_video.py"
+
+
+rule export_edited_scene:
+    input:
+        unpack(rerender_asset),
+        edit_inputs,
+        edit=edit_file,
+    output:
+        scene=directory("results/{scene}/rerender/{edit}/scene"),
+    params:
+        stage=lambda w: stage_params("rerender"),
+        description=lambda w: rerender_asset(w).get("description", ""),
+    log:
+        "results/{scene}/logs/export_edited_scene/{edit}.log",
+    benchmark:
+        "results/{scene}/benchmarks/export_edited_scene/{edit}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=10,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/export_edited_scene.py"
+
+
+rule compare_rerender:
+    input:
+        unpack(rerender_asset),
+        edit_inputs,
+        edit=edit_file,
+    output:
+        table="results/{scene}/report/rerender/{edit}.json",
+        images="results/{scene}/report/rerender/{edit}.exr",
+    params:
+        stage=lambda w: stage_params("rerender"),
+        description=lambda w: rerender_asset(w).get("description", ""),
+    log:
+        "results/{scene}/logs/compare_rerender/{edit}.log",
+    benchmark:
+        "results/{scene}/benchmarks/compare_rerender/{edit}.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=120,
+        gpu=1,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/compare_rerender.py"
+
+
+rule report_rerender:
+    input:
+        tables=lambda w: expand("results/{scene}/report/rerender/{edit}.json", scene=w.scene,
+                                edit=config["rerender"]["edits"]),
+        renders=lambda w: [f"results/{w.scene}/rerender/{e}/{v}.json" for e in config["rerender"]["edits"]
+                           for v in edit_views(e)],
+        videos=lambda w: [f"results/{w.scene}/rerender/{e}/path.mp4" for e in config["rerender"]["edits"]
+                          if edit_frames(e)],
+        scenes=lambda w: [f"results/{w.scene}/rerender/{e}/scene" for e in config["rerender"]["edits"]],
+    output:
+        json="results/{scene}/report/rerender.json",
+        md="results/{scene}/report/rerender.md",
+    params:
+        stage=lambda w: stage_params("rerender"),
+    log:
+        "results/{scene}/logs/report_rerender.log",
+    benchmark:
+        "results/{scene}/benchmarks/report_rerender.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/report_rerender.py"

@@ -1,0 +1,45 @@
+"""Tables of the re-rendering comparison (issue 12, part 2): chosen settings against the full setting per edit.
+
+Each row is a ``report/rerender/{edit}.json`` of ``compare_rerender``: the chosen and the full settings, their
+seconds and their PSNR (dB, display images: linear x 2**exposure_ev, clipped, sRGB) against the reference.
+"""
+
+from __future__ import annotations
+
+
+def summarize(rows: list[dict]) -> dict:
+    """{"edits": rows, "goal": {"speedup_min", "psnr_loss_max_db", "met_all"}, "worst": {"speedup", "psnr_loss_db"}}."""
+    return {"edits": rows, "goal": {"speedup_min": 3.0, "psnr_loss_max_db": 1.0,
+                                    "met_all": bool(rows) and all(r["goal"]["met"] for r in rows)},
+            "worst": {"speedup": min((r["speedup"] for r in rows), default=0.0),
+                      "psnr_loss_db": max((r["psnr_loss_db"] for r in rows), default=0.0)}}
+
+
+def _settings(s: dict) -> str:
+    i = s["integrator"]
+    depth = f" depth {i['max_depth']}" + (f" rr {i['rr_depth']}" if i.get("rr_depth", i["max_depth"]) != i["max_depth"]
+                                          else "") if "max_depth" in i else ""
+    return f"{i['type']}{depth}, {s['spp']} spp{', OIDN' if s.get('denoise') else ''}"
+
+
+def markdown(summary: dict) -> str:
+    """The comparison as a Markdown table, one line per edit, and the goal."""
+    lines = ["# Re-rendering: simulate only what the edit calls for", "",
+             "| edit | size | chosen | chosen s | chosen PSNR | full | full s | full PSNR | reference | speed-up "
+             "| loss dB | goal |",
+             "| --- | --- | --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | --- |"]
+    for r in summary["edits"]:
+        c, f = r["chosen"], r["full"]
+        lines.append(f"| {r['edit']} | {r['width']}x{r['height']} | {_settings(c)} | {c['seconds']['total']:.1f} | "
+                     f"{c['psnr_db']:.2f} | {_settings(f)} | {f['seconds']['total']:.1f} | {f['psnr_db']:.2f} | "
+                     f"{r['reference']['spp']} spp ({r['reference']['seconds']:.0f} s) | {r['speedup']:.1f}x | "
+                     f"{r['psnr_loss_db']:.2f} | {'met' if r['goal']['met'] else 'NOT met'} |")
+    g = summary["goal"]
+    lines += ["", f"Goal: chosen >= {g['speedup_min']:g}x faster than the full setting at <= {g['psnr_loss_max_db']:g} "
+              f"dB PSNR loss against the reference, on every edit: {'met' if g['met_all'] else 'NOT met'} "
+              f"(worst: {summary['worst']['speedup']:.1f}x, {summary['worst']['psnr_loss_db']:.2f} dB).",
+              "", "PSNR: display images (linear x 2^exposure_ev, clipped, sRGB) against the reference. Chosen seconds "
+              "include the two pilot renders and OIDN.", ""]
+    for r in summary["edits"]:
+        lines.append(f"- {r['edit']}: " + "; ".join(r["chosen"]["reasons"]))
+    return "\n".join(lines) + "\n"
