@@ -173,3 +173,35 @@ rule report_rerender:
         "../envs/capture.yaml"
     script:
         "../workflow/scripts/report_rerender.py"
+
+
+def existing_reports(w):
+    """The stage reports of the scene that exist now (eval.summary.STAGES): the summary's declared inputs."""
+    import os
+
+    from hybridscene.eval.summary import STAGES
+
+    return [p for p in (f"results/{w.scene}/report/{r}" for _, _, r, _ in STAGES if r) if os.path.exists(p)]
+
+
+# One line per stage (issue 12, part 3): benchmarks' time and memory, each report's main figure against its goal.
+rule summarize_scene:
+    input:
+        reports=existing_reports,
+    output:
+        json="results/{scene}/report/summary.json",
+        md="results/{scene}/report/summary.md",
+    params:
+        scene_dir=lambda w: f"results/{w.scene}",
+    log:
+        "results/{scene}/logs/summarize_scene.log",
+    benchmark:
+        "results/{scene}/benchmarks/summarize_scene.tsv"
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=2,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/summarize_scene.py"
