@@ -1,0 +1,116 @@
+"""The harmonization stages end to end on a tiny toy capture (6 views 128x96, true mesh with uv, true cameras):
+rebake_texture (the raw texture), harmonize_view's global first pass and a rebake (harmonize.passes 2),
+variance_mesh, harmonize_view, harmonize_baseline, vd_texture; the diffuse error against the true radiance (one
+global scale) must fall well below raw's (measured: RMSE raw 0.0237, baseline 0.0150, ours 0.0112; median |log
+ratio| 0.082, 0.082, 0.063; about 40 s on the shared 2 cores)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+WIDTH, HEIGHT, N_VIEWS, ATLAS = 128, 96, 6, 256
+TINY = {"camera_rig": {"n_views": N_VIEWS, "heldout_every": 0, "width": WIDTH, "height": HEIGHT},
+        "render": {"spp": 2}, "atlas": {"resolution": ATLAS, "padding_px": 2}}
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory):
+    """The tiny toy capture, its photos decoded to linear, and every harmonization stage run on it."""
+    from conftest import REPO, load_stage_module
+    from hybridscene.core.cameras import load_cameras
+    from hybridscene.core.colour import decode_8bit
+    from hybridscene.core.image_io import read_photo, write_rgb
+    from hybridscene.data.scenes import deep_merge, resolve_description
+
+    root = tmp_path_factory.mktemp("toy_harmonize")
+    desc = deep_merge(resolve_description(REPO / "resources/scenes/toy/scene.yaml", None), TINY)
+    (root / "description.yaml").write_text(yaml.safe_dump(desc))
+    build, render = load_stage_module("build_toy_scene"), load_stage_module("render_view")
+    gt = {k: str(root / "gt" / f) for k, f in (("mesh", "mesh.ply"), ("atlas", "atlas.exr"),
+                                                 ("cameras", "cameras.json"))}
+    build.main(description=str(root / "description.yaml"), views=str(root / "views.json"), params=build.Params(),
+               **gt)
+    views = json.loads((root / "views.json").read_text())["train"]
+    render.main(description=str(root / "description.yaml"), view=views, params=render.Params(), **gt,
+                **{k: [str(root / d / f"{v}.{ext}") for v in views]
+                   for k, d, ext in (("image", "images", "png"), ("gt", "gt", "exr"), ("meta", "meta", "json"))})
+    for v in views:
+        write_rgb(root / "raw" / f"{v}.exr", decode_8bit(read_photo(root / "images" / f"{v}.png")))
+    cams, mesh = gt["cameras"], gt["mesh"]
+    rebake = load_stage_module("rebake_texture")
+    rebake.main(mesh, gt["atlas"], cams, str(root / "raw"), str(root / "textured.ply"), str(root / "texture.exr"),
+                str(root / "texture.png"), rebake.Params())
+    hv, hb = load_stage_module("harmonize_view"), load_stage_module("harmonize_baseline")
+
+    def harmonize(v, out, texture, variance, params):
+        hv.main(str(root / "raw" / f"{v}.exr"), str(root / "textured.ply"), str(root / texture), variance, cams,
+                str(root / out / f"{v}.exr"), str(root / f"{out}_masks" / f"{v}.exr"),
+                str(root / f"{out}_previews" / f"{v}.png"), str(root / f"{out}_info" / f"{v}.json"), v, params)
+
+    # harmonize.passes 2, as the rules: global gains towards the raw bake, a rebake, the variance mesh from those.
+    for v in views:
+        harmonize(v, "normalized", "texture.exr", "", hv.Params(mode="global", vd_mask=False))
+    rebake.main(str(root / "textured.ply"), str(root / "texture.exr"), cams, str(root / "normalized"),
+                str(root / "textured2.ply"), str(root / "texture2.exr"), str(root / "texture2.png"), rebake.Params())
+    variance = load_stage_module("variance_mesh")
+    variance.main(str(root / "textured.ply"), cams, str(root / "normalized"), str(root / "variance.ply"),
+                  variance.Params())
+    for v in views:
+        harmonize(v, "ours", "texture2.exr", str(root / "variance.ply"), hv.Params())
+        hb.main(str(root / "raw" / f"{v}.exr"), str(root / "textured.ply"), str(root / "texture.exr"), cams,
+                str(root / "baseline" / f"{v}.exr"), str(root / "bpreviews" / f"{v}.png"),
+                str(root / "binfo" / f"{v}.json"), v, hb.Params())
+    vd = load_stage_module("vd_texture")
+    vd.main(str(root / "textured.ply"), str(root / "texture.exr"), cams, str(root / "ours_masks"),
+            str(root / "vd_texture.exr"), str(root / "vd_texture.png"), vd.Params())
+    return root, load_cameras(cams)
+
+
+@pytest.mark.requires_vectorized
+def test_stages_write_their_outputs(staged):
+    from hybridscene.core.image_io import exr_size, read_rgb, read_vd
+    from hybridscene.core.mesh_io import read_ply
+
+    root, cams = staged
+    var = read_ply(root / "variance.ply")
+    assert {"std_r", "std_g", "std_b", "mean_r", "count"} <= set(var.vertex_data)
+    assert var.vertex_data["count"].max() >= 2
+    for c in cams:
+        out = read_rgb(root / "ours" / f"{c.name}.exr", c)
+        assert np.all(np.isfinite(out)) and out.min() >= 0
+        m = read_vd(root / "ours_masks" / f"{c.name}.exr", c)
+        assert m.min() >= 0 and m.max() <= 1
+        info = json.loads((root / "ours_info" / f"{c.name}.json").read_text())
+        assert info["used_fraction"] > 0.3 and info["clamped_fraction"] < 0.01
+    assert exr_size(root / "vd_texture.exr") == (ATLAS, ATLAS)
+    vd = read_vd(root / "vd_texture.exr")
+    assert 0 <= vd.min() and vd.max() <= 1
+
+
+@pytest.mark.requires_vectorized
+def test_diffuse_error_falls_below_raw(staged):
+    from hybridscene.core.image_io import read_ground_truth, read_rgb
+    from hybridscene.core.mesh_io import read_ply
+    from hybridscene.eval.harmonization_metrics import EvaluateHarmonizeParams, HarmonizationErrors, truth_in_view
+    from hybridscene.render.scene import mesh_scene
+
+    root, cams = staged
+    scene = mesh_scene(read_ply(root / "gt/mesh.ply"), "gt")
+    errors = HarmonizationErrors(["raw", "baseline", "ours"], EvaluateHarmonizeParams(stride=1))
+    for c in cams:
+        g = read_ground_truth(root / "gt" / f"{c.name}.exr", c)
+        truth = truth_in_view(scene, c, c, g.radiance, g.depth, g.valid, g.specular, g.roughness, 0.01)
+        assert truth["valid"].mean() > 0.9
+        images = {m: read_rgb(root / m / f"{c.name}.exr", c) for m in ("raw", "baseline", "ours")}
+        errors.add(c.name, truth, images)
+    s = errors.summary()["methods"]
+    d = {m: s[m]["diffuse"] for m in s}
+    print({m: (round(v["rmse"], 4), round(v["median_abs_log_ratio"], 4)) for m, v in d.items()})
+    assert d["ours"]["rmse"] < 0.5 * d["raw"]["rmse"]
+    # The tiny views' render noise (2 spp, 128x96) dominates the log ratio of dark pixels: a smaller margin there.
+    assert d["ours"]["median_abs_log_ratio"] < 0.85 * d["raw"]["median_abs_log_ratio"]
+    assert d["baseline"]["rmse"] < d["raw"]["rmse"]
