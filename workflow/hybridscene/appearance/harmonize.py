@@ -17,10 +17,10 @@ All images are linear RGB float32 (H, W, 3) of one camera; ``colour_range`` (def
    lambda)`` in [0, 1], ``s`` the colour spread and ``d`` the luminance of the harmonized image minus the
    rendered texture (how much brighter the view is than the multi-view diffuse estimate; the issue's "original
    minus harmonized" is about ``(1 - gain) I`` because the smooth gain keeps a highlight, so it cannot tell one),
-   each divided by its scale and clipped to [0, 1]: the view-dependent label costs ``exp(1 - x)`` inside the confidence region
-   R (on the mesh, ``border_fraction`` of the larger side away from the image border) and is forbidden outside
-   it, the diffuse label costs ``exp(x)``. (The issue writes the two exponentials the other way round; as
-   written a large spread and a bright original would favour *diffuse*, so they are swapped here.) Pairwise:
+   each divided by its scale and clipped to [0, 1]: the view-dependent label costs ``exp(1 - x)`` inside the
+   confidence region R (on the mesh, ``border_fraction`` of the larger side away from the image border) and is
+   forbidden outside it, the diffuse label costs ``exp(x)``. (The issue writes the two exponentials the other
+   way round; as written a large spread and a bright view would favour *diffuse*, so they are swapped.) Pairwise:
    ``exp(c)`` for equal labels and ``exp(1 - c)`` for different ones, ``c = |c_p - c_q|^2 / contrast^2``
    clipped to [0, 1]; only the difference ``max(exp(1 - c) - exp(c), 0)`` (times ``pairwise_weight``) matters
    for a binary cut (the constant of equal labels cancels; the clip keeps the energy submodular). The cut is ANDed
