@@ -1,5 +1,5 @@
 # Dense geometry and texturing: depth estimation (torch), fusion (pycolmap), meshing (pymeshlab),
-# UV unwrapping (xatlas), ray casting (mitsuba). Used with `snakemake --software-deployment-method conda`;
+# UV unwrapping (xatlas), ray casting (mitsuba), graph cuts (PyMaxflow: harmonization). Used with `snakemake --software-deployment-method conda`;
 # versions agree with pyproject.toml (tests/test_envs.py). The project package is installed from the checkout.
 channels:
   - conda-forge
@@ -15,6 +15,7 @@ dependencies:
       - pycolmap>=4.0,<5
       - pymeshlab>=2023.12
       - xatlas>=0.0.9
+      - PyMaxflow>=1.3
       - mitsuba>=3.6,<4
       - openimageio>=3.0
       - plyfile>=1.0
