@@ -17,8 +17,8 @@ log = logging.getLogger(__name__)
 def main(cameras: str, image: str, stats: str, network: str, maps: str, preview: str, view: str,
          params: Params) -> None:
     """``image`` (linear RGB EXR of ``view``) and ``stats`` (its material_stats EXR) through the networks of
-    ``network`` (a weights file) -> ``maps`` (``diffuse.R/G/B specular.R/G/B roughness.Y valid``) and ``preview`` (PNG: image,
-    diffuse, specular, roughness side by side; 8-bit sRGB, the roughness as its grey value)."""
+    ``network`` (a weights file) -> ``maps`` (``diffuse.R/G/B specular.R/G/B roughness.Y valid``) and ``preview``
+    (PNG: image, diffuse, specular, roughness side by side; 8-bit sRGB, the roughness as its grey value)."""
     from hybridscene.core.threads import torch_device
 
     cam = find_camera(load_cameras(cameras), view, cameras)[1]
