@@ -26,13 +26,14 @@ from hybridscene.core.errors import PipelineError
 
 LOCAL = ["--workflow-profile", str(REPO / "profiles/local")]
 # (family, target: one output of the job, its benchmark file); the job is killed after KILL_AT of the time it
-# took in the uninterrupted run, so mid-run.
+# took in the uninterrupted run, so mid-run. Downstream first: a rerun makes its outputs newer than what
+# depends on them, and no later target here depends on an earlier one (no cascade of reruns).
 KILLED = [
-    ("capture", f"{SCENE}/capture/images/view_008.png", "render_toy_views/view_008-view_015.tsv"),
-    ("sfm", f"{SCENE}/sfm/cameras.json", "run_sfm.tsv"),
-    ("depth", f"{SCENE}/mvs/depth_raw/view_001.exr", "estimate_depth/view_001.tsv"),
-    ("meshing", f"{SCENE}/mvs/global_mesh.ply", "mesh_points.tsv"),
     ("texturing", f"{SCENE}/mesh/textured.ply", "texture_mesh.tsv"),
+    ("meshing", f"{SCENE}/mvs/global_mesh.ply", "mesh_points.tsv"),
+    ("depth", f"{SCENE}/mvs/depth_raw/view_001.exr", "estimate_depth/view_001.tsv"),
+    ("sfm", f"{SCENE}/sfm/cameras.json", "run_sfm.tsv"),
+    ("capture", f"{SCENE}/capture/images/view_008.png", "render_toy_views/view_008-view_015.tsv"),
 ]
 KILL_AT, KILL_MAX_S = 0.5, 20.0  # at half of the job's time, at most 20 s after it started
 # What the tiny toy runs read of the repository: the scene descriptions and the configuration.
@@ -112,7 +113,7 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
     snakemake(work, "--unlock", target)
     res = snakemake(work, *LOCAL, target)
     assert "Finished job" in res.stdout + res.stderr
-    leftovers = [p for p in (work / SCENE).rglob(".*.tmp-*")]
+    leftovers = [p for p in (work / SCENE).rglob(".*") if ".tmp-" in p.name or ".work-" in p.name]
     assert not leftovers, leftovers
     diffs = compare_runs(tiny_run, work, sorted(set(files) | set(result_files(work))))
     assert not diffs, diffs

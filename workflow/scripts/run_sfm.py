@@ -32,6 +32,9 @@ def main(images: str, views: str, cameras: str, points: str, model: str, params:
     log.info("SfM on %d train views of %s", len(train), views)
     model = Path(model)
     model.parent.mkdir(parents=True, exist_ok=True)
+    for kind in ("work", "tmp"):  # the folders of a killed run (kill -9: its finally never ran)
+        for stale in model.parent.glob(f".{model.name}.{kind}-*"):
+            shutil.rmtree(stale, ignore_errors=True)
     work = Path(tempfile.mkdtemp(prefix=f".{model.name}.work-", dir=model.parent))
     staging = model.with_name(f".{model.name}.tmp-{uuid.uuid4().hex[:8]}")
     try:
