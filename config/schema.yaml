@@ -1818,7 +1818,7 @@ properties:
           sets the spp
         type: number
         exclusiveMinimum: 0
-        default: 27.0
+        default: 33.0
       min_spp:
         description: fewest samples per pixel of the chosen setting
         type: integer

@@ -1,11 +1,13 @@
 """What the chosen settings cost against the full setting, for one edit (issue 12, part 2).
 
 At the edit's first view, scaled by ``compare_scale``: the chosen settings (hybridscene.render.simulate, pilot
-included in their time), the full setting (deep paths with Russian roulette, ``full_spp``, no denoiser) and the
+renders and OIDN included in their time; kernel compilation and OIDN's start are timed apart, once per
+process), the full setting (deep paths with Russian roulette, ``full_spp``, no denoiser) and the
 reference (the same at ``reference_spp``, another seed). Writes ``table`` (JSON: settings, seconds, PSNR of the
 display images against the reference, speed-up, PSNR loss, the goal) and ``images`` (EXR of the three renders).
 """
 
+import copy
 import logging
 import time
 
@@ -45,6 +47,17 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
     K[1] *= h / cam.height
     cam = type(cam)(cam.name, w, h, K, cam.R, cam.t)
     prep = prepare_edit(read_ply(mesh), read_atlas(atlas).as_dict(), e, lights_of(description), cams, params)
+    # Once per process, not per view (a job renders one view, a batch or a path renders many): compile both
+    # integrators' kernels and start OIDN (measured: its first call takes 5 to 16 s on this machine, then 0.5 s).
+    t0 = time.perf_counter()
+    warm = copy.deepcopy(prep.settings)
+    warm.spp = 1
+    if not warm.black:
+        render_view(prep.scene, cam, warm, params.seed + 7, params.denoise_quality)
+    setup_chosen = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    render_raw(prep.scene, cam, full_integrator(params), 1, params.seed + 7)
+    setup_full = time.perf_counter() - t0
     chosen = pilot_settings(prep.scene, cam, prep.settings, params, prep.facts, e.exposure_ev)
     img_c, sec_c = render_view(prep.scene, cam, chosen, params.seed, params.denoise_quality)
     full = Settings(full_integrator(params), params.full_spp, False)
@@ -59,7 +72,11 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
            "chosen": {**chosen.summary(), "seconds": sec_c, "psnr_db": p_c},
            "full": {"integrator": full.integrator, "spp": full.spp, "denoise": False, "seconds": sec_f, "psnr_db": p_f},
            "reference": {"integrator": full.integrator, "spp": params.reference_spp, "seconds": t_ref},
-           "speedup": speed, "psnr_loss_db": p_f - p_c,
+           "setup_seconds": {"chosen": setup_chosen, "full": setup_full,
+                             "note": "once per process (kernel compilation, OIDN start), not in the per-view times"},
+           "speedup": speed, "speedup_with_setup": (sec_f["total"] + setup_full) / max(sec_c["total"] + setup_chosen,
+                                                                                      1e-9),
+           "psnr_loss_db": p_f - p_c,
            "goal": {"speedup_min": 3.0, "psnr_loss_max_db": 1.0, "met": bool(speed >= 3.0 and p_f - p_c <= 1.0)}}
     log.info("%s: chosen %.1f s %.2f dB, full %.1f s %.2f dB: %.1fx faster, %.2f dB loss", e.path.stem,
              sec_c["total"], p_c, sec_f["total"], p_f, speed, p_f - p_c)

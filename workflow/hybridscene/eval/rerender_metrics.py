@@ -26,20 +26,22 @@ def markdown(summary: dict) -> str:
     """The comparison as a Markdown table, one line per edit, and the goal."""
     lines = ["# Re-rendering: simulate only what the edit calls for", "",
              "| edit | size | chosen | chosen s | chosen PSNR | full | full s | full PSNR | reference | speed-up "
-             "| loss dB | goal |",
-             "| --- | --- | --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | --- |"]
+             "| with set-up | loss dB | goal |",
+             "| --- | --- | --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | --- |"]
     for r in summary["edits"]:
         c, f = r["chosen"], r["full"]
         lines.append(f"| {r['edit']} | {r['width']}x{r['height']} | {_settings(c)} | {c['seconds']['total']:.1f} | "
                      f"{c['psnr_db']:.2f} | {_settings(f)} | {f['seconds']['total']:.1f} | {f['psnr_db']:.2f} | "
                      f"{r['reference']['spp']} spp ({r['reference']['seconds']:.0f} s) | {r['speedup']:.1f}x | "
+                     f"{r.get('speedup_with_setup', r['speedup']):.1f}x | "
                      f"{r['psnr_loss_db']:.2f} | {'met' if r['goal']['met'] else 'NOT met'} |")
     g = summary["goal"]
     lines += ["", f"Goal: chosen >= {g['speedup_min']:g}x faster than the full setting at <= {g['psnr_loss_max_db']:g} "
               f"dB PSNR loss against the reference, on every edit: {'met' if g['met_all'] else 'NOT met'} "
               f"(worst: {summary['worst']['speedup']:.1f}x, {summary['worst']['psnr_loss_db']:.2f} dB).",
               "", "PSNR: display images (linear x 2^exposure_ev, clipped, sRGB) against the reference. Chosen seconds "
-              "include the two pilot renders and OIDN.", ""]
+              "include the two pilot renders and OIDN; 'with set-up' adds each setting's once-per-process kernel "
+              "compilation and OIDN start (setup_seconds).", ""]
     for r in summary["edits"]:
         lines.append(f"- {r['edit']}: " + "; ".join(r["chosen"]["reasons"]))
     return "\n".join(lines) + "\n"

@@ -60,7 +60,7 @@ class RerenderParams:
                                   minimum=0)
     pilot_spp: int = param(2, "samples per pixel of each of the two pilot renders that measure the noise",
                            minimum=1)
-    noise_psnr_db: float = param(27.0, "noise target before denoising (PSNR of the display image against its "
+    noise_psnr_db: float = param(33.0, "noise target before denoising (PSNR of the display image against its "
                                        "expectation, dB) that sets the spp", exclusive_minimum=0)
     min_spp: int = param(4, "fewest samples per pixel of the chosen setting", minimum=1)
     max_spp: int = param(64, "most samples per pixel of the chosen setting: the measured threshold below which "
