@@ -33,3 +33,4 @@ rule all:
         "results/toy/report/sfm.json",
         "results/toy/report/mvs.json",
         "results/toy/report/texture.json",
+        "results/toy/atlas.exr",

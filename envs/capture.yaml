@@ -16,4 +16,6 @@ dependencies:
       - pyoidn>=2.0
       - plyfile>=1.0
       - tqdm>=4.60
+      - flip-evaluator>=1.6
+      - imageio-ffmpeg>=0.5
       - -e ..

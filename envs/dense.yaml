@@ -21,4 +21,6 @@ dependencies:
       - plyfile>=1.0
       - matplotlib>=3.7
       - tqdm>=4.60
+      - flip-evaluator>=1.6
+      - imageio-ffmpeg>=0.5
       - -e ..

@@ -115,6 +115,8 @@ rule export_edited_scene:
     resources:
         mem_mb=4000,
         runtime=10,
+        # gpu: the pilot renders that choose the exported settings use Mitsuba's cuda_ad_rgb when usable.
+        gpu=1,
     conda:
         "../envs/capture.yaml"
     script:
