@@ -27,9 +27,10 @@ PKG = PKG_ROOT / "hybridscene"
 SCRIPTS = REPO / "workflow" / "scripts"
 
 # Level of each subpackage of hybridscene (docs/conventions.md): a module may import only subpackages of a lower
-# level, plus its own subpackage. ``neural`` is "above data" and so at geometry's level.
+# level, plus its own subpackage. ``neural`` is above data and above materials and eval, whose networks, losses
+# and metrics it reuses (issue 14).
 LEVEL = {"core": 0, "render": 1, "data": 1,
-         "geometry": 2, "eval": 2, "appearance": 2, "ibr": 2, "materials": 2, "neural": 2}
+         "geometry": 2, "eval": 2, "appearance": 2, "ibr": 2, "materials": 2, "neural": 3}
 # Deliberate exceptions to "side by side packages do not import each other", as (importer, imported).
 # Empty today; add a pair here (and a line in docs/conventions.md) rather than work around the check.
 SIDEWAYS_OK: set[tuple[str, str]] = set()
