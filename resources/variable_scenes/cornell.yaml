@@ -22,7 +22,7 @@ camera: {eye: [0.0, 1.0, 0.95], target: [0.0, 0.9, -1.0], fov_x_deg: 62}
 render: {max_depth: 6, a_min: 0.001, texture_seed: 0}
 parameters:
   - {name: box_x, kind: object_position, target: box, min: [0.0, 0.4005, -0.35], max: [0.55, 0.4005, -0.35]}
-  - {name: ball_z, kind: object_position, target: ball, min: [-0.5, 0.2205, -0.6], max: [-0.5, 0.2205, 0.4]}
+  - {name: ball_z, kind: object_position, target: ball, min: [-0.5, 0.2205, -0.6], max: [-0.5, 0.2205, 0.1]}
   - {name: light_x, kind: light_position, target: 0, min: [-0.5, 1.995, 0.0], max: [0.5, 1.995, 0.0]}
   - {name: light_intensity, kind: light_intensity, target: 0, min: 0.3, max: 1.5}
   - {name: light_colour, kind: light_colour, target: 0, min: [1.0, 0.8, 0.55], max: [0.6, 0.9, 1.5]}

@@ -6,6 +6,7 @@ A variable scene is a YAML file (``resources/variable_scenes/*.yaml``)::
     scene: {room: ..., objects: ..., light: ..., atlas: ...}   # a toy-format description (data.toy_scene)
     # or, instead of ``scene``, a procedural room of the dataset generator (data.dataset.make_configuration):
     # dataset_room: {configuration: train_001, seed: 0, atlas_resolution: 512}
+    textures: {parquet: {...}}                # optional: named textures for texture_index choices
     camera: {eye: [x, y, z], target: [x, y, z], fov_x_deg: 60}   # metres, degrees; the frame size is config
     render: {max_depth: 6, a_min: 0.001, texture_seed: 0}
     box: [[x0, y0, z0], [x1, y1, z1]]        # optional: the box positions are normalized to (default: the mesh's)
@@ -54,7 +55,7 @@ SIZES = {"object_position": 3, "light_position": 3, "camera_position": 3, "light
 LIGHT_KINDS = ("light_position", "light_intensity", "light_colour")
 MATERIAL_KINDS = ("diffuse_multiplier", "texture_index", "specular_albedo", "roughness")
 U_TOLERANCE = 1e-6  # scene vector components within this of [0, 1] are clipped, further out an error
-TOP_KEYS = {"name", "scene", "dataset_room", "camera", "render", "box", "parameters"}
+TOP_KEYS = {"name", "scene", "dataset_room", "textures", "camera", "render", "box", "parameters"}
 
 
 @dataclass(frozen=True)
@@ -165,6 +166,10 @@ def parse_variable_scene(data: dict, path: str | Path | None = None) -> Variable
             raise PipelineError("'scene' must be a mapping (a toy-format scene description)", path)
     else:
         description = _dataset_description(data["dataset_room"] or {}, where)
+    if data.get("textures"):  # named procedural textures for texture_index choices ({texture: name})
+        if not isinstance(data["textures"], dict):
+            raise PipelineError("'textures' must map names to texture specs (data.textures)", path)
+        description["textures"] = {**description.get("textures", {}), **copy.deepcopy(data["textures"])}
     cam = dict(data.get("camera") or {})
     if not {"eye", "target"} <= set(cam):
         rig = description.get("camera_rig")
@@ -505,20 +510,16 @@ class LoadedScene:
 
 
 def _set_diffuse(description: dict, part: str, diffuse) -> dict | None:
-    """Set the diffuse of ``part``'s material in ``description`` (in place): an object's material, or the room
-    surface's own entry (created from the walls' entry when the wall has none). Returns the material or None."""
+    """Give ``part`` (an object, or a room surface: its own entry of ``room.materials``) the toy-form material
+    ``{"diffuse": diffuse}`` in ``description`` (in place; only its diffuse texels are used). Returns the material,
+    or None when the part has no material."""
+    mat = {"diffuse": copy.deepcopy(diffuse), "specular": 0.0, "roughness": 1.0}
     for obj in description.get("objects", []):
         if obj.get("name") == part:
-            mat = obj.setdefault("material", {})
-            mat.pop("library", None)
-            mat["diffuse"] = copy.deepcopy(diffuse)
+            obj["material"] = mat
             return mat
     mats = description.get("room", {}).setdefault("materials", {})
-    key = part if part in mats else ("walls" if part.startswith("wall_") and "walls" in mats else None)
-    if key is None:
+    if part not in mats and not (part.startswith("wall_") and "walls" in mats):
         return None
-    mat = copy.deepcopy(mats[key])
-    mat.pop("library", None)
-    mat["diffuse"] = copy.deepcopy(diffuse)
     mats[part] = mat
     return mat
