@@ -324,6 +324,7 @@ train_materials:
   precision: auto
   compile_loss: true
   cache_mb: 6000
+  warm_start: false
 # Evaluation of the material estimation (rules/evaluate_materials.smk): results/<dataset>/report/materials.json
 # over the held-out configurations below, results/<toy scene>/report/materials.json.
 evaluate_materials:

@@ -1469,6 +1469,13 @@ properties:
         type: integer
         minimum: 0
         default: 6000
+      warm_start:
+        description: 'without a checkpoint, start from the model''s shipped weights (resources/models/materials_<model>.pt
+          and its .json report: their step, history and settings) with a fresh Adam state (the moments are not shipped):
+          continues a run on a machine without its checkpoint, close to but not bit-identical with an uninterrupted
+          run'
+        type: boolean
+        default: false
   evaluate_materials:
     description: 'Evaluation of the material estimation against the truth (results/<dataset>/report/materials.json,
       the toy scene''s report/materials.json): MSE of D, S, R per view and in the atlas, all and glossy pixels,

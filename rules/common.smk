@@ -155,6 +155,13 @@ def training_inputs(w):
                   kind=[f"stats/{v}.exr" for v in _dataset.view_names(p)] + ["capture/gt/cameras.json"])
 
 
+def warm_start_weights(w):
+    """{"shipped": the model's shipped weights} when train_materials.warm_start is on, else {}."""
+    if not config["train_materials"].get("warm_start", False):
+        return {}
+    return {"shipped": material_weights(w.model, "shipped")}
+
+
 # Harmonization (rules/harmonize.smk). The images harmonize.images selects (folders under results/{scene}/).
 HARMONIZED_FOLDERS = {"raw": "mvs/images", "baseline": "harmonize_baseline/images", "ours": "harmonize/images"}
 

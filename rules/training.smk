@@ -7,6 +7,7 @@
 rule train_materials:
     input:
         training_inputs,
+        unpack(warm_start_weights),
     output:
         weights="results/models/materials/{model}/weights.pt",
         report="results/models/materials/{model}/report.json",

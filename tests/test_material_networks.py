@@ -202,6 +202,19 @@ def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     with pytest.raises(PipelineError, match="other settings"):
         train(tr, va, tmp_path / "b", replace(p, learning_rate=1e-3), net, lp, device=torch.device("cpu"))
 
+    # warm start from the exported step-5 weights (no checkpoint): continues at step 5 with a fresh optimizer
+    warm = replace(p, warm_start=True)
+    rep_c = train(tr, va, tmp_path / "c", warm, net, lp, device=torch.device("cpu"), name="x",
+                  start_weights=tmp_path / "x.pt")
+    assert rep_c["step"] == 12 and rep_c["history"]["warm_starts"] == [{"step": 5, "from": str(tmp_path / "x.pt")}]
+    assert [h["step"] for h in rep_c["history"]["train"]][:3] == [2, 4, 6]  # the exported history carries on
+    with pytest.raises(PipelineError, match="of model 'x', not 'y'"):
+        train(tr, va, tmp_path / "d", warm, net, lp, device=torch.device("cpu"), name="y",
+              start_weights=tmp_path / "x.pt")
+    with pytest.raises(PipelineError, match="other settings"):
+        train(tr, va, tmp_path / "d", replace(warm, batch=2), net, lp, device=torch.device("cpu"), name="x",
+              start_weights=tmp_path / "x.pt")
+
 
 def test_weights_file_errors(tmp_path):
     from hybridscene.materials.training import load_weights

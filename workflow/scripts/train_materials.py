@@ -19,10 +19,11 @@ log = logging.getLogger(__name__)
 
 
 def main(weights: str, report: str, curves: str, dataset: str, train_configs: list, eval_configs: list,
-         network: dict, loss: dict, model: str, params: Params) -> None:
+         network: dict, loss: dict, model: str, params: Params, shipped: str = "") -> None:
     """Train ``model`` on the configurations ``train_configs`` of the folder ``dataset`` (``<config>/capture``
     and ``<config>/stats``), validate on ``eval_configs``; ``network`` and ``loss``: the config sections
-    material_network and material_loss. Writes ``weights``, ``report`` and ``curves`` (one folder)."""
+    material_network and material_loss. Writes ``weights``, ``report`` and ``curves`` (one folder).
+    ``shipped``: the model's shipped weights, the start when ``warm_start`` is on and there is no checkpoint."""
     out = Path(weights).parent
     if Path(report).parent != out or Path(curves).parent != out:
         raise ValueError("weights, report and curves must be in one folder (the checkpoint's)")
@@ -31,7 +32,10 @@ def main(weights: str, report: str, curves: str, dataset: str, train_configs: li
     train_views = [v for c in train_configs for v in dataset_views(Path(dataset) / c)]
     val_views = validation_subset([v for c in eval_configs for v in dataset_views(Path(dataset) / c)],
                                   params.validation_views)
-    train(train_views, val_views, out, params, net_params, loss_params, name=model)
+    if params.warm_start and not shipped:
+        raise ValueError("train_materials.warm_start needs the shipped weights (input shipped)")
+    train(train_views, val_views, out, params, net_params, loss_params, name=model,
+          start_weights=shipped if params.warm_start else None)
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

@@ -76,6 +76,11 @@ class TrainParams:
                                "on the CPU; the first steps of each stage take about 2 minutes to compile)")
     cache_mb: int = param(6000, "views kept in memory (float16) up to this size; the rest are read per step",
                           minimum=0)
+    warm_start: bool = param(False, "without a checkpoint, start from the model's shipped weights "
+                             "(resources/models/materials_<model>.pt and its .json report: their step, history and "
+                             "settings) with a fresh Adam state (the moments are not shipped): continues a run on "
+                             "a machine without its checkpoint, close to but not bit-identical with an uninterrupted "
+                             "run")
 
 
 @dataclass(frozen=True)
@@ -298,12 +303,21 @@ def load_weights(path: str | Path, device=None):
     return nets, net_params, blob.get("info", {})
 
 
+def _comparable(settings: dict) -> dict:
+    """``settings`` as JSON keeps them (tuples as lists) without the keys that do not change what is trained
+    (where the run started from)."""
+    plain = json.loads(json.dumps(settings))
+    return {**plain, "train": {k: v for k, v in plain["train"].items() if k != "warm_start"}}
+
+
 def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str | Path, params: TrainParams,
           net_params: NetworkParams, loss_params: LossParams, device=None, name: str = "materials",
-          stop_after: int | None = None) -> dict:
+          stop_after: int | None = None, start_weights: str | Path | None = None) -> dict:
     """Train (or resume, from ``out_dir/checkpoint.pt``) and write ``out_dir/{weights.pt, report.json,
     curves.png}``. ``stop_after``: return after that many steps of this call (tests, bounded runs); the
-    checkpoint then holds the state. Returns the report (dict)."""
+    checkpoint then holds the state. ``start_weights``: exported weights (``<prefix>.pt`` beside its
+    ``<prefix>.json`` report, :mod:`.export`) to continue from when there is no checkpoint (``warm_start``).
+    Returns the report (dict)."""
     import torch
 
     from ..core.threads import torch_device
@@ -329,7 +343,7 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
     settings = {"train": asdict(params), "network": asdict(net_params), "loss": asdict(loss_params)}
     if ckpt_path.exists():
         ck = torch.load(ckpt_path, map_location=device, weights_only=False)
-        if ck["settings"] != settings:
+        if _comparable(ck["settings"]) != _comparable(settings):
             raise PipelineError(f"{ckpt_path}: was written with other settings; delete it to start over "
                                 f"(it has {ck['settings']}, now {settings})")
         nets.load_state_dict(ck["nets"])
@@ -339,6 +353,9 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
             opt = _optimizer(nets, opt_stage, params)
             opt.load_state_dict(ck["optimizer"])
         log.info("resumed %s at step %d (%s stage), %.0f s of training so far", ckpt_path, step, opt_stage, seconds)
+    elif start_weights is not None:
+        step, seconds, history = _warm_start(Path(start_weights), nets, settings, name)
+        nets.to(device)
 
     data = {"training_views": len(train_views),
             "training_configurations": sorted({v.name.split("/")[0] for v in train_views}),
@@ -420,6 +437,27 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
     report = make_report(name, step, total, seconds, history, settings, data)
     write_model(out / "weights.pt", out / "report.json", nets, net_params, report)
     return report
+
+
+def _warm_start(weights: Path, nets, settings: dict, name: str) -> tuple[int, float, dict]:
+    """Load exported ``weights`` (and the report beside them) into ``nets`` -> (step, seconds, history) to
+    continue from; a PipelineError when they are missing, of another model or trained with other settings."""
+    report_path = weights.with_suffix(".json")
+    if not report_path.is_file():
+        raise PipelineError(f"{report_path}: the report of the warm-start weights {weights.name} is missing")
+    rep = json.loads(report_path.read_text())
+    if rep.get("name") != name:
+        raise PipelineError(f"{weights}: weights of model {rep.get('name')!r}, not {name!r}")
+    if _comparable(rep["settings"]) != _comparable(settings):
+        raise PipelineError(f"{weights}: trained with other settings than train_materials, material_network and "
+                            f"material_loss now have (they have {rep['settings']}); turn warm_start off")
+    shipped, _, _ = load_weights(weights)
+    nets.load_state_dict(shipped.state_dict())
+    history = rep["history"]
+    history.setdefault("warm_starts", []).append({"step": rep["step"], "from": str(weights)})
+    log.info("warm start from %s at step %d (%.0f s of training so far; fresh optimizer state)", weights,
+             rep["step"], rep["training_seconds"])
+    return rep["step"], rep["training_seconds"], history
 
 
 def make_report(name: str, step: int, total: int, seconds: float, history: dict, settings: dict,
