@@ -114,8 +114,8 @@ class VariableScene:
         bad = [i for i in range(self.dim) if not (np.isfinite(arr[i]) and -U_TOLERANCE <= arr[i] <= 1 + U_TOLERANCE)]
         if bad:
             i = bad[0]
-            raise PipelineError(f"scene vector component {i} ({self.parameters[i].name}) = {arr[i]!r} is outside "
-                                f"[0, 1] ({len(bad)} component(s) outside)", where)
+            raise PipelineError(f"scene vector component {i} ({self.parameters[i].name}) = {float(arr[i])!r} is "
+                                f"outside [0, 1] ({len(bad)} component(s) outside)", where)
         return np.clip(arr, 0.0, 1.0)
 
     def values(self, u) -> dict:

@@ -7,6 +7,10 @@ request without an answer is sent again (up to ``max_retries`` times each): noth
 being seeded, the results are those an uninterrupted worker gives. ``restarts``, ``retries``, ``timeouts`` and
 ``crashes`` count what happened.
 
+Results travel as files: the worker writes each sample to an ``.npz`` file in a spool folder (temporary name,
+then rename) and sends a short message naming it, so a worker killed in the middle of sending leaves no partial
+message behind that the parent would block on (short pipe writes are atomic).
+
 Requests may carry a ``fault`` for tests ("crash": the worker exits at once; "hang": it sleeps; "nan": the
 target gets a NaN): it is sent with the first attempt only.
 """
@@ -84,7 +88,27 @@ def render_sample(renderer, settings: WorkerSettings, req: SampleRequest) -> dic
     return {"gbuffer": g, "target": target, "x0": x0, "y0": y0, "seconds": time.perf_counter() - t0}
 
 
-def _serve(source: dict, path: str | None, settings: WorkerSettings, requests, results) -> None:
+def _spool(result: dict, folder: str, rid: int) -> str:
+    """Write a result of :func:`render_sample` to ``folder`` as ``<rid>.npz`` (atomically); returns the path."""
+    arrays = {f"g_{k}": v for k, v in result["gbuffer"].items()}
+    arrays.update(target=result["target"], meta=np.array([result["x0"], result["y0"], result["seconds"]]))
+    final = os.path.join(folder, f"{rid}.npz")
+    tmp = os.path.join(folder, f".{rid}.{os.getpid()}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, final)
+    return final
+
+
+def _unspool(path: str) -> dict:
+    with np.load(path) as z:
+        out = {"gbuffer": {k[2:]: z[k] for k in z.files if k.startswith("g_")}, "target": z["target"]}
+        x0, y0, seconds = z["meta"]
+    os.remove(path)
+    out.update(x0=int(x0), y0=int(y0), seconds=float(seconds))
+    return out
+
+
+def _serve(source: dict, path: str | None, settings: WorkerSettings, spool: str, requests, results) -> None:
     """The worker process: load the scene, answer "ready", then one result per request until None."""
     try:
         from ..core.threads import set_threads
@@ -111,7 +135,7 @@ def _serve(source: dict, path: str | None, settings: WorkerSettings, requests, r
             out = render_sample(renderer, settings, req)
             if req.fault == "nan":
                 out["target"][0, 0, 0] = np.nan
-            results.put(("done", req.id, out))
+            results.put(("done", req.id, _spool(out, spool, req.id)))
         except Exception as e:
             results.put(("failed", req.id, f"{type(e).__name__}: {e}"))
 
@@ -125,6 +149,9 @@ class RenderWorker:
         self.timeout_s, self.start_timeout_s, self.max_retries = timeout_s, start_timeout_s, max_retries
         self.stats = WorkerStats()
         self.proc = None
+        import tempfile
+
+        self.spool = tempfile.mkdtemp(prefix="neural_worker_")
         self._start()
 
     def _start(self) -> None:
@@ -132,8 +159,8 @@ class RenderWorker:
 
         ctx = mp.get_context("spawn")
         self.requests, self.results = ctx.Queue(), ctx.Queue()
-        self.proc = ctx.Process(target=_serve, args=(self.source, self.path, self.settings, self.requests,
-                                                     self.results), daemon=True)
+        self.proc = ctx.Process(target=_serve, args=(self.source, self.path, self.settings, self.spool,
+                                                     self.requests, self.results), daemon=True)
         self.proc.start()
         t0 = time.perf_counter()
         while True:
@@ -185,9 +212,12 @@ class RenderWorker:
                 kind, rid, payload = self.results.get(timeout=self.timeout_s)
             except queue.Empty:
                 kind, rid, payload = "timeout", None, None
-            if kind == "done" and rid in pending:
-                done[rid] = payload
-                del pending[rid]
+            if kind == "done":
+                if rid in pending:
+                    done[rid] = _unspool(payload)
+                    del pending[rid]
+                elif os.path.exists(payload):  # an answer to an earlier attempt
+                    os.remove(payload)
                 continue
             if kind == "failed":
                 raise PipelineError(f"render worker failed on sample {rid}: {payload}", self.path)
@@ -219,6 +249,9 @@ class RenderWorker:
                 pass
         self._kill()
         self.proc = None
+        import shutil
+
+        shutil.rmtree(self.spool, ignore_errors=True)
 
     def __enter__(self):
         return self
