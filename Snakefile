@@ -24,6 +24,7 @@ include: "rules/training.smk"
 include: "rules/evaluate_materials.smk"
 include: "rules/ibr.smk"
 include: "rules/rerender.smk"
+include: "rules/neural.smk"
 
 
 rule all:

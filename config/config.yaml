@@ -403,3 +403,52 @@ rerender:
   reference_spp: 1024
   compare_scale: 0.5
   seed: 0
+
+# Neural rendering for training data (rules/neural.smk): results/<variable scene>/report/neural.json; the
+# variable scenes are resources/variable_scenes/<name>.yaml. CPU scale (the method: 256x256, an 8x512 MLP).
+neural:
+  scenes: [cornell, dataset_room]
+  width: 128
+  height: 128
+  patch: 32
+  gbuffer_spp: 4
+  target_spp: 64
+  learning_rate: 0.001            # Diolatzis et al.: 1e-4 (GPU, hours); larger for the short CPU runs
+  steps: 20000
+  time_budget_s: 420.0            # CPU scale: a 7-minute run per mode
+  validation_patches: 16
+  validate_every: 100
+  checkpoint_every: 50
+  log_every: 10
+  seed: 0
+  render_timeout_s: 120.0
+  start_timeout_s: 600.0
+  max_retries: 3
+  reference_spp: 512
+  measure_frames: 3
+  measure_spp: [1, 2, 4, 8, 16, 32, 64, 128]
+  measure_repeats: 3
+  denoise_quality: high
+  budget_s: 90.0                  # per arm
+  budget_pregenerate_fraction: 0.5
+  budget_size: 64
+  budget_spp: 16
+  budget_batch: 4
+  budget_validation: 6
+  budget_width: 16
+  guard_every: 10
+  guard_threshold: 0.25
+neural_generator:
+  width: 64
+  depth: 4
+  leaky_slope: 0.01
+  position_embedding: 16
+  inputs: [normal, position, view, diffuse, roughness, specular]
+neural_exploration:
+  chains: 16
+  large_step: 0.3
+  small_step: [0.04, 0.05]
+  reuse_bias: 4.6
+  ema_decay: 0.9
+  buffer: 256
+  warmup: 64

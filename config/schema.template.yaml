@@ -176,3 +176,14 @@ properties:
       path's MP4, the edited scene as Mitsuba XML) and the chosen settings against the full setting
       (report/rerender.{json,md}).
     x-params: hybridscene.render.simulate:RerenderParams
+  neural:
+    description: >
+      Neural rendering for training data (rules/neural.smk): the variable scenes, frame and patch size, sampling,
+      training of the neural renderer, the speed measurement, the budgeted training and active exploration squared.
+    x-params: hybridscene.neural.settings:NeuralParams
+  neural_generator:
+    description: The per-pixel MLP of the neural renderer (after Diolatzis et al. 2022).
+    x-params: hybridscene.neural.generator:GeneratorParams
+  neural_exploration:
+    description: Active exploration of the neural renderer's training (Markov chains, reuse, replay buffer).
+    x-params: hybridscene.neural.exploration:ExplorationParams

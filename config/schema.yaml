@@ -1886,3 +1886,254 @@ properties:
         type: integer
         minimum: 0
         default: 0
+  neural:
+    description: 'Neural rendering for training data (rules/neural.smk): the variable scenes, frame and patch size,
+      sampling, training of the neural renderer, the speed measurement, the budgeted training and active exploration
+      squared.'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      scenes:
+        description: variable scenes (resources/variable_scenes/<name>.yaml) the rules make reports for
+        type: array
+        items:
+          type: string
+        default: [cornell, dataset_room]
+      width:
+        description: 'frame width, pixels (the method: 256)'
+        type: integer
+        minimum: 16
+        default: 128
+      height:
+        description: 'frame height, pixels (the method: 256)'
+        type: integer
+        minimum: 16
+        default: 128
+      patch:
+        description: 'training patch side, pixels (Diolatzis et al.: 32)'
+        type: integer
+        minimum: 11
+        default: 32
+      gbuffer_spp:
+        description: samples per pixel of the G-buffer (AOV) pass, box filter
+        type: integer
+        minimum: 1
+        default: 4
+      target_spp:
+        description: samples per pixel of the path-traced training targets
+        type: integer
+        minimum: 1
+        default: 64
+      learning_rate:
+        description: 'Adam learning rate (Diolatzis et al.: 1e-4)'
+        type: number
+        exclusiveMinimum: 0
+        default: 0.0001
+      steps:
+        description: training steps (batches of neural_exploration.chains patches)
+        type: integer
+        minimum: 1
+        default: 1500
+      time_budget_s:
+        description: 'stop training after this many wall seconds (summed over resumed runs); 0: no limit'
+        type: number
+        minimum: 0
+        default: 0.0
+      validation_patches:
+        description: fixed uniformly drawn validation patches (path-traced at reference_spp)
+        type: integer
+        minimum: 1
+        default: 16
+      validate_every:
+        description: validation loss every this many steps
+        type: integer
+        minimum: 1
+        default: 100
+      checkpoint_every:
+        description: checkpoint every this many steps (and when stopped)
+        type: integer
+        minimum: 1
+        default: 50
+      log_every:
+        description: progress line every this many steps
+        type: integer
+        minimum: 1
+        default: 10
+      seed:
+        description: seed of the chains, the replay draws, the renders and the network's initialization
+        type: integer
+        minimum: 0
+        default: 0
+      render_timeout_s:
+        description: a worker that answers no request for this long is restarted
+        type: number
+        exclusiveMinimum: 0
+        default: 120.0
+      start_timeout_s:
+        description: time a worker may take to load the scene and compile
+        type: number
+        exclusiveMinimum: 0
+        default: 600.0
+      max_retries:
+        description: times one sample is sent again after worker failures before the run stops
+        type: integer
+        minimum: 0
+        default: 3
+      reference_spp:
+        description: samples per pixel of the references (validation patches, measured frames)
+        type: integer
+        minimum: 1
+        default: 1024
+      measure_frames:
+        description: frames (seeded scene vectors) of the speed / error measurement
+        type: integer
+        minimum: 1
+        default: 4
+      measure_spp:
+        description: path-tracing spp sweep of the measurement (the error at matched spp is interpolated in log
+          spp)
+        type: array
+        items:
+          type: integer
+          minimum: 1
+        default: [1, 2, 4, 8, 16, 32, 64, 128]
+      measure_repeats:
+        description: timed repetitions of the neural renderer per frame (the median is kept)
+        type: integer
+        minimum: 1
+        default: 3
+      denoise_quality:
+        description: OIDN quality of the path tracing + OIDN baseline
+        type: string
+        enum: [high, balanced, fast]
+        default: high
+      budget_s:
+        description: 'budgeted training: total wall seconds per arm (data generation + training)'
+        type: number
+        exclusiveMinimum: 0
+        default: 240.0
+      budget_pregenerate_fraction:
+        description: 'budgeted training, Mitsuba arm: share of the budget spent path-tracing the training images
+          first'
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.5
+      budget_size:
+        description: 'budgeted training: image side of the downstream network''s training images, pixels'
+        type: integer
+        minimum: 16
+        default: 64
+      budget_spp:
+        description: 'budgeted training, Mitsuba arm: spp of its training images (then OIDN)'
+        type: integer
+        minimum: 1
+        default: 16
+      budget_batch:
+        description: 'budgeted training: images per step of the downstream network'
+        type: integer
+        minimum: 1
+        default: 4
+      budget_validation:
+        description: 'budgeted training: path-traced validation images (reference_spp)'
+        type: integer
+        minimum: 1
+        default: 6
+      budget_width:
+        description: 'budgeted training: width of the downstream U-Net (materials.networks)'
+        type: integer
+        minimum: 4
+        default: 16
+      guard_every:
+        description: 'active exploration squared: path-trace guard patches every this many steps'
+        type: integer
+        minimum: 1
+        default: 10
+      guard_threshold:
+        description: 'active exploration squared: a configuration whose guard patch differs from the neural render
+          by more than this (L1 of log1p radiance) is rejected'
+        type: number
+        exclusiveMinimum: 0
+        default: 0.25
+  neural_generator:
+    description: The per-pixel MLP of the neural renderer (after Diolatzis et al. 2022).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      width:
+        description: 'hidden units per layer (Diolatzis et al.: 512); measured on 2 busy cores at 256x256: 4x64
+          0.017 s, 4x128 0.10 s, 6x256 0.36 s, 8x512 1.42 s per frame'
+        type: integer
+        minimum: 4
+        default: 64
+      depth:
+        description: 'hidden layers (Diolatzis et al.: 8)'
+        type: integer
+        minimum: 1
+        default: 4
+      leaky_slope:
+        description: negative slope of the LeakyReLU
+        type: number
+        minimum: 0.0
+        maximum: 1.0
+        default: 0.01
+      position_embedding:
+        description: 'features of the learned linear embedding of the normalized position (0: the raw position)'
+        type: integer
+        minimum: 0
+        default: 16
+      inputs:
+        description: G-buffer channels the network reads, by name (hybridscene.neural.aov.CHANNELS)
+        type: array
+        items:
+          type: string
+        default: [normal, position, view, diffuse, roughness, specular]
+  neural_exploration:
+    description: Active exploration of the neural renderer's training (Markov chains, reuse, replay buffer).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      chains:
+        description: 'Markov chains, one training slot each (Diolatzis et al.: 16 patches per batch)'
+        type: integer
+        minimum: 1
+        default: 16
+      large_step:
+        description: probability of a large (uniform) step; 1 is uniform sampling (the ablation)
+        type: number
+        minimum: 0.0
+        maximum: 1.0
+        default: 0.3
+      small_step:
+        description: size range of a small step per component (random sign, wrapped round [0, 1))
+        type: array
+        items:
+          type: number
+          minimum: 0.0
+          maximum: 0.5
+        minItems: 2
+        maxItems: 2
+        default: [0.04, 0.05]
+      reuse_bias:
+        description: reuse probability sigmoid(ema_saved - ema_new + reuse_bias) (EMAs of ln loss)
+        type: number
+        default: 4.6
+      ema_decay:
+        description: decay of the loss EMAs of replayed and of new samples
+        type: number
+        minimum: 0.0
+        exclusiveMaximum: 1.0
+        default: 0.9
+      buffer:
+        description: replay buffer capacity (patches)
+        type: integer
+        minimum: 1
+        default: 256
+      warmup:
+        description: new samples rendered before any reuse
+        type: integer
+        minimum: 0
+        default: 64

@@ -50,7 +50,7 @@ def test_every_stage_section_is_generated():
                              "material_stats", "merge_materials", "dataset", "dataset_tiny", "material_network",
                              "predict_materials", "material_loss", "train_materials", "evaluate_materials",
                              "pvm_mesh", "pvm_tiles", "render_novel_view", "render_camera_path", "evaluate_ibr",
-                             "rerender"}
+                             "rerender", "neural", "neural_generator", "neural_exploration"}
 
 
 def test_config_validates(schema, config):

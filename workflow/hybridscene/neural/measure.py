@@ -1,0 +1,225 @@
+"""Speed of the neural renderer against Mitsuba path tracing (plain and + OIDN) at matched error.
+
+For ``measure_frames`` seeded scene vectors at the frame size of config ``neural`` (one process, the same
+threads for all: torch gets the job's threads, Dr.Jit at least 2):
+
+* reference: path tracing at ``reference_spp`` (its own noise is in every error below; it is reported);
+* neural: the G-buffer (AOV) pass and the network timed apart (median of ``measure_repeats``), then composed
+  with the emission pass-through;
+* path tracing at every spp of ``measure_spp`` (each kernel compiled once before the timings: Mitsuba's kernel
+  depends on the sample count; OIDN started once), and the same images denoised by OIDN with albedo (diffuse +
+  specular) and normal guides from a G-buffer pass whose time is counted.
+
+Error: PSNR (dB) of the sRGB-encoded images after one exposure per frame (the reference's mean luminance to 0.18,
+clipped to [0, 1]), and the L1 of ``log1p`` radiance (the training domain). Matched error: the path tracer's
+PSNR is interpolated linearly in log2(spp) to the neural renderer's PSNR; its time at that spp is interpolated
+linearly in spp (beyond the sweep: extrapolated with MSE ~ 1/spp, flagged). Speed-up = path-tracing seconds at
+matched error / neural seconds, per frame, in wall and in CPU seconds; the break-even number of images is
+``training seconds / (t_path - t_neural)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from ..core.colour import linear_to_srgb, luminance
+from ..eval.image_metrics import psnr
+
+log = logging.getLogger(__name__)
+KEY = 0.18
+
+
+def display(img: np.ndarray, exposure: float) -> np.ndarray:
+    return linear_to_srgb(np.clip(np.nan_to_num(img) * exposure, 0.0, 1.0))
+
+
+def errors(img: np.ndarray, ref: np.ndarray) -> dict:
+    """{"psnr": dB of the displayed images, "log_l1": mean |log1p(img) - log1p(ref)|}."""
+    exposure = KEY / max(float(np.mean(luminance(ref))), 1e-6)
+    return {"psnr": float(psnr(display(img, exposure), display(ref, exposure))),
+            "log_l1": float(np.mean(np.abs(np.log1p(np.maximum(np.nan_to_num(img), 0)) - np.log1p(ref))))}
+
+
+class Timer:
+    """Wall and CPU (all threads of the process) seconds of a block."""
+
+    def __enter__(self):
+        self.w, self.c = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall, self.cpu = time.perf_counter() - self.w, time.process_time() - self.c
+
+
+def neural_frame(renderer, model, names, u, seed: int = 0) -> tuple[np.ndarray, dict, dict]:
+    """(H, W, 3) radiance of the neural renderer at scene vector ``u``, {"gbuffer": Timer, "network": Timer} and
+    the G-buffer."""
+    import torch
+
+    from .aov import stack_channels
+    from .generator import compose
+
+    with Timer() as tg:
+        g = renderer.gbuffer(u, seed=seed)
+    with Timer() as tn:
+        with torch.no_grad():
+            gb = torch.from_numpy(stack_channels(g, names))[None]
+            pred = model(gb, torch.from_numpy(np.asarray(u, np.float32))[None])
+            out = compose(pred, torch.from_numpy(np.moveaxis(g["emission"], -1, 0))[None],
+                          torch.from_numpy(np.moveaxis(g["emitter"], -1, 0))[None])[0].numpy()
+    return np.moveaxis(out, 0, -1), {"gbuffer": tg, "network": tn}, g
+
+
+def matched(curve: list[dict], target_psnr: float) -> dict:
+    """Path-tracing spp and seconds at ``target_psnr`` from a sweep [{"spp", "psnr", "wall", "cpu"}]."""
+    pts = sorted(curve, key=lambda c: c["spp"])
+    spp = np.array([c["spp"] for c in pts], float)
+    ps = np.array([c["psnr"] for c in pts], float)
+    wall = np.array([c["wall"] for c in pts], float)
+    cpu = np.array([c["cpu"] for c in pts], float)
+    best = np.maximum.accumulate(ps)  # monotone for the interpolation
+    if target_psnr <= best[0]:
+        s, how = spp[0], "below the sweep: the smallest spp already matches"
+    elif target_psnr > best[-1]:
+        s, how = spp[-1] * 10 ** ((target_psnr - best[-1]) / 10), "extrapolated (MSE ~ 1/spp)"
+    else:
+        k = int(np.searchsorted(best, target_psnr))
+        f = (target_psnr - best[k - 1]) / max(best[k] - best[k - 1], 1e-9)
+        s, how = 2 ** (math.log2(spp[k - 1]) + f * (math.log2(spp[k]) - math.log2(spp[k - 1]))), "interpolated"
+    # seconds: a line through the sweep's (spp, seconds) by least squares (fixed cost + cost per spp)
+    A = np.stack([np.ones_like(spp), spp], 1)
+    cw, cc = np.linalg.lstsq(A, wall, rcond=None)[0], np.linalg.lstsq(A, cpu, rcond=None)[0]
+    return {"spp": float(s), "wall": float(max(cw[0] + cw[1] * s, 0.0)), "cpu": float(max(cc[0] + cc[1] * s, 0.0)),
+            "how": how, "seconds_per_spp": float(cw[1]), "fixed_seconds": float(cw[0])}
+
+
+def measure(renderer, model, names: list[str], params, training_seconds: float, seed: int = 0) -> dict:
+    """The measurement of the module docstring for the loaded ``renderer`` and trained ``model``."""
+    from ..render.scene import denoise
+
+    scene = renderer.loaded.scene
+    rng = np.random.default_rng(np.random.SeedSequence([params.seed, 7]))
+    # once-per-process set-up, not timed: a kernel per spp (the sample count is part of the kernel), OIDN's start
+    with Timer() as setup:
+        u0 = np.full(scene.dim, 0.5)
+        for spp in params.measure_spp:
+            renderer.path_traced(u0, spp, seed=1)
+        g0 = renderer.gbuffer(u0, seed=1)
+        denoise(np.zeros_like(g0["diffuse"]), np.clip(g0["diffuse"], 0, 1), g0["normal"], params.denoise_quality)
+        neural_frame(renderer, model, names, u0)
+    log.info("set-up (kernels of every spp, OIDN, the network) %.1f s, not in the timings", setup.wall)
+    frames = []
+    for f in range(params.measure_frames):
+        u = rng.uniform(size=scene.dim)
+        t0 = time.perf_counter()
+        with Timer() as tr:
+            ref = renderer.path_traced(u, params.reference_spp, seed=10_000 + f)
+        neural_runs = [neural_frame(renderer, model, names, u, seed=f) for _ in range(params.measure_repeats)]
+        img = neural_runs[-1][0]
+        t_g = float(np.median([r[1]["gbuffer"].wall for r in neural_runs]))
+        t_n = float(np.median([r[1]["network"].wall for r in neural_runs]))
+        c_g = float(np.median([r[1]["gbuffer"].cpu for r in neural_runs]))
+        c_n = float(np.median([r[1]["network"].cpu for r in neural_runs]))
+        nerr = errors(img, ref)
+        # denoiser guides: one G-buffer pass (albedo = diffuse + specular, normal), its time counted
+        with Timer() as tguide:
+            gd = renderer.gbuffer(u, seed=f)
+            albedo = np.clip(gd["diffuse"] + gd["specular"] + gd["emitter"], 0, 1)
+            normal = gd["normal"]
+        plain, oidn = [], []
+        for spp in params.measure_spp:
+            with Timer() as tp:
+                pt = renderer.path_traced(u, spp, seed=1000 * f + spp)
+            e = errors(pt, ref)
+            plain.append({"spp": spp, "wall": tp.wall, "cpu": tp.cpu, **e})
+            with Timer() as td:
+                dn = denoise(pt, albedo, normal, params.denoise_quality)
+            e = errors(dn, ref)
+            oidn.append({"spp": spp, "wall": tp.wall + td.wall + tguide.wall, "cpu": tp.cpu + td.cpu + tguide.cpu,
+                         "denoise_wall": td.wall, **e})
+        m_plain, m_oidn = matched(plain, nerr["psnr"]), matched(oidn, nerr["psnr"])
+        t_neural, c_neural = t_g + t_n, c_g + c_n
+        frame = {"u": u.tolist(), "reference_seconds": tr.wall,
+                 "neural": {"gbuffer_wall": t_g, "network_wall": t_n, "wall": t_neural, "gbuffer_cpu": c_g,
+                            "network_cpu": c_n, "cpu": c_neural, **nerr},
+                 "path": plain, "path_oidn": oidn, "matched_path": m_plain, "matched_path_oidn": m_oidn,
+                 "speedup_vs_path": m_plain["wall"] / t_neural, "speedup_vs_path_oidn": m_oidn["wall"] / t_neural,
+                 "speedup_vs_path_cpu": m_plain["cpu"] / max(c_neural, 1e-9),
+                 "speedup_vs_path_oidn_cpu": m_oidn["cpu"] / max(c_neural, 1e-9)}
+        frames.append(frame)
+        log.info("frame %d: neural %.3f s (G-buffer %.3f + network %.3f), %.2f dB; path tracing matches at %.1f spp "
+                 "(%.3f s, %s), + OIDN at %.2f spp (%.3f s): speed-up %.1fx / %.1fx (%.0f s)", f, t_neural, t_g, t_n,
+                 nerr["psnr"], m_plain["spp"], m_plain["wall"], m_plain["how"], m_oidn["spp"], m_oidn["wall"],
+                 frame["speedup_vs_path"], frame["speedup_vs_path_oidn"], time.perf_counter() - t0)
+        if f == 0:
+            exposure = KEY / max(float(np.mean(luminance(ref))), 1e-6)
+            strip = [display(ref, exposure), display(img, exposure)]
+            by_spp = {c["spp"]: c for c in plain}
+            k = min(by_spp, key=lambda s: abs(math.log2(s) - math.log2(max(m_plain["spp"], 1))))
+            strip.append(display(renderer.path_traced(u, k, seed=1000 * f + k), exposure))
+            frames[0]["preview"] = {"images": strip, "labels": [f"reference {params.reference_spp} spp",
+                                                                f"neural {nerr['psnr']:.1f} dB",
+                                                                f"path {k} spp {by_spp[k]['psnr']:.1f} dB"]}
+
+    def med(key):
+        return float(np.median([fr[key] for fr in frames]))
+
+    t_neural = float(np.median([fr["neural"]["wall"] for fr in frames]))
+    t_path = float(np.median([fr["matched_path"]["wall"] for fr in frames]))
+    t_oidn = float(np.median([fr["matched_path_oidn"]["wall"] for fr in frames]))
+
+    def break_even(t_other):
+        if t_other <= t_neural:
+            return None
+        return training_seconds / (t_other - t_neural)
+
+    summary = {"frames": len(frames), "setup_seconds_not_timed": setup.wall, "width": renderer.loaded.width,
+               "height": renderer.loaded.height,
+               "neural_seconds": t_neural,
+               "neural_gbuffer_seconds": float(np.median([fr["neural"]["gbuffer_wall"] for fr in frames])),
+               "neural_network_seconds": float(np.median([fr["neural"]["network_wall"] for fr in frames])),
+               "neural_images_per_second": 1.0 / t_neural, "neural_psnr": float(np.median(
+                   [fr["neural"]["psnr"] for fr in frames])),
+               "path_seconds_at_matched_error": t_path, "path_images_per_second": 1.0 / max(t_path, 1e-9),
+               "path_oidn_seconds_at_matched_error": t_oidn, "path_oidn_images_per_second": 1.0 / max(t_oidn, 1e-9),
+               "matched_spp_path": float(np.median([fr["matched_path"]["spp"] for fr in frames])),
+               "matched_spp_path_oidn": float(np.median([fr["matched_path_oidn"]["spp"] for fr in frames])),
+               "speedup_vs_path": med("speedup_vs_path"), "speedup_vs_path_oidn": med("speedup_vs_path_oidn"),
+               "speedup_vs_path_cpu": med("speedup_vs_path_cpu"),
+               "speedup_vs_path_oidn_cpu": med("speedup_vs_path_oidn_cpu"),
+               "training_seconds": training_seconds,
+               "break_even_images_vs_path": break_even(t_path), "break_even_images_vs_path_oidn": break_even(t_oidn),
+               "stronger_baseline": "path_oidn" if t_oidn < t_path else "path",
+               "goal_10x_vs_path": med("speedup_vs_path") >= 10.0,
+               "goal_10x_vs_path_oidn": med("speedup_vs_path_oidn") >= 10.0,
+               "method": {"neural_images_per_second": 3.0, "path_images_per_second": 0.44, "size": 256,
+                          "device": "GPU (Diolatzis et al. 2022 / the method's Ch. 5)"}}
+    for key in ("break_even_images_vs_path", "break_even_images_vs_path_oidn"):
+        n = summary[key]
+        summary[key.replace("images", "seconds")] = None if n is None else training_seconds + n * t_neural
+    return {"summary": summary, "frames": frames}
+
+
+def generator_inference_seconds(width: int, depth: int, pixels: int, scene_dim: int, repeats: int = 2) -> float:
+    """Median wall seconds of one inference of an untrained MLP of ``width`` x ``depth`` over ``pixels`` pixels
+    (the architecture's cost at another size, e.g. Diolatzis et al.'s 8 x 512)."""
+    import torch
+
+    from .generator import GeneratorParams, build_generator, input_layout
+
+    gen = GeneratorParams(width=width, depth=depth)
+    _, c = input_layout(gen)
+    model = build_generator(gen, scene_dim).eval()
+    side = int(math.sqrt(pixels))
+    g, u = torch.rand(1, c, side, pixels // side), torch.rand(1, scene_dim)
+    times = []
+    with torch.no_grad():
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            model(g, u)
+            times.append(time.perf_counter() - t0)
+    return float(np.median(times))
