@@ -25,6 +25,11 @@ include: "rules/evaluate_materials.smk"
 include: "rules/ibr.smk"
 include: "rules/rerender.smk"
 include: "rules/neural.smk"
+include: "rules/report.smk"
+
+
+# The HTML report's front page (snakemake --report: rules/report.smk).
+report: "workflow/report/workflow.rst"
 
 
 rule all:

@@ -2,6 +2,7 @@
 # One entry point for the quick start (README): set up (idempotent), then run.
 #   bash bootstrap.sh toy    -> set up, then run the pipeline on the default toy scene
 #   bash bootstrap.sh setup  -> set up only (the tests: bash bootstrap.sh setup && .venv/bin/python -m pytest)
+#   bash bootstrap.sh chromium -> optional: Debian's chromium, for the test that opens the HTML report as a page
 set -euo pipefail
 cd "$(dirname "$0")"
 VENV=.venv
@@ -86,8 +87,53 @@ setup() {
     setup_packages
 }
 
+setup_chromium() {
+    # Optional: a headless browser for tests/test_report.py (it skips, with the reason, without one).
+    local c
+    for c in chromium chromium-browser google-chrome; do
+        if command -v "$c" >/dev/null; then
+            say "skipped chromium: $(command -v "$c") is present"
+            return
+        fi
+    done
+    if apt_install chromium; then
+        say "installed chromium (apt) for the test that opens the HTML report as a page"
+    else
+        say "warning: could not install chromium (apt); tests/test_report.py skips its page checks" >&2
+    fi
+}
+
+report_scenes() {  # the scenes of the Snakemake targets in "$@" (results/<scene>/...), else toy; none for a dry run
+    local a scenes=()
+    for a in "$@"; do
+        case "$a" in
+            -n|-n*|--dry-run|--dryrun|--unlock|--lint*|--list*|--summary|--detailed-summary) return ;;
+            results/*/*) a=${a#results/}; scenes+=("${a%%/*}") ;;
+        esac
+    done
+    [ ${#scenes[@]} -eq 0 ] && scenes=(toy)
+    printf '%s\n' "${scenes[@]}" | sort -u
+}
+
+write_report() {  # write_report SCENE: Snakemake's HTML report over what exists of the scene (rules/report.smk)
+    local contents="results/$1/report/contents.md"
+    "$VENV/bin/snakemake" --cores "${CORES:-2}" "$contents"
+    "$VENV/bin/snakemake" --report "results/$1/report.html" "$contents"
+    say "wrote results/$1/report.html (the scene's report: open it in a browser)"
+}
+
 case "${1:-}" in
     setup) setup ;;
-    toy) setup; shift; exec "$VENV/bin/snakemake" --cores "${CORES:-2}" "$@" ;;
-    *) echo "usage: bash bootstrap.sh {toy|setup} [extra args]" >&2; exit 2 ;;
+    chromium) setup_chromium ;;
+    toy)
+        setup
+        shift
+        "$VENV/bin/snakemake" --cores "${CORES:-2}" "$@"
+        scenes=$(report_scenes "$@")
+        [ -n "$scenes" ] || say "skipped the report: a dry run or maintenance command"
+        for scene in $scenes; do
+            write_report "$scene"
+        done
+        ;;
+    *) echo "usage: bash bootstrap.sh {toy|setup|chromium} [extra args]" >&2; exit 2 ;;
 esac

@@ -1,5 +1,7 @@
 # Helpers shared by the rules: scene kinds, view lists, stage parameters.
 from hybridscene.data import scenes as _scenes
+# The HTML report's category per stage family: report(..., category=REPORT_CATEGORY[family]) (rules/report.smk).
+from hybridscene.eval.report_files import CATEGORIES as REPORT_CATEGORY
 
 
 def _scene_names(kind):
@@ -301,3 +303,31 @@ def ibr_frames(w):
                      inputs=config["evaluate_ibr"]["inputs"], view=views)
             + expand("results/{scene}/ibr/{inputs}/path.json", scene=w.scene, inputs=config["evaluate_ibr"]["inputs"])
             + expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene, view=views))
+
+
+# The HTML report (rules/report.smk): its inputs are what exists of the scene when Snakemake plans it.
+def report_studies(w):
+    """The study tables and plots that exist: the scene's, the training dataset's, the shipped weights' curves."""
+    from hybridscene.eval.report_files import shipped_curves, study_files
+
+    weights = config["predict_materials"]["weights"]
+    files = study_files([f"results/{w.scene}/report", f"results/{training_dataset()[0]}/report"],
+                        shipped_curves(weights, list(MATERIAL_MODELS), REPO))
+    return [str(p) for p in files]
+
+
+def existing_report_roots(w):
+    """The results of the scene besides its summary that the report covers, those that exist."""
+    import os
+
+    from hybridscene.eval.report_files import report_roots
+
+    return [p for p in report_roots(w.scene, training_dataset()[0], config["predict_materials"]["weights"],
+                                    list(MATERIAL_MODELS)) if os.path.exists(p)]
+
+
+def report_study_category(w):
+    """The report category of a study file (wildcard study)."""
+    from hybridscene.eval.report_files import study_category
+
+    return study_category(w.study)

@@ -84,8 +84,10 @@ rule report_dataset:
                                config=_dataset.all_configurations(_DATASET_PARAMS[w.dataset])),
     output:
         report="results/{dataset}/report/dataset.json",
-        plot="results/{dataset}/report/dataset.png",
-        contact="results/{dataset}/report/dataset_contact.png",
+        plot=report("results/{dataset}/report/dataset.png", category=REPORT_CATEGORY["dataset"],
+                    caption="../workflow/report/dataset_plot.rst"),
+        contact=report("results/{dataset}/report/dataset_contact.png", category=REPORT_CATEGORY["dataset"],
+                       caption="../workflow/report/dataset_contact.rst"),
     params:
         stage=lambda w: dict(config[w.dataset]),
     log:

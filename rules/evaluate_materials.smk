@@ -35,9 +35,15 @@ rule evaluate_materials_config:
         means="results/{dataset}/report/material_means.json",
     output:
         report="results/{dataset}/report/materials/{config}.json",
-        preview_atlas="results/{dataset}/report/materials/{config}_atlas.png",
-        preview_views="results/{dataset}/report/materials/{config}_views.png",
-        preview_rerender="results/{dataset}/report/materials/{config}_rerender.png",
+        preview_atlas=report("results/{dataset}/report/materials/{config}_atlas.png",
+                             category=REPORT_CATEGORY["materials"], subcategory="{config}",
+                             caption="../workflow/report/materials_atlas.rst"),
+        preview_views=report("results/{dataset}/report/materials/{config}_views.png",
+                             category=REPORT_CATEGORY["materials"], subcategory="{config}",
+                             caption="../workflow/report/materials_views.rst"),
+        preview_rerender=report("results/{dataset}/report/materials/{config}_rerender.png",
+                                category=REPORT_CATEGORY["materials"], subcategory="{config}",
+                                caption="../workflow/report/materials_rerender.rst"),
     params:
         stage=lambda w: stage_params("evaluate_materials"),
         merge=lambda w: stage_params("merge_materials"),
@@ -78,9 +84,15 @@ rule evaluate_materials_scene:
         means=lambda w: f"results/{training_dataset()[0]}/report/material_means.json",
     output:
         report="results/{scene}/report/materials/{scene}.json",
-        preview_atlas="results/{scene}/report/materials/{scene}_atlas.png",
-        preview_views="results/{scene}/report/materials/{scene}_views.png",
-        preview_rerender="results/{scene}/report/materials/{scene}_rerender.png",
+        preview_atlas=report("results/{scene}/report/materials/{scene}_atlas.png",
+                             category=REPORT_CATEGORY["materials"], subcategory="{scene}",
+                             caption="../workflow/report/materials_atlas.rst"),
+        preview_views=report("results/{scene}/report/materials/{scene}_views.png",
+                             category=REPORT_CATEGORY["materials"], subcategory="{scene}",
+                             caption="../workflow/report/materials_views.rst"),
+        preview_rerender=report("results/{scene}/report/materials/{scene}_rerender.png",
+                                category=REPORT_CATEGORY["materials"], subcategory="{scene}",
+                                caption="../workflow/report/materials_rerender.rst"),
     params:
         stage=lambda w: stage_params("evaluate_materials"),
         merge=lambda w: stage_params("merge_materials"),
@@ -113,8 +125,10 @@ rule report_materials:
         scenes=material_reports,
     output:
         report="results/{name}/report/materials.json",
-        table="results/{name}/report/materials.md",
-        plot="results/{name}/report/materials.png",
+        table=report("results/{name}/report/materials.md", category=REPORT_CATEGORY["materials"],
+                     caption="../workflow/report/materials_table.rst"),
+        plot=report("results/{name}/report/materials.png", category=REPORT_CATEGORY["materials"],
+                    caption="../workflow/report/materials_plot.rst"),
     wildcard_constraints:
         name="|".join((*DATASETS, TOY_SCENES)),
     log:

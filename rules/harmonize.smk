@@ -160,7 +160,8 @@ rule vd_texture:
         cameras=rules.metric_cameras.output.metric,
     output:
         vd_texture="results/{scene}/harmonize/vd_texture.exr",
-        preview="results/{scene}/harmonize/vd_texture.png",
+        preview=report("results/{scene}/harmonize/vd_texture.png", category=REPORT_CATEGORY["harmonization"],
+                       caption="../workflow/report/vd_texture.rst"),
     params:
         stage=lambda w: stage_params("vd_texture"),
         masks=lambda w: f"results/{w.scene}/harmonize/masks",
@@ -219,7 +220,10 @@ rule evaluate_texture_harmonized:
         views="results/{scene}/capture/views.json",
     output:
         report="results/{scene}/report/texture_harmonized.json",
-        previews=directory("results/{scene}/report/texture_harmonized_previews"),
+        previews=report(directory("results/{scene}/report/texture_harmonized_previews"), patterns=["{view}.png"],
+                        category=REPORT_CATEGORY["texture"], subcategory="harmonized",
+                        caption="../workflow/report/texture_harmonized_previews.rst",
+                        labels={"held-out view": "{view}", "texture": "harmonized"}),
     params:
         stage=lambda w: stage_params("evaluate_texture"),
         images=lambda w: f"results/{w.scene}/capture/linear",
@@ -256,8 +260,10 @@ rule evaluate_harmonization:
         rebaked_report=rules.evaluate_texture_harmonized.output.report,
     output:
         report="results/{scene}/report/harmonize.json",
-        table="results/{scene}/report/harmonize.md",
-        plot="results/{scene}/report/harmonize.png",
+        table=report("results/{scene}/report/harmonize.md", category=REPORT_CATEGORY["harmonization"],
+                     caption="../workflow/report/harmonize_table.rst"),
+        plot=report("results/{scene}/report/harmonize.png", category=REPORT_CATEGORY["harmonization"],
+                    caption="../workflow/report/harmonize_plot.rst"),
     params:
         stage=lambda w: stage_params("evaluate_harmonization"),
         raw=lambda w: f"results/{w.scene}/mvs/images",

@@ -61,7 +61,9 @@ rule render_novel_view:
         novel_cameras=novel_cameras,
     output:
         expand("results/{{scene}}/ibr/{{inputs}}/{method}/{{view}}.{ext}", method=IBR_METHODS, ext=("exr", "png")),
-        "results/{scene}/ibr/{inputs}/hybrid/{view}_mask.png",
+        report("results/{scene}/ibr/{inputs}/hybrid/{view}_mask.png", category=REPORT_CATEGORY["ibr"],
+               subcategory="hybrid masks", caption="../workflow/report/ibr_mask.rst",
+               labels={"inputs": "{inputs}", "held-out view": "{view}"}),
         info="results/{scene}/ibr/{inputs}/info/{view}.json",
     params:
         stage=lambda w: stage_params("render_novel_view"),
@@ -131,8 +133,10 @@ rule evaluate_ibr:
         textured=rules.texture_mesh.output.textured,
     output:
         report="results/{scene}/report/ibr.json",
-        table="results/{scene}/report/ibr.md",
-        plot="results/{scene}/report/ibr.png",
+        table=report("results/{scene}/report/ibr.md", category=REPORT_CATEGORY["ibr"],
+                     caption="../workflow/report/ibr_table.rst"),
+        plot=report("results/{scene}/report/ibr.png", category=REPORT_CATEGORY["ibr"],
+                    caption="../workflow/report/ibr_plot.rst"),
     params:
         stage=lambda w: stage_params("evaluate_ibr"),
         folder=lambda w: f"results/{w.scene}/ibr",

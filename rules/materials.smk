@@ -92,10 +92,14 @@ rule merge_materials:
         unpack(merge_geometry),
         cameras=rules.metric_cameras.output.metric,
     output:
-        "results/{scene}/report/atlas_previews/diffuse.png",
-        "results/{scene}/report/atlas_previews/specular.png",
-        "results/{scene}/report/atlas_previews/roughness.png",
-        "results/{scene}/report/atlas_previews/coverage.png",
+        report("results/{scene}/report/atlas_previews/diffuse.png", category=REPORT_CATEGORY["materials"],
+               subcategory="atlas", caption="../workflow/report/atlas_previews.rst"),
+        report("results/{scene}/report/atlas_previews/specular.png", category=REPORT_CATEGORY["materials"],
+               subcategory="atlas", caption="../workflow/report/atlas_previews.rst"),
+        report("results/{scene}/report/atlas_previews/roughness.png", category=REPORT_CATEGORY["materials"],
+               subcategory="atlas", caption="../workflow/report/atlas_previews.rst"),
+        report("results/{scene}/report/atlas_previews/coverage.png", category=REPORT_CATEGORY["materials"],
+               subcategory="atlas", caption="../workflow/report/atlas_previews.rst"),
         atlas="results/{scene}/atlas.exr",
         merged_mesh="results/{scene}/mesh.ply",
     params:

@@ -50,7 +50,9 @@ rule rerender:
         edit=edit_file,
     output:
         exr="results/{scene}/rerender/{edit}/{view}.exr",
-        png="results/{scene}/rerender/{edit}/{view}.png",
+        png=report("results/{scene}/rerender/{edit}/{view}.png", category=REPORT_CATEGORY["rerender"],
+                   subcategory="{edit}", caption="../workflow/report/rerender_image.rst",
+                   labels={"edit": "{edit}", "view": "{view}"}),
         info="results/{scene}/rerender/{edit}/{view}.json",
     params:
         stage=lambda w: stage_params("rerender"),
@@ -80,7 +82,9 @@ rule rerender_video:
                                 view=edit_frames(w.edit)),
         edit=edit_file,
     output:
-        video="results/{scene}/rerender/{edit}/path.mp4",
+        video=report("results/{scene}/rerender/{edit}/path.mp4", category=REPORT_CATEGORY["rerender"],
+                     subcategory="{edit}", caption="../workflow/report/rerender_video.rst",
+                     labels={"edit": "{edit}", "view": "path.mp4"}),
     params:
         stage=lambda w: stage_params("rerender"),
     log:
@@ -160,7 +164,8 @@ rule report_rerender:
         scenes=lambda w: [f"results/{w.scene}/rerender/{e}/scene" for e in config["rerender"]["edits"]],
     output:
         json="results/{scene}/report/rerender.json",
-        md="results/{scene}/report/rerender.md",
+        md=report("results/{scene}/report/rerender.md", category=REPORT_CATEGORY["rerender"],
+                  caption="../workflow/report/rerender_table.rst"),
     params:
         stage=lambda w: stage_params("rerender"),
     log:
@@ -192,7 +197,8 @@ rule summarize_scene:
         reports=existing_reports,
     output:
         json="results/{scene}/report/summary.json",
-        md="results/{scene}/report/summary.md",
+        md=report("results/{scene}/report/summary.md", category=REPORT_CATEGORY["summary"],
+                  caption="../workflow/report/summary.rst"),
     params:
         scene_dir=lambda w: f"results/{w.scene}",
     log:

@@ -42,7 +42,9 @@ rule evaluate_texture:
         views="results/{scene}/capture/views.json",
     output:
         report="results/{scene}/report/texture.json",
-        previews=directory("results/{scene}/report/texture_previews"),
+        previews=report(directory("results/{scene}/report/texture_previews"), patterns=["{view}.png"],
+                        category=REPORT_CATEGORY["texture"], caption="../workflow/report/texture_previews.rst",
+                        labels={"held-out view": "{view}"}),
     params:
         stage=lambda w: stage_params("evaluate_texture"),
         images=lambda w: f"results/{w.scene}/capture/linear",

@@ -11,7 +11,8 @@ rule train_materials:
     output:
         weights="results/models/materials/{model}/weights.pt",
         report="results/models/materials/{model}/report.json",
-        curves="results/models/materials/{model}/curves.png",
+        curves=report("results/models/materials/{model}/curves.png", category=REPORT_CATEGORY["materials"],
+                      subcategory="training", caption="../workflow/report/training_curves.rst"),
     params:
         stage=lambda w: stage_params("train_materials"),
         dataset=lambda w: f"results/{training_dataset()[0]}",
