@@ -386,7 +386,7 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
             if stage != opt_stage:
                 opt, opt_stage = _optimizer(nets, stage, params), stage
                 history["stage_starts"].append({"step": step, "stage": stage})
-                log.info("stage %s: steps %d-%d", stage, step, step + length - 1)
+                log.info("stage %s: steps %d-%d", stage, step, step - k + length - 1)
             t0 = time.perf_counter()
             for g in opt.param_groups:
                 g["lr"] = learning_rate(k, length, params)
