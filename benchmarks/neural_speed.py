@@ -82,7 +82,8 @@ def main() -> None:
         params = from_mapping(NeuralParams, read_yaml(REPO / "config/config.yaml").get("neural", {}), "neural")
         model, gen, blob = load_generator(args.weights)
         r = Renderer(LoadedScene(vs, params.width, params.height, params.patch), list(gen.inputs), params.gbuffer_spp)
-        out["matched"] = measure(r, model, list(gen.inputs), params, float(blob["progress"]["seconds"]))["summary"]
+        training = {"wall": float(blob["progress"]["seconds"]), "cpu": blob["progress"].get("cpu_seconds")}
+        out["matched"] = measure(r, model, list(gen.inputs), params, training)["summary"]
         print(json.dumps(out["matched"], indent=1))
     report = REPO / "results" / args.scene / "report"
     report.mkdir(parents=True, exist_ok=True)

@@ -34,8 +34,8 @@ def main(scene: str, weights: str, measure: str, preview: str, params: Params, t
     renderer = Renderer(LoadedScene(vs, params.width, params.height, params.patch), names, params.gbuffer_spp)
     renderer.gbuffer(np.full(vs.dim, 0.5))  # compile the kernels before timing
     renderer.path_traced(np.full(vs.dim, 0.5), 1)
-    training_seconds = float(blob["progress"]["seconds"])
-    out = run_measure(renderer, model, names, params, training_seconds)
+    training = {"wall": float(blob["progress"]["seconds"]), "cpu": blob["progress"].get("cpu_seconds")}
+    out = run_measure(renderer, model, names, params, training)
     pixels = params.width * params.height
     out["summary"]["generator"] = {"width": gen.width, "depth": gen.depth}
     out["summary"]["inference_seconds_by_size"] = {

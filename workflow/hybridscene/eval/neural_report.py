@@ -82,9 +82,9 @@ def write_report(measure: str, budget: str, active: str, uniform: str, report: s
     fig, ax = plt.subplots(1, 4, figsize=(19, 4))
     f0 = m["frames"][0]
     for key, label in (("path", "path tracing"), ("path_oidn", "path tracing + OIDN")):
-        ax[0].plot([c["wall"] for c in f0[key]], [c["psnr"] for c in f0[key]], marker="o", label=label)
-    ax[0].scatter([f0["neural"]["wall"]], [f0["neural"]["psnr"]], color="k", zorder=5, label="neural")
-    ax[0].set_xscale("log"), ax[0].set_xlabel("seconds per frame"), ax[0].set_ylabel("PSNR (dB, sRGB)")
+        ax[0].plot([c["cpu"] for c in f0[key]], [c["psnr"] for c in f0[key]], marker="o", label=label)
+    ax[0].scatter([f0["neural"]["cpu"]], [f0["neural"]["psnr"]], color="k", zorder=5, label="neural")
+    ax[0].set_xscale("log"), ax[0].set_xlabel("CPU seconds per frame"), ax[0].set_ylabel("PSNR (dB, sRGB)")
     ax[0].set_title(f"frame 0, {s['width']}x{s['height']}"), ax[0].legend(), ax[0].grid(alpha=0.3)
     for name, r in (("active", act), ("uniform", uni)):
         v = r["history"]["validation"]

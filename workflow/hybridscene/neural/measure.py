@@ -13,9 +13,10 @@ threads for all: torch gets the job's threads, Dr.Jit at least 2):
 Error: PSNR (dB) of the sRGB-encoded images after one exposure per frame (the reference's mean luminance to 0.18,
 clipped to [0, 1]), and the L1 of ``log1p`` radiance (the training domain). Matched error: the path tracer's
 PSNR is interpolated linearly in log2(spp) to the neural renderer's PSNR; its time at that spp is interpolated
-linearly in spp (beyond the sweep: extrapolated with MSE ~ 1/spp, flagged). Speed-up = path-tracing seconds at
-matched error / neural seconds, per frame, in wall and in CPU seconds; the break-even number of images is
-``training seconds / (t_path - t_neural)``.
+piecewise-linearly in spp (beyond the sweep: extrapolated with MSE ~ 1/spp, flagged; below it: "baseline better").
+Speed-up = path-tracing seconds at matched error / neural seconds, per frame, in CPU seconds (the main figures: on
+a shared machine wall time mostly measures the other jobs) and in wall seconds; the break-even number of images
+is ``training seconds / (t_path - t_neural)``.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from ..eval.image_metrics import psnr
 
 log = logging.getLogger(__name__)
 KEY = 0.18
+STRONGER_AT_DB = (20.0, 25.0, 30.0, 35.0, 40.0)  # PSNR targets at which the two baselines are compared
 
 
 def display(img: np.ndarray, exposure: float) -> np.ndarray:
@@ -75,30 +77,87 @@ def neural_frame(renderer, model, names, u, seed: int = 0) -> tuple[np.ndarray, 
 
 
 def matched(curve: list[dict], target_psnr: float) -> dict:
-    """Path-tracing spp and seconds at ``target_psnr`` from a sweep [{"spp", "psnr", "wall", "cpu"}]."""
+    """Path-tracing spp and seconds at ``target_psnr`` from a sweep [{"spp", "psnr", "wall", "cpu"}].
+
+    ``how``: "interpolated" (PSNR linear in log2 spp between two sweep points), "extrapolated" (beyond the
+    sweep, MSE ~ 1/spp) or "baseline better" (the cheapest setting of the sweep is already better than the target:
+    the times are those of that setting, and a speed-up from them is only an upper bound). Seconds are interpolated
+    piecewise-linearly in spp between the measured points (beyond the sweep: the last points' seconds per spp)."""
     pts = sorted(curve, key=lambda c: c["spp"])
     spp = np.array([c["spp"] for c in pts], float)
-    ps = np.array([c["psnr"] for c in pts], float)
-    wall = np.array([c["wall"] for c in pts], float)
-    cpu = np.array([c["cpu"] for c in pts], float)
-    best = np.maximum.accumulate(ps)  # monotone for the interpolation
-    if target_psnr <= best[0]:
-        s, how = spp[0], "below the sweep: the smallest spp already matches"
-    elif target_psnr > best[-1]:
-        s, how = spp[-1] * 10 ** ((target_psnr - best[-1]) / 10), "extrapolated (MSE ~ 1/spp)"
+    ps = np.maximum.accumulate(np.array([c["psnr"] for c in pts], float))  # monotone for the interpolation
+    if target_psnr <= ps[0]:
+        s, how = spp[0], "baseline better"
+    elif target_psnr > ps[-1]:
+        s, how = spp[-1] * 10 ** ((target_psnr - ps[-1]) / 10), "extrapolated"
     else:
-        k = int(np.searchsorted(best, target_psnr))
-        f = (target_psnr - best[k - 1]) / max(best[k] - best[k - 1], 1e-9)
+        k = int(np.searchsorted(ps, target_psnr))
+        f = (target_psnr - ps[k - 1]) / max(ps[k] - ps[k - 1], 1e-9)
         s, how = 2 ** (math.log2(spp[k - 1]) + f * (math.log2(spp[k]) - math.log2(spp[k - 1]))), "interpolated"
-    # seconds: a line through the sweep's (spp, seconds) by least squares (fixed cost + cost per spp)
-    A = np.stack([np.ones_like(spp), spp], 1)
-    cw, cc = np.linalg.lstsq(A, wall, rcond=None)[0], np.linalg.lstsq(A, cpu, rcond=None)[0]
-    return {"spp": float(s), "wall": float(max(cw[0] + cw[1] * s, 0.0)), "cpu": float(max(cc[0] + cc[1] * s, 0.0)),
-            "how": how, "seconds_per_spp": float(cw[1]), "fixed_seconds": float(cw[0])}
+    out = {"spp": float(s), "how": how}
+    for key in ("wall", "cpu"):
+        t = np.array([c[key] for c in pts], float)
+        if s <= spp[-1]:
+            out[key] = float(np.interp(s, spp, t))
+        else:
+            slope = (t[-1] - t[-2]) / (spp[-1] - spp[-2]) if len(t) > 1 else t[-1] / spp[-1]
+            out[key] = float(t[-1] + max(slope, 0.0) * (s - spp[-1]))
+    return out
 
 
-def measure(renderer, model, names: list[str], params, training_seconds: float, seed: int = 0) -> dict:
-    """The measurement of the module docstring for the loaded ``renderer`` and trained ``model``."""
+def summarize(frames: list[dict], training: dict, width: int, height: int) -> dict:
+    """The summary of measured ``frames`` (matched error recomputed from their sweeps). Times in CPU seconds of
+    the process (all threads) are the main figures: on a shared, loaded machine wall times mostly measure the
+    other jobs; wall seconds are given beside them. ``training``: {"wall", "cpu"} seconds of the generator."""
+    for fr in frames:
+        target = fr["neural"]["psnr"]
+        fr["matched_path"], fr["matched_path_oidn"] = matched(fr["path"], target), matched(fr["path_oidn"], target)
+
+    def med(get):
+        return float(np.median([get(fr) for fr in frames]))
+
+    out = {"frames": len(frames), "width": width, "height": height,
+           "neural_psnr": med(lambda f: f["neural"]["psnr"]), "neural_log_l1": med(lambda f: f["neural"]["log_l1"])}
+    for clock in ("cpu", "wall"):
+        t_n = med(lambda f: f["neural"][clock])
+        row = {"neural_seconds": t_n, "neural_gbuffer_seconds": med(lambda f: f["neural"][f"gbuffer_{clock}"]),
+               "neural_network_seconds": med(lambda f: f["neural"][f"network_{clock}"]),
+               "neural_images_per_second": 1.0 / max(t_n, 1e-9)}
+        for base in ("path", "path_oidn"):
+            t_b = med(lambda f: f[f"matched_{base}"][clock])
+            row[f"{base}_seconds_at_matched_error"] = t_b
+            row[f"{base}_images_per_second"] = 1.0 / max(t_b, 1e-9)
+            row[f"speedup_vs_{base}"] = med(lambda f: f[f"matched_{base}"][clock] / max(f["neural"][clock], 1e-9))
+            t_train = training.get(clock)
+            n = t_train / (t_b - t_n) if t_train is not None and t_b > t_n else None
+            row[f"break_even_images_vs_{base}"] = n
+            row[f"break_even_seconds_vs_{base}"] = None if n is None else t_train + n * t_n
+        row["training_seconds"] = training.get(clock)  # None: not recorded by that training run
+        out[clock] = row
+    for base in ("path", "path_oidn"):
+        hows = [f[f"matched_{base}"]["how"] for f in frames]
+        out[f"matched_spp_{base}"] = med(lambda f: f[f"matched_{base}"]["spp"])
+        out[f"matched_{base}_how"] = max(set(hows), key=hows.count)
+        out[f"baseline_better_{base}"] = all(h == "baseline better" for h in hows)
+        out[f"goal_10x_vs_{base}"] = bool(out["cpu"][f"speedup_vs_{base}"] >= 10.0
+                                          and not out[f"baseline_better_{base}"])
+    out["stronger_baseline"] = ("path_oidn" if out["cpu"]["path_oidn_seconds_at_matched_error"]
+                                < out["cpu"]["path_seconds_at_matched_error"] else "path")
+    # which baseline reaches a PSNR for fewer CPU seconds (median over frames), at a few PSNR targets
+    out["cheaper_baseline_by_psnr"] = {}
+    for target in STRONGER_AT_DB:
+        tp = med(lambda f: matched(f["path"], target)["cpu"])
+        to = med(lambda f: matched(f["path_oidn"], target)["cpu"])
+        out["cheaper_baseline_by_psnr"][f"{target:g} dB"] = {"path_cpu_s": tp, "path_oidn_cpu_s": to,
+                                                             "cheaper": "path_oidn" if to < tp else "path"}
+    out["method"] = {"neural_images_per_second": 3.0, "path_images_per_second": 0.44, "size": 256,
+                     "device": "GPU (Diolatzis et al. 2022 / the method's Ch. 5)"}
+    return out
+
+
+def measure(renderer, model, names: list[str], params, training: dict, seed: int = 0) -> dict:
+    """The measurement of the module docstring for the loaded ``renderer`` and trained ``model`` (``training``:
+    {"wall", "cpu"} seconds of its training)."""
     from ..render.scene import denoise
 
     scene = renderer.loaded.scene
@@ -146,15 +205,12 @@ def measure(renderer, model, names: list[str], params, training_seconds: float, 
         frame = {"u": u.tolist(), "reference_seconds": tr.wall,
                  "neural": {"gbuffer_wall": t_g, "network_wall": t_n, "wall": t_neural, "gbuffer_cpu": c_g,
                             "network_cpu": c_n, "cpu": c_neural, **nerr},
-                 "path": plain, "path_oidn": oidn, "matched_path": m_plain, "matched_path_oidn": m_oidn,
-                 "speedup_vs_path": m_plain["wall"] / t_neural, "speedup_vs_path_oidn": m_oidn["wall"] / t_neural,
-                 "speedup_vs_path_cpu": m_plain["cpu"] / max(c_neural, 1e-9),
-                 "speedup_vs_path_oidn_cpu": m_oidn["cpu"] / max(c_neural, 1e-9)}
+                 "path": plain, "path_oidn": oidn}
         frames.append(frame)
-        log.info("frame %d: neural %.3f s (G-buffer %.3f + network %.3f), %.2f dB; path tracing matches at %.1f spp "
-                 "(%.3f s, %s), + OIDN at %.2f spp (%.3f s): speed-up %.1fx / %.1fx (%.0f s)", f, t_neural, t_g, t_n,
-                 nerr["psnr"], m_plain["spp"], m_plain["wall"], m_plain["how"], m_oidn["spp"], m_oidn["wall"],
-                 frame["speedup_vs_path"], frame["speedup_vs_path_oidn"], time.perf_counter() - t0)
+        log.info("frame %d: neural %.3f CPU s (G-buffer %.3f + network %.3f), %.2f dB; path tracing matches at %.1f "
+                 "spp (%.3f CPU s, %s), + OIDN at %.2f spp (%.3f CPU s, %s) (%.0f s)", f, c_neural, c_g, c_n,
+                 nerr["psnr"], m_plain["spp"], m_plain["cpu"], m_plain["how"], m_oidn["spp"], m_oidn["cpu"],
+                 m_oidn["how"], time.perf_counter() - t0)
         if f == 0:
             exposure = KEY / max(float(np.mean(luminance(ref))), 1e-6)
             strip = [display(ref, exposure), display(img, exposure)]
@@ -165,42 +221,8 @@ def measure(renderer, model, names: list[str], params, training_seconds: float, 
                                                                 f"neural {nerr['psnr']:.1f} dB",
                                                                 f"path {k} spp {by_spp[k]['psnr']:.1f} dB"]}
 
-    def med(key):
-        return float(np.median([fr[key] for fr in frames]))
-
-    t_neural = float(np.median([fr["neural"]["wall"] for fr in frames]))
-    t_path = float(np.median([fr["matched_path"]["wall"] for fr in frames]))
-    t_oidn = float(np.median([fr["matched_path_oidn"]["wall"] for fr in frames]))
-
-    def break_even(t_other):
-        if t_other <= t_neural:
-            return None
-        return training_seconds / (t_other - t_neural)
-
-    summary = {"frames": len(frames), "setup_seconds_not_timed": setup.wall, "width": renderer.loaded.width,
-               "height": renderer.loaded.height,
-               "neural_seconds": t_neural,
-               "neural_gbuffer_seconds": float(np.median([fr["neural"]["gbuffer_wall"] for fr in frames])),
-               "neural_network_seconds": float(np.median([fr["neural"]["network_wall"] for fr in frames])),
-               "neural_images_per_second": 1.0 / t_neural, "neural_psnr": float(np.median(
-                   [fr["neural"]["psnr"] for fr in frames])),
-               "path_seconds_at_matched_error": t_path, "path_images_per_second": 1.0 / max(t_path, 1e-9),
-               "path_oidn_seconds_at_matched_error": t_oidn, "path_oidn_images_per_second": 1.0 / max(t_oidn, 1e-9),
-               "matched_spp_path": float(np.median([fr["matched_path"]["spp"] for fr in frames])),
-               "matched_spp_path_oidn": float(np.median([fr["matched_path_oidn"]["spp"] for fr in frames])),
-               "speedup_vs_path": med("speedup_vs_path"), "speedup_vs_path_oidn": med("speedup_vs_path_oidn"),
-               "speedup_vs_path_cpu": med("speedup_vs_path_cpu"),
-               "speedup_vs_path_oidn_cpu": med("speedup_vs_path_oidn_cpu"),
-               "training_seconds": training_seconds,
-               "break_even_images_vs_path": break_even(t_path), "break_even_images_vs_path_oidn": break_even(t_oidn),
-               "stronger_baseline": "path_oidn" if t_oidn < t_path else "path",
-               "goal_10x_vs_path": med("speedup_vs_path") >= 10.0,
-               "goal_10x_vs_path_oidn": med("speedup_vs_path_oidn") >= 10.0,
-               "method": {"neural_images_per_second": 3.0, "path_images_per_second": 0.44, "size": 256,
-                          "device": "GPU (Diolatzis et al. 2022 / the method's Ch. 5)"}}
-    for key in ("break_even_images_vs_path", "break_even_images_vs_path_oidn"):
-        n = summary[key]
-        summary[key.replace("images", "seconds")] = None if n is None else training_seconds + n * t_neural
+    summary = summarize(frames, training, renderer.loaded.width, renderer.loaded.height)
+    summary["setup_seconds_not_timed"] = setup.wall
     return {"summary": summary, "frames": frames}
 
 

@@ -12,7 +12,8 @@ replayed ones get their new loss.
 Files in ``out_dir``: ``checkpoint.pt`` (network, optimizer, chains, buffer, random states, history; every
 ``checkpoint_every`` steps and when SIGTERM / SIGINT stops the run: the same call continues from it, drawing what
 the uninterrupted run would have drawn), ``weights.pt`` (the network and its settings, at the end),
-``progress.json`` (step, seconds, losses, counts; rewritten at every progress line).
+``progress.json`` (step, wall seconds, CPU seconds of the trainer and its worker, losses, counts; rewritten at every
+progress line).
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ class GeneratorTrainer:
         self.chains = Chains(expl.chains, scene.dim + 2, expl, np.random.default_rng(
             np.random.SeedSequence([params.seed, 2])))
         self.buffer = ReplayBuffer(expl.buffer)
-        self.step, self.seconds = 0, 0.0
+        self.step, self.seconds, self.cpu_seconds = 0, 0.0, 0.0
         self.ema_saved = self.ema_new = None
         self.counts = {"new": 0, "reused": 0, "dropped_nan": 0, "accepted": 0, "large_steps": 0}
         self.history = {"train": [], "validation": []}
@@ -109,6 +110,7 @@ class GeneratorTrainer:
         blob = {"model": self.model.state_dict(), "opt": self.opt.state_dict(), "chains": self.chains.state_dict(),
                 "chain_rng": self.chains.rng.bit_generator.state, "rng": self.rng.bit_generator.state,
                 "buffer": self.buffer.state_dict(), "step": self.step, "seconds": self.seconds,
+                "cpu_seconds": self.cpu_seconds,
                 "ema": (self.ema_saved, self.ema_new), "counts": self.counts, "history": self.history,
                 "explored": self.explored, "validation": self.validation, "mode": self.mode,
                 "generator": dataclasses.asdict(self.gen), "scene_dim": self.scene.dim}
@@ -133,6 +135,7 @@ class GeneratorTrainer:
             self.rng.bit_generator.state = blob["rng"]
             self.buffer.load_state_dict(blob["buffer"])
             self.step, self.seconds = blob["step"], blob["seconds"]
+            self.cpu_seconds = blob.get("cpu_seconds", 0.0)
             self.ema_saved, self.ema_new = blob["ema"]
             self.counts, self.history, self.explored = blob["counts"], blob["history"], blob["explored"]
             self.validation = blob["validation"]
@@ -199,6 +202,7 @@ class GeneratorTrainer:
                                           _render_seed(p.seed, self.step, k), fault=(faults or {}).get(k)))
                 slots.append(("new", k, prop, len(reqs) - 1))
         results = self._worker().render(reqs) if reqs else []
+        self.cpu_seconds += sum(r["cpu_seconds"] for r in results)  # the worker's; the trainer's own: run()
         items, us, kinds = [], [], []
         for s in slots:
             if s[0] == "reuse":
@@ -256,7 +260,8 @@ class GeneratorTrainer:
 
     # ---- the run --------------------------------------------------------------------------------------------
     def progress(self) -> dict:
-        return {"step": self.step, "steps": self.params.steps, "seconds": self.seconds, "mode": self.mode,
+        return {"step": self.step, "steps": self.params.steps, "seconds": self.seconds,
+                "cpu_seconds": self.cpu_seconds, "mode": self.mode,
                 "counts": dict(self.counts), "buffer": len(self.buffer),
                 "ema_ln_loss": {"saved": self.ema_saved, "new": self.ema_new},
                 "worker": self.worker.stats.as_dict() if self.worker is not None else None,
@@ -276,9 +281,10 @@ class GeneratorTrainer:
                 self.history["validation"].append({"step": self.step, "seconds": self.seconds,
                                                    "loss": self.validation_loss()})
             while self.step < p.steps and not (p.time_budget_s > 0 and self.seconds >= p.time_budget_s):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 out = self.train_step()
                 self.seconds += time.perf_counter() - t0
+                self.cpu_seconds += time.process_time() - c0
                 if math.isfinite(out["loss"]):
                     losses.append(out["loss"])
                 if self.step % p.log_every == 0:

@@ -67,17 +67,20 @@ class WorkerStats:
     crashes: int = 0
     rendered: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
     events: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("restarts", "retries", "timeouts", "crashes", "rendered", "seconds")}
+        return {k: getattr(self, k) for k in ("restarts", "retries", "timeouts", "crashes", "rendered", "seconds",
+                                             "cpu_seconds")}
 
 
 def render_sample(renderer, settings: WorkerSettings, req: SampleRequest) -> dict:
-    """{"gbuffer": {channel: (S, S, k)}, "target": (S, S, 3), "x0", "y0", "seconds"} of one request."""
+    """{"gbuffer": {channel: (S, S, k)}, "target": (S, S, 3), "x0", "y0", "seconds", "cpu_seconds" (the worker
+    process's, all threads)} of one request."""
     from .variable_scene import patch_origin
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ls = renderer.loaded
     patch = None
     if req.a is not None:
@@ -85,13 +88,15 @@ def render_sample(renderer, settings: WorkerSettings, req: SampleRequest) -> dic
     g = renderer.gbuffer(req.u, patch, seed=req.seed)
     target = renderer.path_traced(req.u, req.spp or settings.target_spp, seed=req.seed, patch=patch)
     x0, y0 = patch if patch is not None else (0, 0)
-    return {"gbuffer": g, "target": target, "x0": x0, "y0": y0, "seconds": time.perf_counter() - t0}
+    return {"gbuffer": g, "target": target, "x0": x0, "y0": y0, "seconds": time.perf_counter() - t0,
+            "cpu_seconds": time.process_time() - c0}
 
 
 def _spool(result: dict, folder: str, rid: int) -> str:
     """Write a result of :func:`render_sample` to ``folder`` as ``<rid>.npz`` (atomically); returns the path."""
     arrays = {f"g_{k}": v for k, v in result["gbuffer"].items()}
-    arrays.update(target=result["target"], meta=np.array([result["x0"], result["y0"], result["seconds"]]))
+    arrays.update(target=result["target"], meta=np.array([result["x0"], result["y0"], result["seconds"],
+                                                            result["cpu_seconds"]]))
     final = os.path.join(folder, f"{rid}.npz")
     tmp = os.path.join(folder, f".{rid}.{os.getpid()}.tmp.npz")
     np.savez(tmp, **arrays)
@@ -102,9 +107,9 @@ def _spool(result: dict, folder: str, rid: int) -> str:
 def _unspool(path: str) -> dict:
     with np.load(path) as z:
         out = {"gbuffer": {k[2:]: z[k] for k in z.files if k.startswith("g_")}, "target": z["target"]}
-        x0, y0, seconds = z["meta"]
+        x0, y0, seconds, cpu = z["meta"]
     os.remove(path)
-    out.update(x0=int(x0), y0=int(y0), seconds=float(seconds))
+    out.update(x0=int(x0), y0=int(y0), seconds=float(seconds), cpu_seconds=float(cpu))
     return out
 
 
@@ -237,6 +242,7 @@ class RenderWorker:
                 r.fault = None  # a test fault is delivered once
                 self.requests.put(r)
         self.stats.rendered += len(reqs)
+        self.stats.cpu_seconds += sum(done[r.id]["cpu_seconds"] for r in reqs)
         self.stats.seconds += time.perf_counter() - t0
         return [done[r.id] for r in reqs]
 
