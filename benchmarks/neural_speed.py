@@ -64,8 +64,8 @@ def main() -> None:
         rows.append({"size": size, "what": f"G-buffer {args.gbuffer_spp} spp", "wall_s": w, "cpu_s": c})
         for net in args.networks:
             depth, width = (int(x) for x in net.split("x"))
-            w = generator_inference_seconds(width, depth, size * size, vs.dim, repeats=args.repeats)
-            rows.append({"size": size, "what": f"MLP {net} inference", "wall_s": w, "cpu_s": None})
+            t = generator_inference_seconds(width, depth, size * size, vs.dim, repeats=args.repeats)
+            rows.append({"size": size, "what": f"MLP {net} inference", "wall_s": t["wall"], "cpu_s": t["cpu"]})
         for spp in args.spp:
             w, c = timed(lambda: r.path_traced(u, spp, seed=1), args.repeats)
             rows.append({"size": size, "what": f"path tracing {spp} spp", "wall_s": w, "cpu_s": c})

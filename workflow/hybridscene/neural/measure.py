@@ -226,9 +226,9 @@ def measure(renderer, model, names: list[str], params, training: dict, seed: int
     return {"summary": summary, "frames": frames}
 
 
-def generator_inference_seconds(width: int, depth: int, pixels: int, scene_dim: int, repeats: int = 2) -> float:
-    """Median wall seconds of one inference of an untrained MLP of ``width`` x ``depth`` over ``pixels`` pixels
-    (the architecture's cost at another size, e.g. Diolatzis et al.'s 8 x 512)."""
+def generator_inference_seconds(width: int, depth: int, pixels: int, scene_dim: int, repeats: int = 2) -> dict:
+    """Median {"wall", "cpu"} seconds of one inference of an untrained MLP of ``width`` x ``depth`` over ``pixels``
+    pixels (the architecture's cost at another size, e.g. Diolatzis et al.'s 8 x 512), after one untimed call."""
     import torch
 
     from .generator import GeneratorParams, build_generator, input_layout
@@ -238,10 +238,11 @@ def generator_inference_seconds(width: int, depth: int, pixels: int, scene_dim: 
     model = build_generator(gen, scene_dim).eval()
     side = int(math.sqrt(pixels))
     g, u = torch.rand(1, c, side, pixels // side), torch.rand(1, scene_dim)
-    times = []
+    runs = []
     with torch.no_grad():
+        model(g, u)
         for _ in range(repeats):
-            t0 = time.perf_counter()
-            model(g, u)
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+            with Timer() as t:
+                model(g, u)
+            runs.append((t.wall, t.cpu))
+    return {"wall": float(np.median([r[0] for r in runs])), "cpu": float(np.median([r[1] for r in runs]))}
