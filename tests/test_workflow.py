@@ -97,6 +97,37 @@ def test_tiny_toy_dense_geometry_and_texture(tiny_run):
 
 @pytest.mark.slow
 @pytest.mark.requires_vectorized
+def test_tiny_toy_material_atlas(tiny_run, tmp_path):
+    """The headline target on the tiny run (in a copy: the shared run stays as it is): statistics, per-view
+    prediction with the shipped weights and the texture-space merge -> atlas.exr and mesh.ply with uv; maps in
+    [0, 1], most texels seen, the atlas's diffuse on the order of the true views' diffuse."""
+    import shutil
+
+    import numpy as np
+
+    from hybridscene.core.cameras import load_cameras
+    from hybridscene.core.image_io import read_atlas, read_ground_truth
+    from hybridscene.core.mesh_io import read_ply
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run, symlinks=True)
+    res = snakemake(run, "--cores", "2", "results/toy_tiny/atlas.exr")
+    assert "merge_materials" in res.stdout + res.stderr
+    atlas = read_atlas(run / "results/toy_tiny/atlas.exr", coverage=True)
+    for m in (atlas.diffuse, atlas.specular, atlas.roughness):
+        assert np.isfinite(m).all() and m.min() >= 0 and m.max() <= 1
+    assert (atlas.coverage > 0).mean() > 0.3
+    mesh = read_ply(run / "results/toy_tiny/mesh.ply")
+    assert mesh.uv is not None and len(mesh.faces) > 100
+    truth = [read_ground_truth(run / f"results/toy_tiny/capture/gt/{c.name}.exr", c)
+             for c in load_cameras(run / "results/toy_tiny/capture/gt/cameras.json")[:4]]
+    true_d = np.median(np.concatenate([t.diffuse[t.valid] for t in truth]))
+    est_d = np.median(atlas.diffuse[atlas.coverage > 0])
+    assert 0.5 * true_d < est_d < 2.0 * true_d, (est_d, true_d)
+
+
+@pytest.mark.slow
+@pytest.mark.requires_vectorized
 def test_parameter_change_reruns_only_dependents(tiny_run, tmp_path):
     res = snakemake(tiny_run, "-n", *TARGETS)
     assert planned_jobs(res) == {}, "a finished run should plan nothing"

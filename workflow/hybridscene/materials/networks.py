@@ -248,17 +248,27 @@ def refine(nets, specular_in, diffuse, specular, roughness, params: NetworkParam
     return torch.stack(s_out).clamp(0.0, 1.0), torch.stack(r_out).clamp(0.0, 1.0)
 
 
-def predict_maps(nets, diffuse_in, specular_in, params: NetworkParams, refined: bool | None = None):
-    """Run both tracks on unpadded inputs (B, C, H, W): ``(diffuse (B, 3, H, W), specular (B, 3, H, W),
-    roughness (B, 1, H, W))`` in [0, 1]; inputs are zero padded to ``2**levels`` and outputs cropped back.
-    ``refined``: apply :func:`refine` (default: when ``params.bilateral``)."""
+TRACKS = ("diffuse", "specular")
+
+
+def predict_maps(nets, diffuse_in, specular_in, params: NetworkParams, refined: bool | None = None,
+                 tracks: tuple[str, ...] = TRACKS):
+    """Run the ``tracks`` (default both) on unpadded inputs (B, C, H, W): ``(diffuse (B, 3, H, W), specular
+    (B, 3, H, W), roughness (B, 1, H, W))`` in [0, 1], None for the maps of a track not run; inputs are zero
+    padded to ``2**levels`` and outputs cropped back. ``refined``: apply :func:`refine` (default: when
+    ``params.bilateral``; it needs both tracks)."""
+    if not tracks or set(tracks) - set(TRACKS):
+        raise ValueError(f"tracks must be a non-empty subset of {TRACKS}, got {tracks}")
     multiple = 2 ** params.levels
-    d_pad, (h, w) = pad_to_multiple(diffuse_in, multiple)
-    s_pad, _ = pad_to_multiple(specular_in, multiple)
-    d = nets["diffuse"](d_pad)[..., :h, :w]
-    sr = nets["specular"](s_pad)[..., :h, :w]
-    d, s, r = d.float(), sr[:, :3].float(), sr[:, 3:4].float()
-    if params.bilateral if refined is None else refined:
+    d = s = r = None
+    if "diffuse" in tracks:
+        d_pad, (h, w) = pad_to_multiple(diffuse_in, multiple)
+        d = nets["diffuse"](d_pad)[..., :h, :w].float()
+    if "specular" in tracks:
+        s_pad, (h, w) = pad_to_multiple(specular_in, multiple)
+        sr = nets["specular"](s_pad)[..., :h, :w]
+        s, r = sr[:, :3].float(), sr[:, 3:4].float()
+    if (params.bilateral if refined is None else refined) and d is not None and s is not None:
         import torch
 
         with torch.autocast(device_type=d.device.type, enabled=False):  # the solver in float32

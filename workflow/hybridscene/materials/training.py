@@ -34,8 +34,8 @@ from ..core.errors import PipelineError
 from ..core.image_io import read_ground_truth, read_photo, read_statistics
 from ..core.params import param
 from .losses import MAPS, LossParams, draw_lights, material_loss, render_maps
-from .networks import (PRECISIONS, NetworkParams, autocast, build_networks, camera_normals, network_inputs,
-                       predict_maps)
+from .networks import (PRECISIONS, TRACKS, NetworkParams, autocast, build_networks, camera_normals,
+                       network_inputs, predict_maps)
 
 log = logging.getLogger(__name__)
 
@@ -157,12 +157,15 @@ def sample_batch(cache: ViewCache, params: TrainParams, step: int):
     return out
 
 
-def run_networks(nets, batch: dict, net_params: NetworkParams, refined: bool | None = None):
+def run_networks(nets, batch: dict, net_params: NetworkParams, refined: bool | None = None,
+                 stage: str | None = None):
     """Predicted {"diffuse", "specular", "roughness"} of a :func:`split` batch (tensors); ``refined`` as
-    :func:`~.networks.predict_maps`."""
+    :func:`~.networks.predict_maps`. ``stage``: only the tracks it trains run (the other maps are None: the
+    loss uses the truth for them); None: both."""
     d_in, s_in = network_inputs(batch["image"], batch["min"], batch["median"], batch["max"], batch["depth"],
                                 batch["normal_cam"], batch["valid"], net_params)
-    d, s, r = predict_maps(nets, d_in, s_in, net_params, refined)
+    tracks = TRACKS if stage is None else tuple(t for t in TRACKS if t in TRACK_OF_STAGE[stage])
+    d, s, r = predict_maps(nets, d_in, s_in, net_params, refined, tracks)
     return {"diffuse": d, "specular": s, "roughness": r}
 
 
@@ -396,7 +399,7 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
             # the refinement in the joint stage only (the confidences learn on trained tracks)
             refined = net_params.bilateral and stage == "joint"
             with autocast(device, params.precision):
-                pred = run_networks(nets, batch, net_params, refined)
+                pred = run_networks(nets, batch, net_params, refined, stage)  # the other track is not needed
             # the maps of the track not trained in this stage are the truth (they only enter the renderings)
             used = {m: pred[m] if m in MAPS_OF_STAGE[stage] else batch[m] for m in MAPS}
             lights = draw_lights(params.batch, loss_params, gen, device)
