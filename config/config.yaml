@@ -429,7 +429,8 @@ neural:
   measure_spp: [1, 2, 4, 8, 16, 32, 64, 128]
   measure_repeats: 3
   denoise_quality: high
-  budget_s: 90.0                  # per arm
+  budget_s: 20.0                  # per arm, CPU seconds of the process (about 2-4 wall minutes here)
+  budget_clock: cpu
   budget_pregenerate_fraction: 0.5
   budget_size: 64
   budget_spp: 16

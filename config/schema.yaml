@@ -2009,10 +2009,16 @@ properties:
         enum: [high, balanced, fast]
         default: high
       budget_s:
-        description: 'budgeted training: total wall seconds per arm (data generation + training)'
+        description: 'budgeted training: total seconds per arm (data generation + training) on the budget_clock'
         type: number
         exclusiveMinimum: 0
         default: 240.0
+      budget_clock:
+        description: 'budgeted training: cpu (CPU seconds of the process, all threads: fair on a shared machine)
+          or wall'
+        type: string
+        enum: [cpu, wall]
+        default: cpu
       budget_pregenerate_fraction:
         description: 'budgeted training, Mitsuba arm: share of the budget spent path-tracing the training images
           first'

@@ -34,7 +34,8 @@ def main(scene: str, weights: str, training: str, budget: str, params: Params, t
     validation = validation_set(renderer, params)
     setup = warm_up(renderer, patch_renderer, model, names, params)
     arms = {arm: run_arm(arm, renderer, model, names, params, validation, explored, patch_renderer) for arm in ARMS}
-    write_json(budget, {"scene": vs.name, "budget_s": params.budget_s, "size": params.budget_size,
+    write_json(budget, {"scene": vs.name, "budget_s": params.budget_s, "clock": params.budget_clock,
+                        "size": params.budget_size,
                         "validation_images": params.budget_validation, "reference_spp": params.reference_spp,
                         "generator_training_seconds": float(blob["progress"]["seconds"]),
                         "explored_states": len(explored), "setup_seconds_not_budgeted": setup,

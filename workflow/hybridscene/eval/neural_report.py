@@ -56,6 +56,10 @@ def save_strip(images: list[np.ndarray], labels: list[str], path) -> None:
     _save(fig, path)
 
 
+ARM_KEYS = ("unique_images", "steps", "seconds", "wall_seconds_with_validation", "final_validation_mse",
+            "pregenerated_images", "guard", "acceptance")
+
+
 def write_report(measure: str, budget: str, active: str, uniform: str, report: str, plot: str) -> dict:
     """report/neural.json (summary of the four inputs) and neural.png (speed sweep, generator training, budgeted
     training and active exploration squared)."""
@@ -68,11 +72,9 @@ def write_report(measure: str, budget: str, active: str, uniform: str, report: s
                                       "worker": r.get("worker"),
                                       "final_validation_loss": (r["history"]["validation"] or [{}])[-1].get("loss")}
                                for name, r in (("active", act), ("uniform", uni))},
-        "budgeted_training": {"budget_s": bud["budget_s"], "size": bud["size"],
+        "budgeted_training": {"budget_s": bud["budget_s"], "clock": bud.get("clock", "wall"), "size": bud["size"],
                               "generator_training_seconds_not_in_budget": bud["generator_training_seconds"],
-                              "arms": {k: {key: v.get(key) for key in ("unique_images", "steps", "seconds",
-                                                                       "final_validation_mse", "pregenerated_images",
-                                                                       "guard", "acceptance")}
+                              "arms": {k: {key: v.get(key) for key in ARM_KEYS}
                                        for k, v in arms.items()}},
         "goals": {"neural_10x_path_at_matched_error": s["goal_10x_vs_path"],
                   "neural_10x_path_oidn_at_matched_error": s["goal_10x_vs_path_oidn"]},
@@ -95,9 +97,10 @@ def write_report(measure: str, budget: str, active: str, uniform: str, report: s
         c = v["curve"]
         ax[2].plot([e["seconds"] for e in c], [e["validation_mse"] for e in c], marker="o", label=k)
         ax[3].plot([e["seconds"] for e in c], [e["unique_images"] for e in c], marker="o", label=k)
-    ax[2].set_xlabel("wall seconds (budget)"), ax[2].set_ylabel("albedo validation MSE"), ax[2].set_yscale("log")
+    clock = f"{bud.get('clock', 'wall')} seconds (budget)"
+    ax[2].set_xlabel(clock), ax[2].set_ylabel("albedo validation MSE"), ax[2].set_yscale("log")
     ax[2].set_title("downstream network"), ax[2].legend(), ax[2].grid(alpha=0.3)
-    ax[3].set_xlabel("wall seconds (budget)"), ax[3].set_ylabel("unique training images"), ax[3].set_yscale("log")
+    ax[3].set_xlabel(clock), ax[3].set_ylabel("unique training images"), ax[3].set_yscale("log")
     ax[3].legend(), ax[3].grid(alpha=0.3)
     fig.tight_layout()
     _save(fig, plot)

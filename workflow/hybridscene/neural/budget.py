@@ -5,7 +5,8 @@ The downstream task is intrinsic decomposition: a U-Net of :mod:`hybridscene.mat
 networks' inputs) to its diffuse albedo (shading = image / albedo); loss L1 on the pixels that see the material
 mesh. Validation: ``budget_validation`` path-traced images at ``reference_spp`` of seeded scene vectors, MSE of the
 albedo on valid pixels. Every arm gets the same wall-clock budget ``budget_s`` (data generation + training;
-validation time is not counted) and the same network initialization:
+validation time is not counted; ``budget_clock``: CPU seconds of the process, all threads, or wall seconds) and
+the same network initialization:
 
 * ``mitsuba``: path tracing (``budget_spp`` + OIDN) of uniformly drawn scenes for ``budget_pregenerate_fraction``
   of the budget, then training on those images for the rest;
@@ -204,7 +205,9 @@ def run_arm(arm: str, renderer, model, names, params, validation: dict, explored
     rng = np.random.default_rng(np.random.SeedSequence([p.seed, 12, ARMS.index(arm)]))
     clock, steps, loss = 0.0, 0, None
     checkpoints = [p.budget_s * f for f in (0.0, 0.1, 0.2, 0.35, 0.5, 0.65, 0.8, 1.0)]
-    info: dict = {"arm": arm}
+    info: dict = {"arm": arm, "clock": p.budget_clock}
+    now = time.process_time if p.budget_clock == "cpu" else time.perf_counter
+    wall0 = time.perf_counter()
 
     def maybe_record(force=False):
         while checkpoints and (clock >= checkpoints[0] or force):
@@ -218,7 +221,7 @@ def run_arm(arm: str, renderer, model, names, params, validation: dict, explored
         data = []
         t_gen = p.budget_s * p.budget_pregenerate_fraction
         while clock < t_gen:
-            t0 = time.perf_counter()
+            t0 = now()
             u = rng.uniform(size=dim)
             img = renderer.path_traced(u, p.budget_spp, seed=70_000 + len(data))
             g = renderer.gbuffer(u, seed=len(data))
@@ -226,17 +229,17 @@ def run_arm(arm: str, renderer, model, names, params, validation: dict, explored
                           p.denoise_quality)
             a, v = albedo_maps(g)
             data.append((img, a, v))
-            clock += time.perf_counter() - t0
+            clock += now() - t0
             down.unique = len(data)
             maybe_record()
         info["pregenerated_images"] = len(data)
         info["pregenerate_seconds"] = clock
         while clock < p.budget_s:
-            t0 = time.perf_counter()
+            t0 = now()
             idx = rng.integers(len(data), size=p.budget_batch)
             _, loss, _ = down.train(*(np.stack([data[i][j] for i in idx]) for j in range(3)))
             steps += 1
-            clock += time.perf_counter() - t0
+            clock += now() - t0
             maybe_record()
     else:
         chains = None
@@ -245,7 +248,7 @@ def run_arm(arm: str, renderer, model, names, params, validation: dict, explored
             chains = Chains(p.budget_batch, dim, ExplorationParams(), np.random.default_rng(
                 np.random.SeedSequence([p.seed, 13])))
         while clock < p.budget_s:
-            t0 = time.perf_counter()
+            t0 = now()
             if arm == "neural_uniform":
                 us, props = [rng.uniform(size=dim) for _ in range(p.budget_batch)], None
             elif arm == "neural_ae":
@@ -273,7 +276,7 @@ def run_arm(arm: str, renderer, model, names, params, validation: dict, explored
                         chains.update(k, props[k], float(values[k]))
             down.unique += int(keep.sum())
             steps += 1
-            clock += time.perf_counter() - t0
+            clock += now() - t0
             maybe_record()
         if chains is not None:
             info["guard"] = guard
@@ -281,9 +284,10 @@ def run_arm(arm: str, renderer, model, names, params, validation: dict, explored
     if not down.curve or down.curve[-1]["seconds"] < clock:
         down.record(clock, loss)
     info.update(curve=down.curve, unique_images=down.unique, steps=steps, seconds=clock,
+                wall_seconds_with_validation=time.perf_counter() - wall0,
                 final_validation_mse=down.curve[-1]["validation_mse"])
-    log.info("%s: %d steps, %d unique images in %.0f s: validation MSE %.5f", arm, steps, down.unique, clock,
-             info["final_validation_mse"])
+    log.info("%s: %d steps, %d unique images in %.1f %s s: validation MSE %.5f", arm, steps, down.unique, clock,
+             p.budget_clock, info["final_validation_mse"])
     return info
 
 

@@ -45,8 +45,10 @@ class NeuralParams:
                                  minimum=1)
     denoise_quality: str = param("high", "OIDN quality of the path tracing + OIDN baseline",
                                  choices=("high", "balanced", "fast"))
-    budget_s: float = param(240.0, "budgeted training: total wall seconds per arm (data generation + training)",
-                            exclusive_minimum=0)
+    budget_s: float = param(240.0, "budgeted training: total seconds per arm (data generation + training) on the "
+                            "budget_clock", exclusive_minimum=0)
+    budget_clock: str = param("cpu", "budgeted training: cpu (CPU seconds of the process, all threads: fair on a "
+                              "shared machine) or wall", choices=("cpu", "wall"))
     budget_pregenerate_fraction: float = param(0.5, "budgeted training, Mitsuba arm: share of the budget spent "
                                                "path-tracing the training images first", exclusive_minimum=0,
                                                exclusive_maximum=1)
