@@ -1,7 +1,8 @@
 """The one HTML report (issue 12, part 3): Snakemake's report of a scene over what exists
 (``snakemake --report results/<scene>/report.html results/<scene>/report/contents.md``, rules/report.smk), opened as a
 page in headless Chromium (tests/headless_chromium.py): it loads without console errors, shows a page that is not
-blank, and every image it lists loads; its categories, captions and studies (hybridscene.eval.report_files)."""
+blank, and every image it lists loads; its categories, captions and studies (hybridscene.eval.report_files). Once
+over stand-ins of every family's files (no pipeline run), once over the tiny toy scene's run (slow)."""
 
 from __future__ import annotations
 
@@ -129,6 +130,7 @@ def test_every_report_flag_has_a_caption_and_a_category():
 
 # Every family: a report over stand-in files (no pipeline run).
 FAKE = "results/toy_tiny"  # the stand-in scene: the tiny toy's views; the dataset section's configurations
+STAND_IN_CONFIG = ["evaluate_materials={weights: trained}"]  # the evaluation's networks: results/models/materials/
 
 
 def _png(path: Path, colour: tuple[int, int, int], size=(48, 32)):
@@ -151,9 +153,6 @@ def stand_in_results(work: Path) -> dict[str, list[str]]:
     from hybridscene.render.edits import load_edit, path_frames, view_names
 
     (work / "config").symlink_to(REPO / "config")
-    for m in ("ours", "no_rp"):  # the evaluation's weights (relative paths; no_rp is not shipped yet)
-        (work / f"resources/models/materials_{m}.pt").parent.mkdir(parents=True, exist_ok=True)
-        (work / f"resources/models/materials_{m}.pt").write_bytes(b"")
     config = yaml.safe_load((REPO / "config/config.yaml").read_text())
     scene_cfg = dict(config["scenes"]["toy_tiny"], description=str(REPO / config["scenes"]["toy_tiny"]["description"]))
     train, heldout = scene_views(scene_cfg)
@@ -178,6 +177,13 @@ def stand_in_results(work: Path) -> dict[str, list[str]]:
                                              ["dataset.png", "dataset_contact.png", "materials.png"] +
                                              [f"materials/{c}_{k}.png" for c in config["evaluate_materials"]
                                               ["configurations"] for k in ("atlas", "views", "rerender")]]
+    # the material evaluation's networks: trained ones (STAND_IN_CONFIG; no_rp has no shipped weights yet)
+    models = work / "results/models/materials"
+    for m in ("ours", "no_rp"):
+        (models / m).mkdir(parents=True)
+        (models / m / "weights.pt").write_bytes(b"")
+        (models / m / "report.json").write_text("{}")
+    images += [str(models / m / "curves.png") for m in ("ours", "no_rp")]
     studies = r / "report/studies"  # as report_contents copies them: one study of a family without other figures
     images += [str(studies / f"{s}.png") for s in ("benchmark_capture", "benchmark_sfm", "benchmark_mesh")]
     tables = [str(r / t) for t in tables] + [str(ds / "report/materials.md"), str(studies / "benchmark_mesh.md")]
@@ -206,7 +212,7 @@ def test_report_of_every_family(tmp_path):
     work.mkdir()
     files = stand_in_results(work)
     html = work / "report.html"
-    res = snakemake(work, "--report", str(html), f"{FAKE}/report/contents.md")
+    res = snakemake(work, "--report", str(html), f"{FAKE}/report/contents.md", "--config", *STAND_IN_CONFIG)
     assert html.is_file(), res.stdout[-3000:] + res.stderr[-3000:]
     text = html.read_text()
     listed = embedded(text, "results")
