@@ -117,7 +117,7 @@ def material_weights(model=None, source=None):
     model = model or config["predict_materials"]["model"]
     if (source or config["predict_materials"]["weights"]) == "trained":
         return f"results/models/materials/{model}/weights.pt"
-    return f"resources/models/materials_{model}.pt"
+    return os.path.join(REPO, f"resources/models/materials_{model}.pt")
 
 
 def material_views(w):
@@ -331,3 +331,53 @@ def report_study_category(w):
     from hybridscene.eval.report_files import study_category
 
     return study_category(w.study)
+
+
+# Re-rendering (rules/rerender.smk): the asset the edits apply to, the edit files (config/edits/ of the
+# repository) and what they name.
+def rerender_asset(w):
+    """Mesh, atlas and cameras the edits apply to (rerender.asset), plus the scene description (capture lights)."""
+    if config["rerender"]["asset"] == "truth":
+        if not is_synthetic(w.scene):
+            raise ValueError(f"rerender.asset: truth needs a synthetic scene, {w.scene} is of kind "
+                             f"{scene_cfg(w.scene)['kind']}")
+        out = {"mesh": f"results/{w.scene}/capture/gt/mesh.ply", "atlas": f"results/{w.scene}/capture/gt/atlas.exr",
+               "cameras": f"results/{w.scene}/capture/gt/cameras.json"}
+    else:
+        out = {"mesh": f"results/{w.scene}/mesh.ply", "atlas": f"results/{w.scene}/atlas.exr",
+               "cameras": f"results/{w.scene}/mvs/cameras.json"}
+    if is_synthetic(w.scene):
+        out["description"] = f"results/{w.scene}/capture/description.yaml"
+    return out
+
+
+def edit_file(w):
+    return os.path.join(REPO, f"config/edits/{w.edit}.yaml")
+
+
+def edit_inputs(w):
+    """The edit file and the files it names (objects, environment maps)."""
+    from hybridscene.render.edits import load_edit
+
+    return [edit_file(w)] + [str(p) for p in load_edit(edit_file(w)).files]
+
+
+def edit_views(edit):
+    from hybridscene.render.edits import load_edit, view_names
+
+    return view_names(load_edit(os.path.join(REPO, f"config/edits/{edit}.yaml")))
+
+
+def edit_frames(edit):
+    from hybridscene.render.edits import load_edit, path_frames
+
+    return path_frames(load_edit(os.path.join(REPO, f"config/edits/{edit}.yaml")))
+
+
+def existing_reports(w):
+    """The stage reports of the scene that exist now (eval.summary.STAGES): the summary's declared inputs."""
+    import os
+
+    from hybridscene.eval.summary import STAGES
+
+    return [p for p in (f"results/{w.scene}/report/{r}" for _, _, r, _ in STAGES if r) if os.path.exists(p)]

@@ -4,45 +4,6 @@
 # scene) or estimated (the merge_materials asset at the scene root, metric cameras).
 
 
-def rerender_asset(w):
-    """Mesh, atlas and cameras the edits apply to (rerender.asset), plus the scene description (capture lights)."""
-    if config["rerender"]["asset"] == "truth":
-        if not is_synthetic(w.scene):
-            raise ValueError(f"rerender.asset: truth needs a synthetic scene, {w.scene} is of kind "
-                             f"{scene_cfg(w.scene)['kind']}")
-        out = {"mesh": f"results/{w.scene}/capture/gt/mesh.ply", "atlas": f"results/{w.scene}/capture/gt/atlas.exr",
-               "cameras": f"results/{w.scene}/capture/gt/cameras.json"}
-    else:
-        out = {"mesh": f"results/{w.scene}/mesh.ply", "atlas": f"results/{w.scene}/atlas.exr",
-               "cameras": f"results/{w.scene}/mvs/cameras.json"}
-    if is_synthetic(w.scene):
-        out["description"] = f"results/{w.scene}/capture/description.yaml"
-    return out
-
-
-def edit_file(w):
-    return f"config/edits/{w.edit}.yaml"
-
-
-def edit_inputs(w):
-    """The edit file and the files it names (objects, environment maps)."""
-    from hybridscene.render.edits import load_edit
-
-    return [edit_file(w)] + [str(p) for p in load_edit(edit_file(w)).files]
-
-
-def edit_views(edit):
-    from hybridscene.render.edits import load_edit, view_names
-
-    return view_names(load_edit(f"config/edits/{edit}.yaml"))
-
-
-def edit_frames(edit):
-    from hybridscene.render.edits import load_edit, path_frames
-
-    return path_frames(load_edit(f"config/edits/{edit}.yaml"))
-
-
 rule rerender:
     input:
         unpack(rerender_asset),
@@ -180,15 +141,6 @@ rule report_rerender:
         "../envs/capture.yaml"
     script:
         "../workflow/scripts/report_rerender.py"
-
-
-def existing_reports(w):
-    """The stage reports of the scene that exist now (eval.summary.STAGES): the summary's declared inputs."""
-    import os
-
-    from hybridscene.eval.summary import STAGES
-
-    return [p for p in (f"results/{w.scene}/report/{r}" for _, _, r, _ in STAGES if r) if os.path.exists(p)]
 
 
 # One line per stage (issue 12, part 3): benchmarks' time and memory, each report's main figure against its goal.
