@@ -381,3 +381,11 @@ def existing_reports(w):
     from hybridscene.eval.summary import STAGES
 
     return [p for p in (f"results/{w.scene}/report/{r}" for _, _, r, _ in STAGES if r) if os.path.exists(p)]
+
+
+# Neural rendering (rules/neural.smk): the variable scenes of config neural.scenes (resources/variable_scenes/).
+NEURAL_SCENES = "|".join(config.get("neural", {}).get("scenes", ["cornell", "dataset_room"])) or "(?!x)x"
+
+
+def neural_scene(w):
+    return os.path.join(REPO, f"resources/variable_scenes/{w.vscene}.yaml")

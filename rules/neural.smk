@@ -4,13 +4,6 @@
 # exploration squared, and write results/<vscene>/report/neural.{json,png}. Training is resumable
 # (results/<vscene>/neural/<mode>/checkpoint.pt).
 
-NEURAL_SCENES = "|".join(config.get("neural", {}).get("scenes", ["cornell", "dataset_room"])) or "(?!x)x"
-
-
-def neural_scene(w):
-    return f"resources/variable_scenes/{w.vscene}.yaml"
-
-
 rule train_neural:
     input:
         scene=neural_scene,
