@@ -104,7 +104,6 @@ rule report_neural:
     resources:
         mem_mb=1000,
         runtime=5,
-        gpu=0,
     conda:
         "../envs/dense.yaml"
     script:
