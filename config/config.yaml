@@ -58,6 +58,7 @@ sfm:
   exhaustive_max_images: 50
   sequential_overlap: 10
   seed: 0
+  mapper_threads: 1
   max_unregistered_fraction: 0.1
   min_registered: 3
   adapt_min_registered_fraction: 0.9

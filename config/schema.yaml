@@ -145,6 +145,13 @@ properties:
         description: seed of COLMAP's random number generators (RANSAC, mapper)
         type: integer
         default: 0
+      mapper_threads:
+        description: 'threads of COLMAP''s incremental mapper (its bundle adjustments; extraction and matching use
+          the job''s threads): 1 for the same cameras bit for bit run after run; two runs of the tiny toy at 2 threads
+          gave cameras 1e-7 apart, enough to change 15% of the depth maps'' pixels downstream'
+        type: integer
+        minimum: 1
+        default: 1
       max_unregistered_fraction:
         description: error when more images than this fraction stay unregistered
         type: number

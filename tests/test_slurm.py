@@ -129,7 +129,9 @@ def test_tiny_toy_through_slurm_equals_the_local_run(cluster, tiny_run, tmp_path
                     "--latency-wait", "5", *SLURM_TARGETS, env=cluster.env, timeout=3600)
     log = res.stdout + res.stderr
     submitted = re.findall(r"submitted with SLURM jobid (\d+)", log)
-    assert len(submitted) >= 8, log[-3000:]  # scene, build, 2 render batches, decodes, sfm, evaluation, metric
+    steps = re.findall(r"(\d+) of (\d+) steps \(100%\) done", log)
+    # Every job of the DAG (scene, build, 2 render batches, sfm, evaluation, metric cameras) went through SLURM.
+    assert steps and len(submitted) == int(steps[-1][1]) >= 7, log[-3000:]
     files = result_files(work)
     assert len(files) > 40 and f"{SCENE}/sfm/cameras.json" in files
     print(f"\nSLURM jobs {len(submitted)}, files compared {len(files)}")

@@ -62,6 +62,10 @@ class SfmParams:
     sequential_overlap: int = param(10, "sequential matching: each image is matched with this many next ones",
                                     minimum=1)
     seed: int = param(0, "seed of COLMAP's random number generators (RANSAC, mapper)")
+    mapper_threads: int = param(
+        1, "threads of COLMAP's incremental mapper (its bundle adjustments; extraction and matching use the job's "
+        "threads): 1 for the same cameras bit for bit run after run; two runs of the tiny toy at 2 threads gave "
+        "cameras 1e-7 apart, enough to change 15% of the depth maps' pixels downstream", minimum=1)
     max_unregistered_fraction: float = param(0.1, "error when more images than this fraction stay unregistered",
                                              minimum=0, maximum=1)
     min_registered: int = param(3, "error when fewer images than this are registered", minimum=2)
@@ -290,7 +294,7 @@ def _reconstruct(image_dir: Path, unique: list[str], step_dir: Path, params: Sfm
 
     t0 = time.perf_counter()
     mapping = pycolmap.IncrementalPipelineOptions()
-    mapping.num_threads = get_threads()
+    mapping.num_threads = params.mapper_threads  # see SfmParams.mapper_threads: reproducible cameras
     mapping.random_seed = params.seed
     mapping.min_model_size = max(1, params.min_registered)  # default 10 would drop small scenes
     sparse_root = step_dir / "sparse"
