@@ -1626,8 +1626,9 @@ properties:
     default: {}
     properties:
       cameras:
-        description: 'cameras.json of the novel views (metric frame; read by the rules); empty: the synthetic scene''s
-          held-out views (capture/gt/cameras.json)'
+        description: 'cameras.json of the novel views (metric frame; read by the rules), ''{scene}'' replaced by
+          the scene''s name; empty: the synthetic scene''s held-out views (capture/gt/cameras.json; a photo scene
+          has none and needs this setting)'
         type: string
         default: ''
       ulr_candidates:

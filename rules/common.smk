@@ -280,8 +280,16 @@ def ibr_inputs(w):
 
 
 def novel_cameras(w):
-    """render_novel_view.cameras (metric frame), or the synthetic scene's true cameras (its held-out views)."""
-    return config["render_novel_view"]["cameras"] or f"results/{w.scene}/capture/gt/cameras.json"
+    """render_novel_view.cameras ('{scene}' replaced; metric frame), or the synthetic scene's true cameras (its
+    held-out views). A photo scene without the setting: an error that says what to set."""
+    path = config["render_novel_view"]["cameras"]
+    if path:
+        return path.replace("{scene}", w.scene)
+    if w.scene in PHOTO_SCENES:
+        raise ValueError(f"scene {w.scene!r} is a photo scene: it has no true cameras to render novel views at; "
+                         "set render_novel_view.cameras to a cameras.json in its metric frame "
+                         "('{scene}' in the path is replaced by the scene's name)")
+    return f"results/{w.scene}/capture/gt/cameras.json"
 
 
 def novel_views(w):
@@ -289,7 +297,7 @@ def novel_views(w):
     if config["render_novel_view"]["cameras"]:
         import json
 
-        with open(config["render_novel_view"]["cameras"]) as f:
+        with open(novel_cameras(w)) as f:
             return [v["name"] for v in json.load(f)["views"]]
     return _scenes.scene_views(scene_cfg(w.scene))[1]
 

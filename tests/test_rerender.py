@@ -156,6 +156,7 @@ def test_roughness_zero_region_is_finite_without_fireflies(tmp_path, room):
     # only, heavy-tailed noise that OIDN partly removes at low spp (measured: 27% darker at 16 spp, see the report).
     assert abs(img.mean() - ref.mean()) < 0.35 * ref.mean()
     assert any("caustics" in r for r in s.reasons)
+    assert params.min_spp <= s.spp <= params.max_spp  # the caustic factor stays within the OIDN threshold
 
 
 def test_extreme_exposure_and_radiance_stay_finite(tmp_path, room):

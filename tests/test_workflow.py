@@ -168,3 +168,32 @@ def test_photo_folder_through_sfm(tiny_run, tmp_path):
     assert len(cameras) == 9 and all(v["name"].startswith("photo_") for v in cameras)
     transform = json.loads((tmp_path / "results/room/mvs/transform.json").read_text())
     assert transform["scale"] == 2.0 and "configured" in transform["source"]
+
+
+def test_photo_scene_novel_views_need_cameras(tmp_path):
+    """A photo scene has no true cameras: rendering its novel views without render_novel_view.cameras stops at
+    planning with the setting to give; with the setting ('{scene}' replaced) the renders are planned."""
+    import numpy as np
+    from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at, save_cameras
+    from hybridscene.core.image_io import write_photo
+
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    rng = np.random.default_rng(0)
+    for i in range(4):
+        write_photo(photos / f"p{i}.png", rng.integers(0, 256, (48, 64, 3), dtype=np.uint8))
+    cfg = tmp_path / "photos.yaml"
+    cfg.write_text(yaml.safe_dump({"scenes": {"room": {"kind": "photos", "path": str(photos), "heldout": ["p3"]}}}))
+    target = "results/room/ibr/raw/hybrid/novel.exr"
+    res = snakemake(tmp_path, "-n", target, "--configfile", str(REPO / "config/config.yaml"), str(cfg), check=False)
+    assert res.returncode != 0
+    assert "scene 'room' is a photo scene" in res.stdout + res.stderr
+    assert "render_novel_view.cameras" in res.stdout + res.stderr
+    R, t = look_at([0.0, 0.0, 3.0], [0.0, 0.0, 0.0])
+    save_cameras(tmp_path / "room_novel.json", [Camera("novel", 64, 48, intrinsics_from_fov(64, 48, 60.0), R, t)])
+    (tmp_path / "novel.yaml").write_text(yaml.safe_dump(
+        {"render_novel_view": {"cameras": str(tmp_path / "{scene}_novel.json")}}))
+    res = snakemake(tmp_path, "-n", target, "--configfile", str(REPO / "config/config.yaml"), str(cfg),
+                    str(tmp_path / "novel.yaml"), check=False)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert "render_novel_view" in res.stdout

@@ -47,8 +47,9 @@ TIMING_KEYS = ("gbuffer", "voxel_lookup", "tile_sort", "view_layers", "cluster_b
 class IbrParams:
     """Novel-view renderers (config section ``render_novel_view``); the method's values as defaults."""
 
-    cameras: str = param("", "cameras.json of the novel views (metric frame; read by the rules); empty: the "
-                         "synthetic scene's held-out views (capture/gt/cameras.json)")
+    cameras: str = param("", "cameras.json of the novel views (metric frame; read by the rules), '{scene}' replaced "
+                         "by the scene's name; empty: the synthetic scene's held-out views (capture/gt/cameras.json; "
+                         "a photo scene has none and needs this setting)")
 
     ulr_candidates: int = param(12, "ULR: input views considered per frame (the lowest mean penalty)", minimum=1)
     ulr_blend: int = param(4, "ULR: best views blended per pixel", minimum=1)

@@ -14,10 +14,10 @@ The design card (:func:`choose_settings`), from the facts of :func:`inspect_scen
   depth is already what the content needs.
 * Samples: two pilot renders of ``pilot_spp`` with the chosen integrator give the per-pixel noise variance
   (display space); the spp that brings the noise to ``noise_psnr_db`` before denoising (variance falls as
-  1/spp), within [``min_spp``, ``max_spp``] (``max_spp`` = the measured threshold below which OIDN helps:
-  ``render.denoise_below_spp`` of the toy scene, 64); times ``caustic_spp_factor`` where a dielectric or
-  metal object can focus light on diffuse receivers (the path tracer finds those paths only through BSDF
-  sampling). Box filter and OIDN (albedo + normal guides).
+  1/spp), times ``caustic_spp_factor`` where a dielectric or metal object can focus light on diffuse receivers
+  (the path tracer finds those paths only through BSDF sampling), then clamped to [``min_spp``, ``max_spp``]
+  (``max_spp`` = the measured threshold below which OIDN helps: ``render.denoise_below_spp`` of the toy scene,
+  64). Box filter and OIDN (albedo + normal guides).
 
 The full setting: ``full_max_depth`` with Russian roulette from ``full_rr_depth``, ``full_spp`` samples, no
 denoiser (above the threshold OIDN costs accuracy); the reference is the same at ``reference_spp`` with another
@@ -246,21 +246,19 @@ def pilot_settings(scene, camera: Camera, settings: Settings, params: RerenderPa
     a = display(render_raw(scene, camera, settings.integrator, params.pilot_spp, params.seed + 10_007), exposure_ev)
     b = display(render_raw(scene, camera, settings.integrator, params.pilot_spp, params.seed + 20_011), exposure_ev)
     var = float(np.mean((a - b) ** 2) / 2.0)
-    hi = params.max_spp
-    spp, pred = noise_spp(var, params.pilot_spp, params.noise_psnr_db, params.min_spp, hi)
-    settings.reasons.append(f"pilot noise variance {var:.2e} at {params.pilot_spp} spp: {spp} spp for a noise PSNR "
-                            f"{pred:.1f} dB (target {params.noise_psnr_db:.1f} dB, spp in [{params.min_spp}, {hi}]), "
-                            "box filter + OIDN")
     focusing = sorted(set(facts["objects"].values()) & {"dielectric", "mirror"})
     if facts.get("atlas_mirror"):
         focusing.append("mirror-like atlas region")
+    # Caustics on diffuse receivers are found by BSDF sampling only: heavy-tailed noise that OIDN removes (with
+    # their energy) at low spp. The factor scales the noise target's spp; max_spp bounds the result all the same.
+    factor = params.caustic_spp_factor if focusing else 1.0
+    spp, pred = noise_spp(var * factor, params.pilot_spp, params.noise_psnr_db, params.min_spp, params.max_spp)
+    settings.reasons.append(f"pilot noise variance {var:.2e} at {params.pilot_spp} spp: {spp} spp for a noise PSNR "
+                            f"{pred + 10.0 * math.log10(factor):.1f} dB (target {params.noise_psnr_db:.1f} dB, spp in "
+                            f"[{params.min_spp}, {params.max_spp}]), box filter + OIDN")
     if focusing:
-        # Caustics on diffuse receivers are found by BSDF sampling only: heavy-tailed noise that OIDN removes
-        # (with their energy) at low spp.
-        spp2 = int(math.ceil(spp * params.caustic_spp_factor))
-        settings.reasons.append(f"caustics from {', '.join(focusing)} on diffuse receivers: "
-                                f"spp x{params.caustic_spp_factor:g} -> {spp2}")
-        spp = spp2
+        settings.reasons.append(f"caustics from {', '.join(focusing)} on diffuse receivers: the target's spp "
+                                f"x{params.caustic_spp_factor:g}, within max_spp")
     settings.spp = spp
     settings.pilot_seconds = time.perf_counter() - t0
     return settings
