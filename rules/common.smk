@@ -80,6 +80,12 @@ def heldout_images(w):
     return expand("results/{scene}/capture/linear/{view}.exr", scene=w.scene, view=heldout)
 
 
+def heldout_truth(w):
+    """Ground truth (capture/gt/{view}.exr: radiance before exposure and white balance) of the held-out views."""
+    heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
+    return expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene, view=heldout)
+
+
 # Materials (rules/materials.smk).
 # Colours of the statistics by material_stats.image_source (folders under results/{scene}/); "harmonized" is the
 # folder harmonize.images selects (HARMONIZED_FOLDERS).

@@ -214,6 +214,7 @@ rule rebake_texture:
 rule evaluate_texture_harmonized:
     input:
         heldout_images,
+        heldout_truth,
         textured=rules.rebake_texture.output.rebaked_mesh,
         texture=rules.rebake_texture.output.rebaked,
         cameras="results/{scene}/capture/gt/cameras.json",
@@ -227,6 +228,7 @@ rule evaluate_texture_harmonized:
     params:
         stage=lambda w: stage_params("evaluate_texture"),
         images=lambda w: f"results/{w.scene}/capture/linear",
+        truth=lambda w: f"results/{w.scene}/capture/gt",
     log:
         "results/{scene}/logs/evaluate_texture_harmonized.log",
     benchmark:

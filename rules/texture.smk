@@ -36,6 +36,7 @@ rule texture_mesh:
 rule evaluate_texture:
     input:
         heldout_images,
+        heldout_truth,
         textured=rules.texture_mesh.output.textured,
         texture=rules.texture_mesh.output.texture,
         cameras="results/{scene}/capture/gt/cameras.json",
@@ -48,6 +49,7 @@ rule evaluate_texture:
     params:
         stage=lambda w: stage_params("evaluate_texture"),
         images=lambda w: f"results/{w.scene}/capture/linear",
+        truth=lambda w: f"results/{w.scene}/capture/gt",
     log:
         "results/{scene}/logs/evaluate_texture.log",
     benchmark:

@@ -220,18 +220,31 @@ def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
     assert idx.min() == 1 and idx.max() == len(tm.vertices)
     assert "map_Kd mesh.png" in (out / "mesh.mtl").read_text() and (out / "mesh.png").stat().st_size > 0
 
-    # Held-out evaluation with the true cameras of all views.
-    for c in held:
-        write_exr(tmp_path / "lin" / f"{c.name}.exr", {ch: images[c.name][..., i] for i, ch in enumerate(RGB)})
+    # Held-out evaluation with the true cameras of all views; the held-out photos have their own exposure and
+    # white balance, the truth (capture/gt) is the radiance before them, in the units of the texture x 2.
+    from hybridscene.core.image_io import GroundTruthView, write_ground_truth
+
+    (tmp_path / "gt").mkdir()
+    for c, wb in zip(held, ([1.25, 1.0, 0.8], [0.8, 1.0, 1.25])):
+        write_exr(tmp_path / "lin" / f"{c.name}.exr",
+                  {ch: images[c.name][..., i] * wb[i] for i, ch in enumerate(RGB)})
+        h, w = images[c.name].shape[:2]
+        z3, z1 = np.zeros((h, w, 3), np.float32), np.zeros((h, w), np.float32)
+        write_ground_truth(tmp_path / "gt" / f"{c.name}.exr",
+                           GroundTruthView(2.0 * images[c.name], z1, np.ones((h, w), bool), z3, z3, z3, z1))
     save_cameras(tmp_path / "all.json", cams + held)
     (tmp_path / "views.json").write_text(json.dumps({"train": [c.name for c in cams],
                                                      "heldout": [c.name for c in held]}))
     ev = load_stage("evaluate_texture")
     ev.main(str(out / "textured.ply"), str(out / "texture.exr"), str(tmp_path / "all.json"),
             str(tmp_path / "views.json"), str(tmp_path / "lin"), str(tmp_path / "report" / "texture.json"),
-            str(tmp_path / "previews"), ev.Params())
+            str(tmp_path / "previews"), ev.Params(), truth=str(tmp_path / "gt"))
     rep = json.loads((tmp_path / "report" / "texture.json").read_text())
-    assert rep["mean"]["psnr"] > 30.0 and rep["mean"]["psnr_gain"] >= rep["mean"]["psnr"] - 1e-6
+    # The photos' white balance costs raw PSNR; the per-view gain removes it; against the truth one scene gain
+    # (x2) does.
+    assert rep["mean"]["psnr_gain"] > 30.0 and rep["mean"]["psnr_gain"] > rep["mean"]["psnr"] + 5.0
+    assert rep["mean"]["psnr_true"] > 30.0 and rep["mean"]["psnr_true"] > rep["mean"]["psnr"] + 5.0
+    assert np.allclose(rep["scene_gain"], 2.0, rtol=0.05)
     assert 0.05 < rep["mean"]["coverage"] < 0.9
     assert 0.8 < rep["mean"]["observed"] <= 1.0
     assert sorted(p.name for p in (tmp_path / "previews").iterdir()) == ["held_000.png", "held_001.png"]

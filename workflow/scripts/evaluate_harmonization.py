@@ -80,6 +80,9 @@ def main(cameras: str, true_cameras: str, true_mesh: str, textured: str, texture
     raw_tex, rebaked = read_json(texture_report)["mean"], read_json(rebaked_report)["mean"]
     out["heldout"] = {"raw": raw_tex, rebaked_source: rebaked}
     out["heldout_psnr"] = {"raw": raw_tex.get("psnr"), rebaked_source: rebaked.get("psnr")}
+    # Against the true radiance after one gain for the scene: the textures' own colours, without the held-out
+    # photos' own exposure and white balance (which psnr pays for and no texture can know).
+    out["heldout_psnr_true"] = {"raw": raw_tex.get("psnr_true"), rebaked_source: rebaked.get("psnr_true")}
     infos_all = [read_json(Path(infos) / f"{c.name}.json") for c in cams]
     secs = {k: [i["seconds"][k] for i in infos_all] for k in ("total", "harmonize", "render", "diffuse", "mask",
                                                               "poisson")}

@@ -1,4 +1,5 @@
-"""Held-out evaluation of a textured mesh: render by G-buffer uv lookup, PSNR against the captured images."""
+"""Held-out evaluation of a textured mesh: render by G-buffer uv lookup, PSNR against the captured images and
+against the true radiance."""
 
 import logging
 from pathlib import Path
@@ -8,25 +9,29 @@ from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
 from hybridscene.core.files import write_json
-from hybridscene.core.image_io import read_rgb, read_texture, write_preview
+from hybridscene.core.image_io import read_ground_truth, read_rgb, read_texture, write_preview
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
-from hybridscene.eval.image_metrics import heldout_view_scores, mean_scores, render_textured
+from hybridscene.eval.image_metrics import heldout_view_scores, mean_scores, psnr, render_textured, rgb_gain
 from hybridscene.eval.image_metrics import EvaluateTextureParams as Params
 
 log = logging.getLogger(__name__)
 
 
 def main(textured: str, texture: str, cameras: str, views: str, images: str, report: str, previews: str,
-         params: Params) -> None:
+         params: Params, truth: str = "") -> None:
     """Render ``textured`` (PLY with s t) with ``texture`` (EXR R, G, B linear) at each held-out view of
     ``views`` (cameras from ``cameras``, true frame) and compare with ``<images>/<view>.exr`` (linear RGB).
 
     ``report`` (JSON): per view and mean PSNR (dB, linear RGB clipped to [0, 1], over the pixels the mesh
     covers) raw and after a per-view least-squares RGB gain (exposure / white balance of the capture), the
     gain, the coverage fraction and ``observed`` (fraction of the covered pixels whose texels a train view
-    saw, from the texture's ``seen`` channel when it has one). ``previews`` (folder): ``<view>.png`` sRGB,
-    rendered | captured | |diff|.
+    saw, from the texture's ``seen`` channel when it has one). With ``truth`` (folder of the synthetic scene's
+    ``capture/gt/<view>.exr``) also ``psnr_true``: against the true radiance (before the capture's exposure and
+    white balance) after one RGB gain for the whole scene, fitted over all held-out views together. A held-out
+    photo has its own exposure and white balance, which no texture can know: ``psnr`` pays for it, ``psnr_gain``
+    removes it per view, ``psnr_true`` measures the texture's own colours. ``previews`` (folder): ``<view>.png``
+    sRGB, rendered | captured | |diff|.
     """
     from hybridscene.render.scene import mesh_scene
 
@@ -44,7 +49,7 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         raise PipelineError(f"held-out views without a camera: {missing}", cameras)
     scene = mesh_scene(mesh, uv=True)
     Path(previews).mkdir(parents=True, exist_ok=True)
-    per_view = {}
+    per_view, renders = {}, {}
     for name in heldout:
         cam = cams[name]
         path = Path(images) / f"{name}.exr"
@@ -57,10 +62,23 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
                  per_view[name]["coverage"])
         diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
         write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
-    summary = mean_scores(per_view)
+        renders[name] = rendered, mask
+    scene_gain = None
+    if truth and per_view:
+        true = {n: read_ground_truth(Path(truth) / f"{n}.exr", cams[n]).radiance for n in heldout}
+        scene_gain = rgb_gain(np.concatenate([renders[n][0] for n in heldout]),
+                              np.concatenate([true[n] for n in heldout]),
+                              np.concatenate([renders[n][1] for n in heldout]))
+        for n in heldout:
+            rendered, mask = renders[n]
+            per_view[n]["psnr_true"] = psnr(rendered * scene_gain.astype(np.float32), true[n], mask)
+        log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB",
+                 np.round(scene_gain, 3).tolist(), np.mean([v["psnr_true"] for v in per_view.values()]))
+    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "coverage", "observed"))
     if not per_view:
         log.info("no held-out views in %s: empty report", views)
     write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,
+                        "scene_gain": None if scene_gain is None else scene_gain.tolist(),
                         "texture": str(texture), "mesh": str(textured)})
 
 
@@ -69,4 +87,4 @@ if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
 elif __name__ == "__main__":
     stage.run_cli(main, Params, inputs=("textured", "texture", "cameras", "views", "images"),
-                  outputs=("report", "previews"))
+                  outputs=("report", "previews"), extra=("truth",))

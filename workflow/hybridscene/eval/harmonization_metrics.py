@@ -171,17 +171,18 @@ def write_report_table(path, report: dict) -> None:
     """Markdown table of a harmonization report (:func:`HarmonizationErrors.summary` plus spread, held-out
     PSNR and timing entries of the report)."""
     rows = ["| method | diffuse RMSE | diffuse median abs log ratio | view-dependent RMSE | cross-view relative "
-            "std | held-out PSNR (dB) |", "|---|---|---|---|---|---|"]
+            "std | held-out PSNR (dB) | held-out PSNR against the truth (dB) |", "|---|---|---|---|---|---|---|"]
     for m, r in report["methods"].items():
         d, v = r.get("diffuse", {}), r.get("view_dependent", {})
         spread = report.get("spread", {}).get(m, {}).get("median_relative_std")
         psnr = report.get("heldout_psnr", {}).get(m)
+        psnr_true = report.get("heldout", {}).get(m, {}).get("psnr_true")
 
         def fmt(value, digits=4):
             return "-" if value is None else f"{value:.{digits}f}"
 
         rows.append(f"| {m} | {fmt(d.get('rmse'))} | {fmt(d.get('median_abs_log_ratio'))} | {fmt(v.get('rmse'))} "
-                    f"| {fmt(spread)} | {fmt(psnr, 2)} |")
+                    f"| {fmt(spread)} | {fmt(psnr, 2)} | {fmt(psnr_true, 2)} |")
     mask = report.get("mask", {})
     lines = ["# Harmonization (toy scene ground truth)", "", *rows, "",
              f"Mask against the true view-dependent pixels: precision {mask.get('precision', 0):.3f}, "
