@@ -66,6 +66,16 @@ sfm:
   adapt_peak_thresholds: [0.004, 0.002, 0.001]
   adapt_max_num_features: [8192, 16384, 16384]
 
+# Held-out views registered into the finished SfM model for evaluation (rules/dense.smk register_heldout; SIFT and
+# matching as sfm's chosen feature-ladder step).
+register_heldout:
+  ransac_max_error: 4.0
+  association_radius: 1.0
+  min_inliers: 30
+  min_inlier_ratio: 0.2
+  max_reprojection_error: 2.0
+  seed: 0
+
 # Dense geometry and texturing (rules/dense.smk, rules/texture.smk).
 select_views:
   num_neighbours: 8

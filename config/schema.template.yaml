@@ -65,6 +65,9 @@ properties:
   sfm:
     description: Structure from motion with pycolmap (CPU).
     x-params: hybridscene.geometry.colmap_utils:SfmParams
+  register_heldout:
+    description: Held-out views registered into the finished SfM model (absolute pose against its 3D points).
+    x-params: hybridscene.geometry.colmap_utils:RegisterParams
   select_views:
     description: Neighbour views and depth ranges for MVS.
     x-params: hybridscene.geometry.view_selection:SelectParams

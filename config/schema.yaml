@@ -192,6 +192,43 @@ properties:
           type: integer
           minimum: 64
         default: [8192, 16384, 16384]
+  register_heldout:
+    description: Held-out views registered into the finished SfM model (absolute pose against its 3D points).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      ransac_max_error:
+        description: 'absolute pose RANSAC: inlier threshold (pixels of the held-out photo)'
+        type: number
+        exclusiveMinimum: 0
+        default: 4.0
+      association_radius:
+        description: a feature re-extracted on an undistorted train image takes the 3D point of the model's nearest
+          observation within this distance (pixels; the model keeps no descriptors)
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      min_inliers:
+        description: fewest 2D-3D RANSAC inliers for a held-out view to count as registered
+        type: integer
+        minimum: 4
+        default: 30
+      min_inlier_ratio:
+        description: fewest RANSAC inliers as a fraction of the 2D-3D correspondences
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.2
+      max_reprojection_error:
+        description: largest mean reprojection error of the inliers after refinement (pixels) for a registered view
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
+      seed:
+        description: seed of the RANSAC of matching and of the absolute pose
+        type: integer
+        default: 0
   select_views:
     description: Neighbour views and depth ranges for MVS.
     type: object

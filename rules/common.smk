@@ -80,6 +80,20 @@ def heldout_images(w):
     return expand("results/{scene}/capture/linear/{view}.exr", scene=w.scene, view=heldout)
 
 
+def heldout_photos(w):
+    """The captured 8-bit images of the held-out views (register_heldout)."""
+    heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
+    return expand("results/{scene}/capture/images/{view}.png", scene=w.scene, view=heldout)
+
+
+def registered_heldout(scene):
+    """Held-out views that register_heldout registered (known once that checkpoint has run)."""
+    import json
+
+    with open(checkpoints.register_heldout.get(scene=scene).output.metric) as f:
+        return [v["name"] for v in json.load(f)["views"]]
+
+
 def heldout_truth(w):
     """Ground truth (capture/gt/{view}.exr: radiance before exposure and white balance) of the held-out views."""
     heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
@@ -285,38 +299,46 @@ def ibr_inputs(w):
     return out
 
 
+def is_photo_scene(scene):
+    return scene_cfg(scene)["kind"] == "photos"
+
+
 def novel_cameras(w):
     """render_novel_view.cameras ('{scene}' replaced; metric frame), or the synthetic scene's true cameras (its
-    held-out views). A photo scene without the setting: an error that says what to set."""
+    held-out views), or a photo scene's held-out views registered into its SfM model (register_heldout)."""
     path = config["render_novel_view"]["cameras"]
     if path:
         return path.replace("{scene}", w.scene)
-    if w.scene in PHOTO_SCENES:
-        raise ValueError(f"scene {w.scene!r} is a photo scene: it has no true cameras to render novel views at; "
-                         "set render_novel_view.cameras to a cameras.json in its metric frame "
-                         "('{scene}' in the path is replaced by the scene's name)")
+    if is_photo_scene(w.scene):
+        return f"results/{w.scene}/mvs/heldout_cameras.json"
     return f"results/{w.scene}/capture/gt/cameras.json"
 
 
 def novel_views(w):
-    """The novel views: every camera of render_novel_view.cameras, or the scene's held-out views."""
+    """The novel views: every camera of render_novel_view.cameras, the synthetic scene's held-out views, or the
+    photo scene's held-out views that registered (register_heldout)."""
     if config["render_novel_view"]["cameras"]:
         import json
 
         with open(novel_cameras(w)) as f:
             return [v["name"] for v in json.load(f)["views"]]
+    if is_photo_scene(w.scene):
+        return registered_heldout(w.scene)
     return _scenes.scene_views(scene_cfg(w.scene))[1]
 
 
 def ibr_frames(w):
-    """The frames, info files and path of every evaluate_ibr.inputs set at the held-out views, and their truth."""
+    """The frames, info files and path of every evaluate_ibr.inputs set at the held-out views, and their truth (a
+    photo scene: its registered held-out photos, undistorted and linear)."""
     views = novel_views(w)
     return (expand("results/{scene}/ibr/{inputs}/{method}/{view}.exr", scene=w.scene,
                    inputs=config["evaluate_ibr"]["inputs"], method=IBR_METHODS, view=views)
             + expand("results/{scene}/ibr/{inputs}/info/{view}.json", scene=w.scene,
                      inputs=config["evaluate_ibr"]["inputs"], view=views)
             + expand("results/{scene}/ibr/{inputs}/path.json", scene=w.scene, inputs=config["evaluate_ibr"]["inputs"])
-            + expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene, view=views))
+            + (expand("results/{scene}/mvs/heldout/images/{view}.exr", scene=w.scene, view=views)
+               if is_photo_scene(w.scene) else expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene,
+                                                      view=views)))
 
 
 # The HTML report (rules/report.smk): its inputs are what exists of the scene when Snakemake plans it.

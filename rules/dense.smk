@@ -26,6 +26,61 @@ rule metric_cameras:
         "../workflow/scripts/metric_cameras.py"
 
 
+# Held-out views (photos or synthetic) registered into the finished SfM model for evaluation: absolute pose against
+# its 3D points; the model, its points and the dense inputs stay as they are. A checkpoint: views that do not
+# register are left out of the evaluation (common.smk: novel_views).
+checkpoint register_heldout:
+    input:
+        heldout_photos,
+        model=rules.run_sfm.output.model,
+        attempts=rules.run_sfm.output.attempts,
+        views="results/{scene}/capture/views.json",
+        transform=rules.metric_cameras.output.transform,
+    output:
+        cameras="results/{scene}/sfm/heldout/cameras.json",
+        images=directory("results/{scene}/sfm/heldout/images"),
+        report="results/{scene}/sfm/heldout/registration.json",
+        metric="results/{scene}/mvs/heldout_cameras.json",
+    params:
+        stage=lambda w: stage_params("register_heldout"),
+        sfm=lambda w: stage_params("sfm"),
+        photos=lambda w: f"results/{w.scene}/capture/images",
+    log:
+        "results/{scene}/logs/register_heldout.log",
+    benchmark:
+        "results/{scene}/benchmarks/register_heldout.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=20,
+        # no gpu: pycolmap runs on the CPU (Device.cpu), with the job's threads.
+    conda:
+        "../envs/sfm.yaml"
+    script:
+        "../workflow/scripts/register_heldout.py"
+
+
+rule decode_heldout:
+    input:
+        rules.register_heldout.output.images,
+    output:
+        linear="results/{scene}/mvs/heldout/images/{view}.exr",
+    params:
+        stage=lambda w: stage_params("colour"),
+        image=lambda w: f"results/{w.scene}/sfm/heldout/images/{w.view}.png",
+    log:
+        "results/{scene}/logs/decode_heldout/{view}.log",
+    benchmark:
+        "results/{scene}/benchmarks/decode_heldout/{view}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    conda:
+        "../envs/capture.yaml"
+    script:
+        "../workflow/scripts/decode_image.py"
+
 rule decode_undistorted:
     input:
         rules.run_sfm.output.model,

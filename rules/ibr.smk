@@ -124,6 +124,44 @@ rule render_camera_path:
         "../workflow/scripts/render_camera_path.py"
 
 
+# A photo scene: the same scores at its held-out photos registered into the SfM model (register_heldout), against
+# those photos undistorted and decoded (decode_heldout), over the pixels the global mesh covers; the regions that
+# need synthetic truth (view-dependent, geometrically hard) are left out.
+rule evaluate_ibr_photos:
+    input:
+        ibr_frames,
+        true_cameras="results/{scene}/mvs/heldout_cameras.json",
+        registration="results/{scene}/sfm/heldout/registration.json",
+        views="results/{scene}/capture/views.json",
+        textured=rules.texture_mesh.output.textured,
+    output:
+        report="results/{scene}/report/ibr.json",
+        table=report("results/{scene}/report/ibr.md", category=REPORT_CATEGORY["ibr"],
+                     caption="../workflow/report/ibr_table.rst"),
+        plot=report("results/{scene}/report/ibr.png", category=REPORT_CATEGORY["ibr"],
+                    caption="../workflow/report/ibr_plot.rst"),
+    params:
+        stage=lambda w: stage_params("evaluate_ibr"),
+        folder=lambda w: f"results/{w.scene}/ibr",
+        images=lambda w: f"results/{w.scene}/mvs/heldout/images",
+        truth="",
+    log:
+        "results/{scene}/logs/evaluate_ibr.log",
+    benchmark:
+        "results/{scene}/benchmarks/evaluate_ibr.tsv"
+    wildcard_constraints:
+        scene=PHOTO_SCENES,
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=20,
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/evaluate_ibr.py"
+
+
 rule evaluate_ibr:
     input:
         ibr_frames,

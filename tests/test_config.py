@@ -43,7 +43,8 @@ def test_schema_is_generated_from_the_dataclasses():
 
 def test_every_stage_section_is_generated():
     assert set(SECTIONS) == {"colour", "photos", "ground_truth",
-                             "sfm", "select_views", "estimate_depth", "refine_depth", "filter_depth",
+                             "sfm", "register_heldout",
+                             "select_views", "estimate_depth", "refine_depth", "filter_depth",
                              "fuse_depth", "mesh_points", "evaluate_mvs", "texture_mesh", "evaluate_texture",
                              "harmonize", "variance_mesh", "harmonize_view", "harmonize_baseline", "vd_texture",
                              "evaluate_harmonization",

@@ -171,8 +171,9 @@ def test_photo_folder_through_sfm(tiny_run, tmp_path):
 
 
 def test_photo_scene_novel_views_need_cameras(tmp_path):
-    """A photo scene has no true cameras: rendering its novel views without render_novel_view.cameras stops at
-    planning with the setting to give; with the setting ('{scene}' replaced) the renders are planned."""
+    """A photo scene has no true cameras: its novel views default to the held-out photos registered into the SfM
+    model (register_heldout is planned); with render_novel_view.cameras ('{scene}' replaced) those cameras are
+    rendered instead and nothing is registered."""
     import numpy as np
     from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at, save_cameras
     from hybridscene.core.image_io import write_photo
@@ -186,9 +187,8 @@ def test_photo_scene_novel_views_need_cameras(tmp_path):
     cfg.write_text(yaml.safe_dump({"scenes": {"room": {"kind": "photos", "path": str(photos), "heldout": ["p3"]}}}))
     target = "results/room/ibr/raw/hybrid/novel.exr"
     res = snakemake(tmp_path, "-n", target, "--configfile", str(REPO / "config/config.yaml"), str(cfg), check=False)
-    assert res.returncode != 0
-    assert "scene 'room' is a photo scene" in res.stdout + res.stderr
-    assert "render_novel_view.cameras" in res.stdout + res.stderr
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert "register_heldout" in res.stdout
     R, t = look_at([0.0, 0.0, 3.0], [0.0, 0.0, 0.0])
     save_cameras(tmp_path / "room_novel.json", [Camera("novel", 64, 48, intrinsics_from_fov(64, 48, 60.0), R, t)])
     (tmp_path / "novel.yaml").write_text(yaml.safe_dump(
@@ -196,4 +196,4 @@ def test_photo_scene_novel_views_need_cameras(tmp_path):
     res = snakemake(tmp_path, "-n", target, "--configfile", str(REPO / "config/config.yaml"), str(cfg),
                     str(tmp_path / "novel.yaml"), check=False)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    assert "render_novel_view" in res.stdout
+    assert "render_novel_view" in res.stdout and "register_heldout" not in res.stdout

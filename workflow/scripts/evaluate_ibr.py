@@ -20,23 +20,46 @@ METHODS = ("tm", "ulr", "pvm_h", "pvm", "hybrid")
 
 
 def main(true_cameras: str, views: str, textured: str, report: str, table: str, plot: str, folder: str, images: str,
-         truth: str, params: Params) -> None:
+         truth: str, params: Params, registration: str = "") -> None:
     """Score, for each input set of ``params.inputs``, ``<folder>/<inputs>/<method>/<view>.exr`` of every held-out
     view of ``views`` against
     ``<images>/<view>.exr`` (linear photos) over the pixels with a true surface (``<truth>/<view>.exr``), also inside
     the true view-dependent region and where the global mesh ``textured`` is off the true depth; time per frame from
-    ``<folder>/<inputs>/info/<view>.json``, the camera path from ``<folder>/<inputs>/path.json``."""
+    ``<folder>/<inputs>/info/<view>.json``, the camera path from ``<folder>/<inputs>/path.json``.
+
+    A photo scene (``truth`` ""): ``true_cameras`` are its held-out views registered into the SfM model (metric
+    frame; ``registration``: register_heldout's report, whose unregistered views are named and left out),
+    ``<images>/<view>.exr`` those photos undistorted and linear, scored over the pixels the global mesh covers; the
+    regions that need synthetic truth are left out."""
     from hybridscene.render.gbuffer import render_depth
     from hybridscene.render.scene import mesh_scene
 
     cams = {c.name: c for c in load_cameras(true_cameras)}
     heldout = read_views(views)["heldout"]
+    photo_scene = not truth
+    extra = {}
+    if photo_scene:
+        left_out = read_json(registration)["not_registered"] if registration else []
+        if left_out:
+            log.warning("held-out views not registered into the SfM model, left out: %s", left_out)
+        heldout = [v for v in heldout if v in cams]
+        extra = {"scene_kind": "photos", "not_registered": left_out,
+                 "scored_pixels": "where the global textured mesh has a surface (no true surface in a photo scene)",
+                 "regions_left_out": "view_dependent and geometry_hard need the synthetic truth (true materials "
+                                     "and depth), which a photo scene does not have",
+                 "photos": "held-out photos registered into the SfM model (register_heldout), undistorted like the "
+                           "train views and decoded to linear"}
+        log.info("photo scene: %d registered held-out views; scores over the global mesh's pixels; regions that "
+                 "need synthetic truth left out", len(heldout))
     missing = [v for v in heldout if v not in cams]
     if missing:
         raise PipelineError(f"held-out views without a camera: {missing}", true_cameras)
     scene = mesh_scene(read_ply(textured))
     regions = {}
     for v in heldout:
+        if photo_scene:
+            regions[v] = (render_depth(scene, cams[v]) > 0, {})
+            continue
         gt = read_ground_truth(Path(truth) / f"{v}.exr", cams[v])
         glossy = gt.valid & (gt.specular.mean(2) >= params.specular_min) & (gt.roughness <= params.roughness_max)
         d = render_depth(scene, cams[v])
@@ -70,7 +93,7 @@ def main(true_cameras: str, views: str, textured: str, report: str, table: str, 
                            "path": None if path is None else {k: path[k] for k in ("frames", "video", "mean_seconds")}}
         log.info("%s: mean %s; goals %s", inp, {m: round(s["psnr_gain"], 2) for m, s in summary[inp]["mean"].items()},
                  per_inputs[inp]["goals"])
-    write_json(report, {"heldout": heldout, "inputs": per_inputs,
+    write_json(report, {"heldout": heldout, **extra, "inputs": per_inputs,
                         "method_table_3_3_synthetic_attic_psnr": {"tm": 25.29, "ulr": 26.38, "inside_out": 27.90,
                                                                    "deep_blending": 28.24, "hybrid": 26.85}})
     Path(table).write_text(markdown_table(summary))
@@ -82,4 +105,4 @@ if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
 elif __name__ == "__main__":
     stage.run_cli(main, Params, inputs=("true_cameras", "views", "textured"), outputs=("report", "table", "plot"),
-                  extra=("folder", "images", "truth"))
+                  extra=("folder", "images", "truth"))  # a photo scene: --truth "" (its registration report unread)

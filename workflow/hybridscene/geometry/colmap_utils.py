@@ -97,12 +97,18 @@ class SfmAttempt:
     total: int = 0  # distinct images given to COLMAP
     seconds: float = 0.0  # extraction, matching and mapping of this step
     error: str = ""  # why no model was built, when none was
+    # camera_record of each (distorted) camera of the model, set on the chosen step only: register_heldout gives
+    # a held-out photo the train camera (the model kept after run_sfm is of the undistorted images)
+    cameras: list[dict] = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        return {"step": self.step, "peak_threshold": self.peak_threshold,
-                "max_num_features": self.max_num_features, "registered": self.registered,
-                "observations_per_mpx": round(self.observations_per_mpx, 1),
-                "total": self.total, "seconds": round(self.seconds, 3), "error": self.error}
+        out = {"step": self.step, "peak_threshold": self.peak_threshold,
+               "max_num_features": self.max_num_features, "registered": self.registered,
+               "observations_per_mpx": round(self.observations_per_mpx, 1),
+               "total": self.total, "seconds": round(self.seconds, 3), "error": self.error}
+        if self.cameras:
+            out["cameras"] = self.cameras
+        return out
 
 
 @dataclass
@@ -364,6 +370,7 @@ def run_sfm(image_dir: Path, image_names: list[str], work_dir: Path, params: Sfm
                             f"SIFT setting tried (peak threshold/max features: {tried}; too few features or "
                             "matches?)", image_dir)
     step_dir, best_id, best, step_timing = payload
+    attempts[chosen].cameras = [camera_record(best.camera(i)) for i in sorted(best.cameras)]
     for key, value in step_timing.items():
         timing[key] = value
     timing["ladder"] = sum(a.seconds for a in attempts)
@@ -425,3 +432,272 @@ def model_summary(model_dir: Path) -> dict:
     return {"num_registered": int(recon.num_reg_images()), "num_points": int(recon.num_points3D()),
             "mean_reprojection_error": float(recon.compute_mean_reprojection_error()),
             "mean_track_length": float(recon.compute_mean_track_length())}
+
+
+# ---- Held-out views: absolute pose against the finished model ---------------------------------------------------
+@dataclass
+class RegisterParams:
+    """Registration of held-out photos into the finished SfM model (the ``register_heldout`` config section).
+
+    Features and matching follow ``sfm`` (the chosen feature-ladder step's SIFT setting, ``sfm.max_image_size``,
+    the same matcher and two-view verification); these are the limits of the pose estimate."""
+
+    ransac_max_error: float = param(4.0, "absolute pose RANSAC: inlier threshold (pixels of the held-out photo)",
+                                    exclusive_minimum=0)
+    association_radius: float = param(
+        1.0, "a feature re-extracted on an undistorted train image takes the 3D point of the model's nearest "
+        "observation within this distance (pixels; the model keeps no descriptors)", exclusive_minimum=0)
+    min_inliers: int = param(30, "fewest 2D-3D RANSAC inliers for a held-out view to count as registered",
+                             minimum=4)
+    min_inlier_ratio: float = param(0.2, "fewest RANSAC inliers as a fraction of the 2D-3D correspondences",
+                                    minimum=0, maximum=1)
+    max_reprojection_error: float = param(2.0, "largest mean reprojection error of the inliers after refinement "
+                                          "(pixels) for a registered view", exclusive_minimum=0)
+    seed: int = param(0, "seed of the RANSAC of matching and of the absolute pose")
+
+
+def camera_record(cam) -> dict:
+    """A pycolmap Camera as JSON: {"model", "width", "height", "params"} (COLMAP's parameter order)."""
+    return {"model": cam.model_name, "width": int(cam.width), "height": int(cam.height),
+            "params": [float(p) for p in cam.params]}
+
+
+def _camera_from_record(rec: dict):
+    import pycolmap
+
+    return pycolmap.Camera(model=rec["model"], width=int(rec["width"]), height=int(rec["height"]),
+                           params=[float(p) for p in rec["params"]])
+
+
+def distorted_camera_guess(pinhole: Camera, width: int, height: int, camera_model: str):
+    """A ``camera_model`` pycolmap Camera of a ``width`` x ``height`` photo from an undistorted train camera
+    ``pinhole`` (COLMAP's undistortion keeps the focal length; the mapper keeps the principal point at the image
+    centre), distortion zero, for when the model's distorted camera was not kept: its focal length is scaled by
+    the photo's size against the undistorted size's, and the caller refines the distortion (and focal length)."""
+    import pycolmap
+
+    scale = max(width, height) / max(pinhole.width, pinhole.height)
+    fx, fy = pinhole.K[0, 0] * scale, pinhole.K[1, 1] * scale
+    cx, cy = width / 2.0, height / 2.0
+    params = {"SIMPLE_PINHOLE": [0.5 * (fx + fy), cx, cy], "PINHOLE": [fx, fy, cx, cy],
+              "SIMPLE_RADIAL": [0.5 * (fx + fy), cx, cy, 0.0], "RADIAL": [0.5 * (fx + fy), cx, cy, 0.0, 0.0],
+              "OPENCV": [fx, fy, cx, cy, 0.0, 0.0, 0.0, 0.0]}
+    if camera_model not in params:
+        raise PipelineError(f"register_heldout: camera model {camera_model} not supported")
+    return pycolmap.Camera(model=camera_model, width=int(width), height=int(height), params=params[camera_model])
+
+
+@dataclass
+class Registration:
+    """One held-out view registered into the model (or not: ``camera`` None and ``reason``)."""
+
+    name: str  # image stem
+    camera: Camera | None = None  # undistorted pinhole camera in the SfM frame
+    image: np.ndarray | None = None  # (H, W, 3) uint8 sRGB: the photo undistorted to ``camera``
+    distorted: dict = field(default_factory=dict)  # camera_record of the camera the pose was estimated with
+    intrinsics: str = ""  # "train camera" (kept fixed) or "refined from a guess"
+    matched_train_images: int = 0  # train images with verified matches
+    correspondences: int = 0  # 2D-3D correspondences given to RANSAC
+    inliers: int = 0
+    reprojection_error: float | None = None  # mean over the inliers after refinement, pixels
+    reason: str = ""  # why it is not registered ("" when it is)
+
+    def to_dict(self) -> dict:
+        return {"registered": self.camera is not None, "reason": self.reason, "inliers": self.inliers,
+                "correspondences": self.correspondences,
+                "inlier_ratio": self.inliers / self.correspondences if self.correspondences else 0.0,
+                "mean_reprojection_error_px": self.reprojection_error,
+                "matched_train_images": self.matched_train_images, "intrinsics": self.intrinsics,
+                "distorted_camera": self.distorted}
+
+
+def _extract(database: Path, image_dir: Path, names: list[str], max_image_size: int, peak_threshold: float,
+             max_num_features: int) -> None:
+    import pycolmap
+
+    reader = pycolmap.ImageReaderOptions()
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.max_image_size = max_image_size
+    extraction.num_threads = get_threads()
+    extraction.use_gpu = False
+    extraction.sift.max_num_features = max_num_features
+    extraction.sift.peak_threshold = peak_threshold
+    pycolmap.Database.open(database).close()
+    pycolmap.import_images(database, image_dir, pycolmap.CameraMode.PER_IMAGE, names, reader)
+    pycolmap.extract_features(database, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.PER_IMAGE,
+                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+
+
+def model_observations(recon, image_id: int) -> tuple[np.ndarray, np.ndarray]:
+    """The observations of a registered image of a pycolmap Reconstruction: ((N, 2) pixel xy, (N,) point3D ids)."""
+    pts = [p for p in recon.image(image_id).points2D if p.has_point3D()]
+    xy = np.array([p.xy for p in pts], dtype=np.float64).reshape(-1, 2)
+    return xy, np.array([p.point3D_id for p in pts], dtype=np.int64)
+
+
+def associate(keypoints: np.ndarray, observed_xy: np.ndarray, observed_ids: np.ndarray,
+              radius: float) -> np.ndarray:
+    """(K,) point3D id of each of ``keypoints`` (K, 2) pixel xy: that of the nearest of ``observed_xy`` (N, 2)
+    within ``radius`` pixels, -1 where none is."""
+    out = np.full(len(keypoints), -1, dtype=np.int64)
+    if len(keypoints) == 0 or len(observed_xy) == 0:
+        return out
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(observed_xy).query(np.asarray(keypoints, dtype=np.float64)[:, :2], k=1,
+                                           distance_upper_bound=radius)
+    ok = np.isfinite(dist)
+    out[ok] = observed_ids[idx[ok]]
+    return out
+
+
+def register_images(model_dir: Path, queries: dict[str, Path], work_dir: Path, sfm: SfmParams,
+                    params: RegisterParams, peak_threshold: float, max_num_features: int,
+                    train_cameras: list[dict] | None = None) -> list[Registration]:
+    """Register the photos ``queries`` ({stem: path of the original, distorted photo}) into the finished COLMAP
+    model ``model_dir`` (undistorted PINHOLE cameras, its images in ``model_dir/images``) without changing it.
+
+    SIFT (``peak_threshold``, ``max_num_features``, ``sfm.max_image_size``) is extracted on the query photos and
+    re-extracted on the model's undistorted train images, whose features take the 3D point of the model's
+    observation within ``params.association_radius`` pixels; each query is matched against every registered
+    train image (the matcher and two-view verification of SfM), giving 2D-3D correspondences (query keypoints in
+    its distorted pixels). The pose comes from pycolmap's ``estimate_and_refine_absolute_pose`` with the query's
+    distorted camera: ``train_cameras`` (camera_record dicts of SfM's distorted cameras, the chosen ladder step's)
+    with ``sfm.single_camera`` and a photo of the train camera's size: that camera, fixed; otherwise a guess from
+    the undistorted camera (:func:`distorted_camera_guess`) whose focal length and distortion are refined. The
+    photo is then undistorted to a pinhole camera by COLMAP's undistorter with the options of SfM's undistortion
+    (so the train camera gives the train views' pinhole camera). ``work_dir`` (created, left for the caller to
+    delete) holds the temporary database. A query that fails a limit of ``params`` comes back with its reason.
+    """
+    import pycolmap
+
+    model_dir, work_dir = Path(model_dir), Path(work_dir)
+    recon = pycolmap.Reconstruction(model_dir)
+    train_ids = sorted(recon.reg_image_ids())
+    if not train_ids:
+        raise PipelineError("the SfM model has no registered image", model_dir)
+    image_dir = work_dir / "images"
+    (image_dir / "train").mkdir(parents=True)
+    (image_dir / "query").mkdir()
+    train_names = {}
+    for i in train_ids:
+        name = recon.image(i).name
+        src = model_dir / "images" / name
+        if not src.is_file():
+            raise PipelineError(f"undistorted image of {name} missing from the model", model_dir / "images")
+        (image_dir / "train" / name).symlink_to(src.resolve())
+        train_names[i] = f"train/{name}"
+    query_names = {}
+    for stem, path in sorted(queries.items()):
+        path = Path(path)
+        if not path.is_file():
+            raise PipelineError("held-out photo not found", path)
+        (image_dir / "query" / f"{stem}{path.suffix}").symlink_to(path.resolve())
+        query_names[stem] = f"query/{stem}{path.suffix}"
+    database = work_dir / "database.db"
+    _extract(database, image_dir, list(train_names.values()) + list(query_names.values()), sfm.max_image_size,
+             peak_threshold, max_num_features)
+    pairs = work_dir / "pairs.txt"
+    pairs.write_text("".join(f"{q} {t}\n" for q in query_names.values() for t in train_names.values()))
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = get_threads()
+    matching.use_gpu = False
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = params.seed
+    pairing = pycolmap.ImportedPairingOptions()
+    pairing.match_list_path = str(pairs)
+    pycolmap.match_image_pairs(database, matching_options=matching, pairing_options=pairing,
+                               verification_options=verification, device=pycolmap.Device.cpu)
+
+    db = pycolmap.Database.open(database)
+    try:
+        db_id = {im.name: im.image_id for im in db.read_all_images()}
+        point_of = {}  # train db id -> (K,) point3D id of each re-extracted keypoint
+        for i, name in train_names.items():
+            xy, ids = model_observations(recon, i)
+            point_of[db_id[name]] = associate(db.read_keypoints(db_id[name]), xy, ids, params.association_radius)
+        n_assoc = [int((p >= 0).sum()) for p in point_of.values()]
+        log.info("re-extracted train features tied to the model's 3D points: %d per image on average (model: %.0f "
+                 "observations per image)", int(np.mean(n_assoc)),
+                 np.mean([recon.image(i).num_points3D for i in train_ids]))
+        pinhole = {i: _pinhole_camera(recon.image(i).name, recon.camera(recon.image(i).camera_id), recon.image(i))
+                   for i in train_ids}
+        results = []
+        for stem, qname in query_names.items():
+            qid = db_id[qname]
+            keypoints = db.read_keypoints(qid)[:, :2].astype(np.float64)
+            pairs2d3d = set()
+            matched = 0
+            for tid in point_of:
+                geometry = db.read_two_view_geometry(qid, tid)
+                inl = np.asarray(geometry.inlier_matches).reshape(-1, 2)
+                if len(inl) == 0:
+                    continue
+                matched += 1
+                p3 = point_of[tid][inl[:, 1]]
+                pairs2d3d.update((int(k), int(p)) for k, p in zip(inl[:, 0], p3) if p >= 0)
+            results.append(_estimate_pose(stem, queries[stem], keypoints, sorted(pairs2d3d), matched, recon,
+                                          pinhole, sfm, params, train_cameras))
+    finally:
+        db.close()
+    return results
+
+
+def _estimate_pose(stem: str, path: Path, keypoints: np.ndarray, pairs: list[tuple[int, int]], matched: int,
+                   recon, pinhole: dict, sfm: SfmParams, params: RegisterParams,
+                   train_cameras: list[dict] | None) -> Registration:
+    import pycolmap
+
+    reg = Registration(stem, matched_train_images=matched, correspondences=len(pairs))
+    bitmap = pycolmap.Bitmap.read(str(path), as_rgb=True)
+    width, height = int(bitmap.width), int(bitmap.height)
+    fixed = None
+    if train_cameras and sfm.single_camera:
+        same = [c for c in train_cameras if int(c["width"]) == width and int(c["height"]) == height]
+        fixed = same[0] if same else None
+    if fixed is not None:
+        camera = _camera_from_record(fixed)
+        reg.intrinsics = "train camera"
+    else:
+        camera = distorted_camera_guess(next(iter(pinhole.values())), width, height, sfm.camera_model)
+        reg.intrinsics = "refined from a guess"
+    if len(pairs) < max(4, params.min_inliers):
+        reg.reason = (f"{len(pairs)} 2D-3D correspondences from {matched} matched train images, fewer than "
+                      f"min_inliers {params.min_inliers}")
+        return reg
+    pts2 = keypoints[[k for k, _ in pairs]]
+    pts3 = np.array([recon.points3D[p].xyz for _, p in pairs], dtype=np.float64)
+    estimation = pycolmap.AbsolutePoseEstimationOptions()
+    estimation.ransac.max_error = params.ransac_max_error
+    estimation.ransac.random_seed = params.seed
+    refinement = pycolmap.AbsolutePoseRefinementOptions()
+    refinement.refine_focal_length = fixed is None
+    refinement.refine_extra_params = fixed is None and camera.model_name not in ("SIMPLE_PINHOLE", "PINHOLE")
+    answer = pycolmap.estimate_and_refine_absolute_pose(pts2, pts3, camera, estimation, refinement)
+    if answer is None:
+        reg.reason = f"absolute pose estimation failed on {len(pairs)} 2D-3D correspondences"
+        return reg
+    mask = np.asarray(answer["inlier_mask"], dtype=bool)
+    pose = answer["cam_from_world"]
+    reg.inliers = int(mask.sum())
+    reg.distorted = camera_record(camera)
+    if reg.inliers:
+        proj = np.asarray(camera.img_from_cam(np.asarray(pose * pts3[mask]).reshape(-1, 3)), dtype=np.float64)
+        reg.reprojection_error = float(np.linalg.norm(proj[:, :2] - pts2[mask], axis=1).mean())
+    ratio = reg.inliers / len(pairs)
+    if reg.inliers < params.min_inliers:
+        reg.reason = f"{reg.inliers} RANSAC inliers of {len(pairs)}, fewer than min_inliers {params.min_inliers}"
+    elif ratio < params.min_inlier_ratio:
+        reg.reason = f"inlier ratio {ratio:.2f} below min_inlier_ratio {params.min_inlier_ratio}"
+    elif reg.reprojection_error is None or reg.reprojection_error > params.max_reprojection_error:
+        reg.reason = (f"mean reprojection error {reg.reprojection_error:.2f} px above max_reprojection_error "
+                      f"{params.max_reprojection_error}")
+    if reg.reason:
+        return reg
+    undistorted, ucam = pycolmap.undistort_image(pycolmap.UndistortCameraOptions(), bitmap, camera)
+    pixels = np.asarray(undistorted.to_array(), dtype=np.uint8)
+    reg.image = pixels.reshape(int(ucam.height), int(ucam.width), -1)[..., :3]
+    m = np.asarray(pose.matrix(), dtype=np.float64)
+    reg.camera = Camera(stem, int(ucam.width), int(ucam.height), np.asarray(ucam.calibration_matrix()), m[:, :3],
+                        m[:, 3])
+    return reg
