@@ -359,3 +359,129 @@ def test_stage_command_lines(repo):
         res = subprocess.run([sys.executable, str(repo / "workflow" / "scripts" / f"{script}.py"), "--help"],
                              capture_output=True, text=True, timeout=120)
         assert res.returncode == 0 and "--view" in res.stdout, res.stderr
+
+
+# ------------------------------------------------------- against a slow reference on a random scene
+
+
+def _random_scene(seed: int):
+    """Cameras around a textured ground plane z = 0 ([-2, 2]^2) under a floating textured square (z = 0.7,
+    [-0.5, 0.4]^2) that occludes it, seen from above: (ref camera, its image, points, normals, valid; the
+    sources, one of them twice (identical: equal costs)). Depth and images by exact ray casting."""
+    g = np.random.default_rng(seed)
+    tex = g.uniform(0.0, 1.0, (2, 9, 9, 3)).astype(np.float32)
+    planes = ((0.0, (-2.0, 2.0, -2.0, 2.0)), (0.7, (-0.5, 0.4, -0.5, 0.4)))
+
+    def cast(cam: Camera, gain):
+        d, o = cam.pixel_rays(pixel_grid(W, H)), cam.center
+        best = np.full(W * H, np.inf)
+        colour = np.zeros((W * H, 3), np.float32)
+        for k, (z, (x0, x1, y0, y1)) in enumerate(planes):
+            t = (z - o[2]) / np.where(np.abs(d[:, 2]) > 1e-12, d[:, 2], 1e-12)
+            p = o + t[:, None] * d
+            hit = (t > 0) & (t < best) & (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
+            best[hit] = t[hit]
+            i = np.clip(((p[hit, 0] - x0) / (x1 - x0) * 9).astype(int), 0, 8)
+            j = np.clip(((p[hit, 1] - y0) / (y1 - y0) * 9).astype(int), 0, 8)
+            colour[hit] = tex[k, i, j]
+        hit = np.isfinite(best)
+        p = o + np.where(hit, best, 0.0)[:, None] * d
+        z = np.where(hit, cam.world_to_camera(p)[:, 2], 0.0)
+        image = np.minimum(colour * np.asarray(gain, np.float32), 1.0).astype(np.float32)
+        return image.reshape(H, W, 3), z.reshape(H, W).astype(np.float32), p.reshape(H, W, 3), hit.reshape(H, W)
+
+    cams = []
+    for k in range(9):
+        a, r = g.uniform(0, 2 * np.pi), g.uniform(0.3, 1.6)
+        eye = [r * np.cos(a), r * np.sin(a), g.uniform(1.6, 3.0)]
+        cams.append(camera(f"s{k}", eye, [g.uniform(-0.3, 0.3), g.uniform(-0.3, 0.3), 0.0], fov=g.uniform(50, 80)))
+    ref = camera("ref", [0.1, -0.2, 2.4], [0.0, 0.0, 0.0], fov=70.0)
+    image, _, p, hit = cast(ref, [1.0, 1.0, 1.0])
+    normal = np.broadcast_to(np.array([0.0, 0.0, 1.0], np.float32), (H, W, 3))
+    srcs = []
+    for cam in cams:
+        im, z, _, _ = cast(cam, g.uniform(0.5, 1.5, 3))
+        srcs.append(SourceView(cam, z, im))
+    srcs.insert(3, SourceView(cams[2], srcs[2].depth, srcs[2].image))  # a duplicate: equal costs
+    return ref, image, p, normal, hit, srcs
+
+
+def _reference(ref, image, points, valid, srcs, params: StatsParams):
+    """The module docstring's rule per pixel, in float64 NumPy: (count (H, W), min, median, max (H, W, 3),
+    decisive (H, W): no test within rounding of its threshold, so float32 must agree)."""
+    from hybridscene.core.pixels import bilinear
+
+    pts = points.reshape(-1, 3).astype(np.float64)
+    n = np.array([0.0, 0.0, 1.0])  # the ground and the square face up, the reference looks down
+    m, eps = params.border_px, 1e-3
+    vis, costs, colours, decisive = [], [], [], valid.ravel().copy()
+    for s in srcs:
+        cam = s.camera
+        xy, z = cam.project(pts)
+        ray = pts - cam.center
+        dist = np.linalg.norm(ray, axis=1)
+        cos = ray @ n / dist
+        x, y = xy[:, 0], xy[:, 1]
+        edge = np.minimum.reduce([x - m, cam.width - m - x, y - m, cam.height - m - y])
+        inside = (z > 1e-6) & (edge >= 0)
+        front = cos < -params.min_cos
+        decisive &= ~(z > 1e-6) | (np.abs(edge) > eps)
+        decisive &= ~inside | (np.abs(cos + params.min_cos) > eps)
+        x0, y0 = np.floor(x - 0.5), np.floor(y - 0.5)
+        xa = np.clip(x0, 0, cam.width - 1).astype(int)
+        ya = np.clip(y0, 0, cam.height - 1).astype(int)
+        xb, yb = np.minimum(xa + 1, cam.width - 1), np.minimum(ya + 1, cam.height - 1)
+        foot = np.stack([s.depth[ya, xa], s.depth[ya, xb], s.depth[yb, xa], s.depth[yb, xb]]).astype(np.float64)
+        c = np.clip(-cos, max(params.min_cos, 1e-3), 1.0)
+        tol = 1.5 * z * (params.depth_tolerance + np.sqrt(1 - c * c) / c / cam.K[0, 0])
+        lo, hi = foot.min(axis=0), foot.max(axis=0)
+        depth_ok = (lo > 0) & (lo >= z - tol) & (hi <= z + tol)
+        test = inside & front
+        frac = np.minimum.reduce([np.abs(x - 0.5 - np.round(x - 0.5)), np.abs(y - 0.5 - np.round(y - 0.5))])
+        decisive &= ~test | ((frac > eps) & ((lo == 0) | ((np.abs(lo - z + tol) > eps * z)
+                                                         & (np.abs(z + tol - hi) > eps * z))))
+        vis.append(test & depth_ok)
+        costs.append((cos, dist))
+        colours.append(bilinear(s.image, x, y).astype(np.float64))
+    vis = np.array(vis)
+    d_max = np.where(vis, np.array([d for _, d in costs]), 0.0).max(axis=0)
+    cost = np.where(vis, np.array([c + d / np.maximum(d_max, 1e-12) for c, d in costs]), np.inf)
+    ordered = np.sort(cost, axis=0)
+    k = params.max_views
+    count = np.minimum(vis.sum(axis=0), k)
+    if k < len(srcs):  # the k-th and (k+1)-th costs apart, or equal (the duplicate: the same colour)
+        finite = np.isfinite(ordered[k])
+        gap = np.where(finite, ordered[k] - np.where(finite, ordered[k - 1], 0.0), 0.0)
+        decisive &= ~finite | (gap == 0) | (gap > 1e-5)
+    own = image.reshape(-1, 3).astype(np.float64)
+    stats = np.repeat(own[None], 3, axis=0)
+    for i in np.flatnonzero(valid.ravel() & (count > 0)):
+        chosen = np.argsort(cost[:, i], kind="stable")[: count[i]]
+        obs = np.concatenate([own[i][None], np.array([colours[j][i] for j in chosen])])
+        stats[:, i] = [obs.min(axis=0), np.median(obs, axis=0), obs.max(axis=0)]
+    return (count.reshape(H, W), *(s.reshape(H, W, 3) for s in stats), decisive.reshape(H, W))
+
+
+@pytest.mark.parametrize("seed,max_views", [(1, 1), (2, 4), (3, 6), (4, 12)])
+def test_statistics_match_a_slow_reference(seed, max_views, monkeypatch):
+    """Random cameras over an occluded textured plane, one source twice (equal costs at the k-th place: the
+    tie path): the statistics equal a per-pixel float64 reference wherever no test is within rounding of its
+    threshold (almost every pixel)."""
+    import hybridscene.appearance.view_statistics as vs
+
+    ties = []
+    breaker = vs._break_ties
+    monkeypatch.setattr(vs, "_break_ties", lambda *a: ties.append(1) or breaker(*a))
+    ref, image, points, normal, valid, srcs = _random_scene(seed)
+    params = StatsParams(max_views=max_views)
+    stats, info = reproject_statistics(ref, image, points, normal, valid, srcs, params)
+    count, lo, med, hi, decisive = _reference(ref, image, points, valid, srcs, params)
+    assert decisive.sum() > 0.9 * valid.sum() and (count[valid] > 0).mean() > 0.8
+    assert (count[decisive] < max_views).any()  # pixels with fewer views than max_views (12: all of them)
+    assert (count[decisive] == max_views).any() or max_views > len(srcs)  # and pixels with a choice
+    np.testing.assert_array_equal(stats.count[decisive], count[decisive])
+    for got, want in ((stats.min, lo), (stats.median, med), (stats.max, hi)):  # float32 projection: the
+        # bilinear sample moves by about 1e-5 px, the colour by up to 1e-5 across a texture cell's edge
+        np.testing.assert_allclose(got[decisive], want[decisive], rtol=1e-5, atol=3e-5)
+    if max_views in (4, 6):
+        assert ties  # the duplicate source straddles the k-th place somewhere

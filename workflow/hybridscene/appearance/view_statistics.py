@@ -18,9 +18,12 @@ A pixel no other view sees gets its own colour as min, median and max and a coun
 surface (background, a hole of the mesh) the same, with ``valid`` 0, depth and normal 0. Black and saturated
 values are ordinary observations (no value is a sentinel). The statistics are torch, vectorized over the
 pixels, and run unchanged on the CPU and on CUDA (:func:`hybridscene.core.threads.torch_device`); the other
-views are a loop. On the CPU three kernels go through NumPy, which is several times faster there (nonzero,
-the sort of short rows, argpartition: :func:`_nonzero`, :func:`_sort_rows`, :func:`_smallest_k`); on CUDA they
-are torch's. :func:`view_statistics` adds the ray casting (Mitsuba G-buffer of view i, a depth buffer of each
+views are a loop. The selection of step 2 partitions a padded (pixels, views) cost table once for each pixel's
+k-th smallest cost and keeps the entries at or below it, view by view (:func:`_select`; equal costs at that
+place are resolved as a top-k would, :func:`_break_ties`). On the CPU a few kernels go through NumPy, which is
+several times faster there (nonzero, gathering rows, the sort of short rows, partition, argpartition:
+:func:`_nonzero`, :func:`_take_rows`, :func:`_sort_rows`, :func:`_kth_smallest`, :func:`_smallest_k`); on CUDA
+they are torch's. :func:`view_statistics` adds the ray casting (Mitsuba G-buffer of view i, a depth buffer of each
 other view that may see it) to :func:`reproject_statistics`.
 """
 
@@ -87,7 +90,7 @@ def _check_image(image: np.ndarray, camera: Camera, what: str) -> None:
 class _Source:
     """One other view on the device: the (5, 9) matrix that maps a point's features (:func:`_features`) to
     (u, v, z) = K [R | t] P (pixel coordinates times z), n . (P - C) and |P - C|^2; the minimum and maximum depth
-    over each 2 x 2 bilinear footprint of its depth buffer, and its image (both flattened)."""
+    over each 2 x 2 bilinear footprint of its depth buffer, and its image (all flattened)."""
 
     def __init__(self, torch, src: SourceView, dev):
         cam = src.camera
@@ -103,49 +106,74 @@ class _Source:
         B[:3, 4], B[3, 4], B[8, 4] = -2.0 * c, c @ c, 1.0
         self.B = torch.tensor(B.T, dtype=torch.float32, device=dev)  # (5, 9)
         # Footprint of a point at pixel coordinates (x, y): pixels (x0, y0) .. (x0 + 1, y0 + 1) with
-        # x0 = floor(x - 0.5), clamped to the image (the last row and column repeated).
+        # x0 = floor(x - 0.5), clamped to the image (the last row and column repeated). Separable: the 2-pixel
+        # minimum along x, then along y.
         d = torch.as_tensor(depth, device=dev)
-        d = torch.cat([d, d[:, -1:]], dim=1)
-        d = torch.cat([d, d[-1:]], dim=0)
-        lo = torch.minimum(torch.minimum(d[:-1, :-1], d[:-1, 1:]), torch.minimum(d[1:, :-1], d[1:, 1:]))
-        hi = torch.maximum(torch.maximum(d[:-1, :-1], d[:-1, 1:]), torch.maximum(d[1:, :-1], d[1:, 1:]))
-        self.depth_range = torch.stack([lo, hi], dim=-1).reshape(-1, 2)  # (H * W, 2)
+        self.depth_lo, self.depth_hi = (self._footprint(torch, d, op).reshape(-1) for op in (torch.minimum,
+                                                                                            torch.maximum))
         self.image = torch.as_tensor(np.asarray(src.image, np.float32), device=dev).reshape(-1, 3)
+
+    @staticmethod
+    def _footprint(torch, d, op):
+        """``op`` (minimum or maximum) of ``d`` (H, W) over each pixel's 2 x 2 footprint (right and down,
+        the last row and column repeated) -> (H, W)."""
+        x = torch.empty_like(d)
+        op(d[:, :-1], d[:, 1:], out=x[:, :-1])
+        x[:, -1] = d[:, -1]
+        y = torch.empty_like(d)
+        op(x[:-1], x[1:], out=y[:-1])
+        y[-1] = x[-1]
+        return y
 
     def observe(self, torch, feats, params: StatsParams):
         """Which of the N points (``feats`` (9, N), :func:`_features`) this view sees -> (indices (V,) into the
-        N points, cos(alpha) (V,), distance (V,) m, and where: the flat index (V,) of the top-left pixel of the
-        bilinear footprint and the weights fx, fy (V,) of its right column and bottom row)."""
+        N points, cos(alpha) (V,), distance (V,) m, and where: ``footprint``, what :meth:`colour` needs)."""
         q = self.B @ feats  # (5, N); 6x faster than (N, 9) @ (9, 5) on the CPU (measured)
         u, v, z, s = q[0], q[1], q[2], q[3]
         m = params.border_px  # >= 0.5: the footprint's top-left pixel is inside the image
-        ok = (z > 1e-6) & (u >= m * z) & (u <= (self.w - m) * z) & (v >= m * z) & (v <= (self.h - m) * z) & (s < 0)
+        mz = z * m
+        ok = s < 0  # in place: each test allocates one boolean temporary only
+        ok &= z > 1e-6
+        ok &= u >= mz
+        ok &= v >= mz
+        ok &= u <= z * (self.w - m)
+        ok &= v <= z * (self.h - m)
         idx = _nonzero(torch, ok)
         pick = torch.index_select  # much faster than advanced indexing on the CPU (3-4x, measured)
         u, v, z, s, d2 = pick(q, 1, idx).unbind(dim=0)
-        dist = d2.clamp_min(1e-12).sqrt()
+        dist = d2.clamp_min_(1e-12).sqrt_()
         cos = s / dist
+        front = _nonzero(torch, cos < -params.min_cos)  # compact before the depth test
+        idx, cos, dist, u, v, z = (pick(t, 0, front) for t in (idx, cos, dist, u, v, z))
         # The surface may change depth by z tan(alpha) / f over a pixel; the footprint pixels are up to 1.5 px away.
-        c = (-cos).clamp(min=max(params.min_cos, 1e-3), max=1.0)
-        tol = 1.5 * z * (params.depth_tolerance + (1.0 - c * c).sqrt() / c / self.f)
+        c = (-cos).clamp_(min=max(params.min_cos, 1e-3), max=1.0)
+        tol = 1.5 * z * (params.depth_tolerance + (1.0 - c * c).sqrt_() / c / self.f)
         xf, yf = u / z - 0.5, v / z - 0.5
         x0, y0 = xf.floor(), yf.floor()
-        flat = (y0 * self.w + x0).long().clamp(0, self.w * self.h - 1)
-        rng = pick(self.depth_range, 0, flat)
-        keep = (cos < -params.min_cos) & (rng[:, 0] > 0) & (rng[:, 0] >= z - tol) & (rng[:, 1] <= z + tol)
+        flat = (y0 * self.w + x0).long().clamp_(0, self.w * self.h - 1)
+        lo, hi = pick(self.depth_lo, 0, flat), pick(self.depth_hi, 0, flat)
+        keep = lo > 0
+        keep &= lo >= z - tol
+        keep &= hi <= z + tol
         keep = _nonzero(torch, keep)
-        return (pick(idx, 0, keep), pick(cos, 0, keep), pick(dist, 0, keep), pick(flat, 0, keep),
-                pick(xf - x0, 0, keep), pick(yf - y0, 0, keep))
+        # the footprint (the flat index of its top-left pixel, the weights fx, fy of its right column and bottom
+        # row) of the points before the depth test, and which of them the test kept: picked in :meth:`colour`
+        # for the selected entries only
+        footprint = (keep, flat, xf.sub_(x0), yf.sub_(y0))
+        return pick(idx, 0, keep), pick(cos, 0, keep), pick(dist, 0, keep), footprint
 
-    def colour(self, torch, flat, fx, fy):
-        """Bilinear linear RGB (V, 3) of the footprints :meth:`observe` returned (as core.pixels.bilinear: the
-        second column and row are the first at the image border)."""
+    def colour(self, torch, footprint, entries):
+        """Bilinear linear RGB (E, 3) of the ``entries`` (E,) (indices into what :meth:`observe` returned) at
+        their ``footprint`` (as core.pixels.bilinear: the second column and row are the first at the image
+        border)."""
         pick, im = torch.index_select, self.image
+        keep, flat, fx, fy = footprint
+        at = pick(keep, 0, entries)
+        flat, fx, fy = pick(flat, 0, at), pick(fx, 0, at)[:, None], pick(fy, 0, at)[:, None]
         x1 = torch.where(flat % self.w < self.w - 1, 1, 0)
         y1 = torch.where(flat < (self.h - 1) * self.w, self.w, 0)
-        fx, fy = fx[:, None], fy[:, None]
-        return ((pick(im, 0, flat) * (1 - fx) + pick(im, 0, flat + x1) * fx) * (1 - fy)
-                + (pick(im, 0, flat + y1) * (1 - fx) + pick(im, 0, flat + y1 + x1) * fx) * fy)
+        return ((_take_rows(torch, im, flat) * (1 - fx) + _take_rows(torch, im, flat + x1) * fx) * (1 - fy)
+                + (_take_rows(torch, im, flat + y1) * (1 - fx) + _take_rows(torch, im, flat + y1 + x1) * fx) * fy)
 
 
 def _features(torch, P, n):
@@ -161,11 +189,19 @@ def _nonzero(torch, mask):
     return torch.nonzero(mask).squeeze(1)
 
 
-def _sort_rows(torch, t):
-    """``t`` (R, S) sorted along S. On the CPU through NumPy: torch's CPU sort of many short rows is about 6x
-    slower (0.46 s against 0.074 s for 921600 rows of 13, measured on 2 cores)."""
+def _take_rows(torch, t, index):
+    """Rows ``index`` (E,) of ``t`` (R, C) -> (E, C); on the CPU through NumPy (2.4x faster than index_select
+    for rows of 3, measured)."""
     if t.device.type == "cpu":
-        return torch.from_numpy(np.sort(t.numpy(), axis=1))
+        return torch.from_numpy(np.take(t.numpy(), index.numpy(), axis=0))
+    return torch.index_select(t, 0, index)
+
+
+def _sort_rows(torch, t):
+    """``t`` (R, S) or (R, S, C) sorted along S. On the CPU through NumPy: torch's CPU sort of many short rows is
+    about 6x slower (0.46 s against 0.074 s for 921600 rows of 13, measured on 2 cores)."""
+    if t.device.type == "cpu":
+        return torch.from_numpy(np.sort(t.numpy(), axis=1))  # (R, S, C): 1.3x the time of (R, C, S)
     return t.sort(dim=1).values
 
 
@@ -177,36 +213,82 @@ def _smallest_k(torch, t, k: int):
     return torch.topk(t, k, dim=1, largest=False, sorted=False).indices
 
 
-def _select(torch, pix, view, rank, cost, n_pix: int, n_views: int, k: int):
-    """Of the visible (pixel, view) entries (ragged (V,): ``pix``, ``view``, ``rank`` (the entry's order among
-    its pixel's entries), ``cost``), the k of lowest cost per pixel -> (entry indices (E,), their slot 0..k-1
-    within the pixel (E,), entries per pixel (n_pix,), at most k)."""
-    pick, dev = torch.index_select, pix.device
-    count = torch.bincount(pix, minlength=n_pix)
-    few = pick(count, 0, pix) <= k  # pixels with at most k visible views keep them all, in the slot of their rank
-    kept = _nonzero(torch, few)
-    entries, slots = [kept], [pick(rank, 0, kept)]
-    many = _nonzero(torch, count > k)
-    if len(many):  # the others: the k smallest of a dense (pixels, views) cost table
-        row = torch.full((n_pix,), -1, dtype=torch.long, device=dev)
-        row[many] = torch.arange(len(many), device=dev)
-        e = _nonzero(torch, ~few)
-        cell = pick(row, 0, pick(pix, 0, e)) * n_views + pick(view, 0, e)
-        table = torch.full((len(many) * n_views,), float("inf"), device=dev).index_copy_(0, cell, pick(cost, 0, e))
-        entry = torch.zeros(len(many) * n_views, dtype=torch.long, device=dev).index_copy_(0, cell, e)
-        best = _smallest_k(torch, table.reshape(len(many), n_views), k)
-        entries.append(entry.reshape(len(many), n_views).gather(1, best).reshape(-1))
-        slots.append(torch.arange(k, device=dev).repeat(len(many)))
-    return torch.cat(entries), torch.cat(slots), count.clamp(max=k)
+def _kth_smallest(torch, t, k: int):
+    """The k-th smallest value (R,) of each row of ``t`` (R, M), 1 <= k <= M. On the CPU through NumPy's
+    partition (torch's CPU kthvalue: 0.24 s against 0.026 s for 307200 rows of 30, measured on 2 cores)."""
+    if t.device.type == "cpu":
+        return torch.from_numpy(np.ascontiguousarray(np.partition(t.numpy(), k - 1, axis=1)[:, k - 1]))
+    return torch.kthvalue(t, k, dim=1).values
+
+
+def _select(torch, seen, ranks, costs, n_seen, k: int):
+    """Of the entries each view sees (``seen``: per view the pixel indices (V_j,) of :meth:`_Source.observe`,
+    ``ranks`` their order (V_j,) among their pixel's entries (0 ..), ``costs`` their cost (V_j,); ``n_seen`` (N,)
+    views per pixel), the k of lowest cost per pixel -> per view
+    the kept entries (indices (K_j,) into its V_j) and their slot 0..k-1 within the pixel (K_j,).
+
+    A pixel seen by at most k views keeps them all; the others the entries whose cost is at most the pixel's
+    k-th smallest (one partition of a padded (N, max views) cost table, not a sort of all entries). Where
+    equal costs at that threshold would keep more than k, those pixels take k of them as before: the k smallest
+    of a dense (pixels, views) table (:func:`_smallest_k`)."""
+    pick, dev = torch.index_select, n_seen.device
+    n_pix, width = len(n_seen), int(n_seen.max()) if len(n_seen) else 0
+    kept = [torch.arange(len(p), device=dev) for p in seen]
+    if width > k:
+        table = torch.full((n_pix * width,), float("inf"), device=dev)
+        for p, r, c in zip(seen, ranks, costs):
+            table.index_copy_(0, p * width + r, c)
+        threshold = _kth_smallest(torch, table.view(n_pix, width), k)  # +inf where fewer than k views
+        del table
+        kept = [_nonzero(torch, c <= pick(threshold, 0, p)) for p, c in zip(seen, costs)]
+    for attempt in range(2):
+        n_kept = torch.zeros(n_pix, dtype=torch.long, device=dev)
+        slots = []
+        for p, e in zip(seen, kept):
+            q = pick(p, 0, e)
+            slots.append(pick(n_kept, 0, q))
+            n_kept.index_add_(0, q, torch.ones_like(q))
+        over = n_kept > k
+        if attempt or not bool(over.any()):
+            return kept, slots
+        kept = _break_ties(torch, seen, costs, kept, over, k)
+    raise AssertionError("unreachable")
+
+
+def _break_ties(torch, seen, costs, kept, over, k: int):
+    """``kept`` with the pixels where ``over`` (N,) (more than k kept, equal costs) reduced to the k entries of
+    lowest cost by :func:`_smallest_k` of their (pixels, views) cost table."""
+    pick, dev = torch.index_select, over.device
+    many = _nonzero(torch, over)
+    n_views = len(seen)
+    row = torch.full((len(over),), -1, dtype=torch.long, device=dev)
+    row[many] = torch.arange(len(many), device=dev)
+    table = torch.full((len(many) * n_views,), float("inf"), device=dev)
+    cells = []
+    for j, (p, c) in enumerate(zip(seen, costs)):
+        r = pick(row, 0, p)
+        e = _nonzero(torch, r >= 0)
+        cells.append((e, pick(r, 0, e) * n_views + j))
+        table.index_copy_(0, cells[-1][1], pick(c, 0, e))
+    best = _smallest_k(torch, table.view(len(many), n_views), k)
+    chosen = torch.zeros(len(many) * n_views, dtype=torch.bool, device=dev)
+    chosen[(best + n_views * torch.arange(len(many), device=dev)[:, None]).reshape(-1)] = True
+    out = []
+    for p, e, (e_over, cell) in zip(seen, kept, cells):
+        keep = torch.zeros(len(p), dtype=torch.bool, device=dev)
+        keep[e] = True
+        keep[e_over] = pick(chosen, 0, cell)
+        out.append(_nonzero(torch, keep))
+    return out
 
 
 def _stats_of(torch, values, n):
-    """Per row the min, median (of an even count the mean of the two middle values) and max of the first
-    ``n`` (R,) entries (>= 1) of ``values`` (R, S) whose other entries are +inf -> three (R,)."""
+    """Per row and channel the min, median (of an even count the mean of the two middle values) and max of the
+    first ``n`` (R,) entries (>= 1) of ``values`` (R, S, C) whose other entries are +inf -> three (R, C)."""
     ordered = _sort_rows(torch, values)
 
     def rank(r):
-        return ordered.gather(1, r[:, None])[:, 0]
+        return ordered.gather(1, r[:, None, None].expand(-1, 1, ordered.shape[2]))[:, 0]
 
     median = 0.5 * rank((n - 1) // 2) + 0.5 * rank(n // 2)  # halves first: no overflow for huge values
     return ordered[:, 0], median, rank(n - 1)
@@ -258,44 +340,38 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
     for a in range(0, len(idx) if k else 0, params.chunk_pixels):
         P, n, pix = P_all[a:a + params.chunk_pixels], n_all[a:a + params.chunk_pixels], idx[a:a + params.chunk_pixels]
         feats = _features(torch, P, n)
-        seen, ranks = [], []
-        n_seen = torch.zeros(len(P), dtype=torch.long, device=dev)  # views seen so far per pixel
-        for s in srcs:
-            seen.append(s.observe(torch, feats, params))
-            ranks.append(pick(n_seen, 0, seen[-1][0]))
-            n_seen.index_add_(0, seen[-1][0], torch.ones_like(seen[-1][0]))
-        ends = np.cumsum([len(e[0]) for e in seen])  # the entries of view j are [ends[j - 1], ends[j])
-        e_pix, e_rank = torch.cat([e[0] for e in seen]), torch.cat(ranks)
-        e_view = torch.cat([torch.full_like(e[0], j) for j, e in enumerate(seen)])
-        e_cos, e_dist, e_flat, e_fx, e_fy = (torch.cat([e[i] for e in seen]) for i in range(1, 6))
-        del seen, ranks
-        if not len(e_pix):
+        seen = [s.observe(torch, feats, params) for s in srcs]  # per view (pixels, cos, dist, footprint)
+        del feats
+        # cost_j = cos_j + d_j / max_j d_j, the maximum over the views that see the point
+        d_max = torch.zeros(len(P), device=dev)
+        n_seen = torch.zeros(len(P), dtype=torch.long, device=dev)  # views that see each pixel (so far)
+        ranks = []  # per view the order of its entries among their pixels' entries
+        for e in seen:
+            d_max.index_copy_(0, e[0], torch.maximum(pick(d_max, 0, e[0]), e[2]))
+            ranks.append(pick(n_seen, 0, e[0]))
+            n_seen.index_add_(0, e[0], torch.ones_like(e[0]))
+        if not int(n_seen.max()):
             continue
-        # cost_j = cos(alpha_j) + d_j / max_j d_j, the maximum over the views that see the point
-        d_max = torch.zeros(len(P), device=dev).scatter_reduce(0, e_pix, e_dist, "amax")
-        cost = e_cos + e_dist / pick(d_max, 0, e_pix).clamp_min(1e-12)
-        chosen, slot, n_obs = _select(torch, e_pix, e_view, e_rank, cost, len(P), len(srcs), k)
+        costs = [e[1] + e[2] / pick(d_max, 0, e[0]).clamp_min(1e-12) for e in seen]
+        kept, slots = _select(torch, [e[0] for e in seen], ranks, costs, n_seen, k)
+        del costs
+        n_obs = n_seen.clamp(max=k)
         has = _nonzero(torch, n_obs > 0)  # the pixels with other views; the rest keep the own colour
         row = torch.full((len(P),), -1, dtype=torch.long, device=dev)
         row[has] = torch.arange(len(has), device=dev)
-        # values (pixels, channel, slot), +inf in the unused slots; the own colour in the last slot
+        # values (pixels, slot, channel), +inf in the unused slots; the own colour in the last slot
         s_max = int(n_obs.max()) + 1
-        values = torch.full((len(has), 3, s_max), float("inf"), device=dev)
-        values[:, :, s_max - 1] = pick(own, 0, pick(pix, 0, has))
-        slot_of = torch.full((len(e_pix),), -1, dtype=torch.long, device=dev).index_copy_(0, chosen, slot)
-        channel = s_max * torch.arange(3, device=dev)
-        for j, s in enumerate(srcs):  # the colours of the chosen entries only, view by view
-            start = int(ends[j - 1]) if j else 0
-            e = _nonzero(torch, slot_of[start:int(ends[j])] >= 0) + start
-            selected[j] += len(e)
-            if len(e):
-                at = (pick(row, 0, pick(e_pix, 0, e)) * (3 * s_max) + pick(slot_of, 0, e))[:, None] + channel
-                colour = s.colour(torch, pick(e_flat, 0, e), pick(e_fx, 0, e), pick(e_fy, 0, e))
-                values.view(-1).index_copy_(0, at.reshape(-1), colour.reshape(-1))
-        m = pick(n_obs, 0, has) + 1
+        values = torch.full((len(has), s_max, 3), float("inf"), device=dev)
+        values[:, s_max - 1] = pick(own, 0, pick(pix, 0, has))
+        for j, (s, e, keep, slot) in enumerate(zip(srcs, seen, kept, slots)):  # the kept entries' colours
+            selected[j] += len(keep)
+            if len(keep):
+                at = pick(row, 0, pick(e[0], 0, keep)) * s_max + slot
+                values.view(-1, 3).index_copy_(0, at, s.colour(torch, e[3], keep))
+        del seen, kept, slots
         where = pick(pix, 0, has)
-        for o, v in zip(out, _stats_of(torch, values.reshape(-1, s_max), m.repeat_interleave(3))):
-            o.index_copy_(0, where, v.reshape(-1, 3))
+        for o, v in zip(out, _stats_of(torch, values, pick(n_obs, 0, has) + 1)):
+            o.index_copy_(0, where, v)
         count.index_copy_(0, pix, n_obs.to(torch.int32))
 
     cnt = count.cpu().numpy().reshape(h, w)
