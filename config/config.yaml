@@ -395,6 +395,17 @@ evaluate_ibr:
   roughness_max: 0.5
   geometry_threshold: 0.03
   pvm_margin_db: 0.5
+sweep_ibr:
+  values:
+    sigma: [1.5, 3.0, 4.5, 6.0]
+    alpha: [0.0, 3.5, 7.0, 14.0]
+    gamma: [1.0, 3.5, 7.0, 14.0]
+    layers: [4, 8, 12, 16]
+    tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
+    tau_var: [0.5, 0.7, 0.82, 0.9, 1.0]
+    sigma_blur: [0.0, 2.0, 4.0, 8.0]
+  views: 3
+  inputs: harmonized
 rerender:
   asset: truth
   edits: [relight, insert_objects, camera_path]

@@ -173,6 +173,11 @@ properties:
   evaluate_ibr:
     description: Held-out evaluation of the IBR renderers (report/ibr.{json,md,png}).
     x-params: hybridscene.eval.ibr_metrics:EvaluateIbrParams
+  sweep_ibr:
+    description: >
+      Accuracy against time of PVM and the hybrid (report/ibr_sweep.{json,md,png}): each listed value of one
+      render_novel_view parameter at a time, the others at render_novel_view's values.
+    x-params: hybridscene.ibr.sweep:SweepIbrParams
   rerender:
     description: >
       Re-rendering of the recovered asset with the edits of config/edits/ (rerender/{edit}/{view}.exr|png|json, the

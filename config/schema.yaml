@@ -1825,6 +1825,35 @@ properties:
         type: number
         minimum: 0
         default: 0.5
+  sweep_ibr:
+    description: 'Accuracy against time of PVM and the hybrid (report/ibr_sweep.{json,md,png}): each listed value
+      of one render_novel_view parameter at a time, the others at render_novel_view''s values.'
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      values:
+        description: values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, tau_var,
+          sigma_blur; each a non-empty list); render_novel_view's value is always rendered too, once for all parameters
+        type: object
+        default:
+          sigma: [1.5, 3.0, 4.5, 6.0]
+          alpha: [0.0, 3.5, 7.0, 14.0]
+          gamma: [1.0, 3.5, 7.0, 14.0]
+          layers: [4, 8, 12, 16]
+          tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
+          tau_var: [0.5, 0.7, 0.82, 0.9, 1.0]
+          sigma_blur: [0.0, 2.0, 4.0, 8.0]
+      views:
+        description: held-out views rendered per setting (the first of the scene's novel views)
+        type: integer
+        minimum: 1
+        default: 3
+      inputs:
+        description: input set of the renderers (as render_novel_view's {inputs}; read by the rules)
+        type: string
+        enum: [raw, harmonized]
+        default: harmonized
   rerender:
     description: Re-rendering of the recovered asset with the edits of config/edits/ (rerender/{edit}/{view}.exr|png|json,
       the path's MP4, the edited scene as Mitsuba XML) and the chosen settings against the full setting (report/rerender.{json,md}).

@@ -341,6 +341,26 @@ def ibr_frames(w):
                                                       view=views)))
 
 
+def sweep_ibr_inputs(w):
+    """The render_novel_view inputs of sweep_ibr.inputs; the sweep_ibr section checked first, so that an unknown
+    parameter or an empty value list stops the planning (hybridscene.ibr.sweep.settings says which)."""
+    from types import SimpleNamespace
+
+    from hybridscene.core.params import from_mapping
+    from hybridscene.ibr.novel_view import IbrParams
+    from hybridscene.ibr.sweep import SweepIbrParams, settings
+
+    sweep = from_mapping(SweepIbrParams, config.get("sweep_ibr", {}), "sweep_ibr")
+    settings(from_mapping(IbrParams, config.get("render_novel_view", {}), "render_novel_view"), sweep)
+    return ibr_inputs(SimpleNamespace(scene=w.scene, inputs=sweep.inputs))
+
+
+def sweep_ibr_images_folder(w):
+    from types import SimpleNamespace
+
+    return ibr_images_folder(SimpleNamespace(scene=w.scene, inputs=config["sweep_ibr"]["inputs"]))
+
+
 # The HTML report (rules/report.smk): its inputs are what exists of the scene when Snakemake plans it.
 def report_studies(w):
     """The study tables and plots that exist: the scene's, the training dataset's, the shipped weights' curves."""

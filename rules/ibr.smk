@@ -195,3 +195,48 @@ rule evaluate_ibr:
         "../envs/dense.yaml"
     script:
         "../workflow/scripts/evaluate_ibr.py"
+
+
+# Accuracy against time (issue 10): PVM and the hybrid at the first sweep_ibr.views held-out views with each value of
+# sigma, alpha, gamma, layers, tau_depth, tau_var and sigma_blur, one at a time, the others at render_novel_view's.
+# One job per scene: the inputs are loaded and the renderer's per-scene state built once, then every setting is
+# re-rendered in the same process (a job per parameter would repeat the loading and setup seven times).
+rule sweep_ibr:
+    input:
+        unpack(sweep_ibr_inputs),
+        pvm_meshes,
+        cameras=rules.metric_cameras.output.metric,
+        tiles=rules.pvm_tiles.output.index,
+        true_cameras="results/{scene}/capture/gt/cameras.json",
+        views_json="results/{scene}/capture/views.json",
+        photos=heldout_images,
+        truth=heldout_truth,
+    output:
+        report="results/{scene}/report/ibr_sweep.json",
+        table=report("results/{scene}/report/ibr_sweep.md", category=REPORT_CATEGORY["ibr"],
+                     caption="../workflow/report/ibr_sweep_table.rst"),
+        plot=report("results/{scene}/report/ibr_sweep.png", category=REPORT_CATEGORY["ibr"],
+                    caption="../workflow/report/ibr_sweep_plot.rst"),
+    params:
+        stage=lambda w: stage_params("sweep_ibr"),
+        renderer=lambda w: stage_params("render_novel_view"),
+        evaluation=lambda w: stage_params("evaluate_ibr"),
+        meshes=lambda w: f"results/{w.scene}/ibr/pvm",
+        images=sweep_ibr_images_folder,
+        photos=lambda w: f"results/{w.scene}/capture/linear",
+        truth=lambda w: f"results/{w.scene}/capture/gt",
+    log:
+        "results/{scene}/logs/sweep_ibr.log",
+    benchmark:
+        "results/{scene}/benchmarks/sweep_ibr.tsv"
+    wildcard_constraints:
+        scene=SYNTHETIC_SCENES,
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=120,
+        gpu=1,
+    conda:
+        "../envs/dense.yaml"
+    script:
+        "../workflow/scripts/sweep_ibr.py"

@@ -51,6 +51,7 @@ def test_every_stage_section_is_generated():
                              "material_stats", "merge_materials", "dataset", "dataset_tiny", "material_network",
                              "predict_materials", "material_loss", "train_materials", "evaluate_materials",
                              "pvm_mesh", "pvm_tiles", "render_novel_view", "render_camera_path", "evaluate_ibr",
+                             "sweep_ibr",
                              "rerender", "neural", "neural_generator", "neural_exploration"}
 
 
@@ -79,7 +80,10 @@ def test_schema_defaults_match_parameter_classes(schema, section):
     for name, f in fields.items():
         default = default_of(f)
         expected = list(default) if isinstance(default, tuple) else default
-        assert props[name]["default"] == pytest.approx(expected), f"{section}.{name}"
+        if isinstance(expected, dict):  # pytest.approx does not nest (sweep_ibr.values: lists per parameter)
+            assert props[name]["default"] == expected, f"{section}.{name}"
+        else:
+            assert props[name]["default"] == pytest.approx(expected), f"{section}.{name}"
         assert props[name]["description"] == f.metadata["help"], f"{section}.{name}"
 
 

@@ -12,7 +12,7 @@ from hybridscene.core.image_io import read_ground_truth, read_rgb
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
 from hybridscene.eval.ibr_metrics import EvaluateIbrParams as Params
-from hybridscene.eval.ibr_metrics import frame_scores, goals, markdown_table, mean_over_views
+from hybridscene.eval.ibr_metrics import frame_scores, goals, heldout_regions, markdown_table, mean_over_views
 from hybridscene.eval.ibr_metrics import plot as plot_summary
 
 log = logging.getLogger(__name__)
@@ -60,11 +60,8 @@ def main(true_cameras: str, views: str, textured: str, report: str, table: str, 
         if photo_scene:
             regions[v] = (render_depth(scene, cams[v]) > 0, {})
             continue
-        gt = read_ground_truth(Path(truth) / f"{v}.exr", cams[v])
-        glossy = gt.valid & (gt.specular.mean(2) >= params.specular_min) & (gt.roughness <= params.roughness_max)
-        d = render_depth(scene, cams[v])
-        hard = gt.valid & ((d <= 0) | (np.abs(d - gt.depth) > params.geometry_threshold))
-        regions[v] = (gt.valid, {"view_dependent": glossy, "geometry_hard": hard})
+        regions[v] = heldout_regions(read_ground_truth(Path(truth) / f"{v}.exr", cams[v]),
+                                     render_depth(scene, cams[v]), params)
     summary, per_inputs = {}, {}
     for inp in params.inputs:
         per_view = {}

@@ -60,6 +60,16 @@ def frame_scores(frame: np.ndarray, photo: np.ndarray, mask: np.ndarray, regions
     return out
 
 
+def heldout_regions(gt, global_depth: np.ndarray, params: EvaluateIbrParams) -> tuple[np.ndarray, dict]:
+    """The scored pixels of a held-out view and its regions: (``gt.valid`` (H, W) bool, {"view_dependent": true
+    specular albedo >= ``specular_min`` and roughness <= ``roughness_max``, "geometry_hard": the global mesh's depth
+    ``global_depth`` (H, W, metres, 0 = no surface) off the true depth by more than ``geometry_threshold`` or
+    missing}) from the view's :class:`~hybridscene.core.image_io.GroundTruthView` ``gt``."""
+    glossy = gt.valid & (gt.specular.mean(2) >= params.specular_min) & (gt.roughness <= params.roughness_max)
+    hard = gt.valid & ((global_depth <= 0) | (np.abs(global_depth - gt.depth) > params.geometry_threshold))
+    return gt.valid, {"view_dependent": glossy, "geometry_hard": hard}
+
+
 def goals(per_view: dict[str, dict[str, dict]], margin_db: float) -> dict:
     """Per view (``per_view[view][method]`` scores): hybrid >= max(TM, ULR) and hybrid >= PVM - ``margin_db`` (PSNR
     after gain); the views that fail each."""
@@ -137,6 +147,88 @@ def plot(summary: dict, path) -> None:
             bottom += vals
         b.set_ylabel(f"seconds per frame ({sets[0]})")
         b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ---- The accuracy-against-time sweep (hybridscene.ibr.sweep) ------------------------------------------------------
+def sweep_rows(records: list[dict], defaults: dict, affects: dict) -> list[dict]:
+    """One row per (parameter, value, method) of :func:`hybridscene.ibr.sweep.run_sweep`'s ``records``, sorted by
+    value, the base setting (record of parameter None; ``defaults`` {parameter: its value there}) repeated in each
+    parameter's rows (``default`` True), for the methods ``affects`` {parameter: methods} names: parameter, value,
+    default, method, psnr_gain, dssim, flip, psnr_gain_view_dependent, psnr_gain_geometry_hard, wall_seconds,
+    cpu_seconds (means over the views) and the hybrid's shares pvm, tm, ulr (None for PVM)."""
+    base = next(r for r in records if r["parameter"] is None)
+    rows = []
+    for name, methods in affects.items():
+        mine = [r for r in records if r["parameter"] == name]
+        points = [(defaults[name], base, True)] + [(r["value"], r, False) for r in mine]
+        for value, rec, is_default in sorted(points, key=lambda t: t[0]):
+            for m in methods:
+                mean = rec["methods"][m]["mean"]
+                row = {"parameter": name, "value": value, "default": is_default, "method": m,
+                       **{k: mean.get(k) for k in ("psnr_gain", "dssim", "flip", "psnr_gain_view_dependent",
+                                                   "psnr_gain_geometry_hard", "wall_seconds", "cpu_seconds")}}
+                share = rec["methods"][m].get("share")
+                row.update({k: (share or {}).get(k) for k in ("pvm", "tm", "ulr")})
+                rows.append(row)
+    return rows
+
+
+def sweep_table(rows: list[dict], inputs: str, views: list[str]) -> str:
+    """Markdown table of :func:`sweep_rows` (the default value in bold)."""
+    def f(x, fmt="{:.2f}"):
+        return "-" if x is None else fmt.format(x)
+
+    lines = [f"Accuracy against time, one parameter at a time (inputs {inputs}; mean over the held-out views "
+             f"{', '.join(views)}; **bold**: render_novel_view's value). Seconds per frame of the method alone, "
+             "its G-buffer included; CPU: process CPU seconds, all threads.", "",
+             "| parameter | value | method | PSNR gain | DSSIM | FLIP | PSNR gain (view-dependent) | "
+             "PSNR gain (geometry hard) | wall s / frame | CPU s / frame | hybrid PVM / TM / ULR |",
+             "|" + " --- |" * 11]
+    for r in rows:
+        v = f"{r['value']:g}"
+        share = "-" if r["pvm"] is None else f"{r['pvm']:.2f} / {r['tm']:.2f} / {r['ulr']:.2f}"
+        lines.append(f"| {r['parameter']} | {f'**{v}**' if r['default'] else v} | {r['method']} | "
+                     f"{f(r['psnr_gain'])} | {f(r['dssim'], '{:.4f}')} | {f(r['flip'], '{:.4f}')} | "
+                     f"{f(r['psnr_gain_view_dependent'])} | {f(r['psnr_gain_geometry_hard'])} | "
+                     f"{f(r['wall_seconds'], '{:.3f}')} | {f(r['cpu_seconds'], '{:.3f}')} | {share} |")
+    return "\n".join(lines) + "\n"
+
+
+def sweep_plot(rows: list[dict], path) -> None:
+    """PSNR after gain and FLIP against CPU seconds per frame, one series per parameter (values annotated, the
+    default marked by a star), one column per method (hybrid, PVM), as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = [m for m in ("hybrid", "pvm") if any(r["method"] == m for r in rows)]
+    fig, axes = plt.subplots(2, len(methods), figsize=(6.5 * len(methods), 8), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    params = list(dict.fromkeys(r["parameter"] for r in rows))
+    for j, m in enumerate(methods):
+        for i, (key, label) in enumerate((("psnr_gain", "PSNR after gain (dB)"), ("flip", "FLIP (lower is better)"))):
+            ax = axes[i, j]
+            for k, name in enumerate(params):
+                pts = [r for r in rows if r["method"] == m and r["parameter"] == name and r[key] is not None]
+                if not pts:
+                    continue
+                c = colours[k % len(colours)]
+                ax.plot([r["cpu_seconds"] for r in pts], [r[key] for r in pts], "o-", color=c, label=name, ms=4)
+                for r in pts:
+                    ax.annotate(f"{r['value']:g}", (r["cpu_seconds"], r[key]), fontsize=6, color=c,
+                                xytext=(3, 2), textcoords="offset points")
+                d = [r for r in pts if r["default"]]
+                ax.plot([r["cpu_seconds"] for r in d], [r[key] for r in d], "*", color="k", ms=11, zorder=5)
+            ax.set_title(f"{m}: {label.split(' (')[0]}")
+            ax.set_xlabel("CPU seconds per frame")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if i == 0:
+                ax.legend(fontsize=7, title="star: default", title_fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
