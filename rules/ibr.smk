@@ -71,7 +71,6 @@ rule render_novel_view:
         meshes=lambda w: f"results/{w.scene}/ibr/pvm",
         images=ibr_images_folder,
         view=lambda w: w.view,
-        vd=lambda w: ibr_inputs(w).get("vd_texture", ""),
     log:
         "results/{scene}/logs/render_novel_view/{inputs}/{view}.log",
     benchmark:
@@ -106,7 +105,6 @@ rule render_camera_path:
         meshes=lambda w: f"results/{w.scene}/ibr/pvm",
         images=ibr_images_folder,
         views=novel_views,
-        vd=lambda w: ibr_inputs(w).get("vd_texture", ""),
     log:
         "results/{scene}/logs/render_camera_path/{inputs}.log",
     benchmark:

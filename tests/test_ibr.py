@@ -269,3 +269,15 @@ def test_hard_cameras(world, case):
         assert all(out[m]["hole"].all() for m in ("tm", "ulr", "pvm", "hybrid"))
     if case == "outside_grid":
         assert out["hybrid"]["share"]["pvm"] < 0.05
+
+
+@pytest.mark.parametrize("stage", ["render_novel_view", "render_camera_path"])
+def test_ibr_scripts_take_every_named_input_of_both_input_sets(load_stage, stage):
+    """Snakemake passes every named input and param to main(): the harmonized set adds vd_texture (the rules'
+    ibr_inputs), which the scripts once did not take ("unexpected keyword argument")."""
+    import inspect
+
+    args = set(inspect.signature(load_stage(stage).main).parameters)
+    harmonized = {"images", "textured", "texture", "vd_texture"}  # rules/common.smk ibr_inputs, harmonized
+    assert harmonized | {"cameras", "tiles", "novel_cameras", "meshes", "params"} <= args
+    assert inspect.signature(load_stage(stage).main).parameters["vd_texture"].default is None  # raw: no such input

@@ -138,7 +138,7 @@ def test_sweep_stage_writes_every_setting_and_its_default_is_a_plain_render(worl
     shares = []
     for v in rep["views"]:
         rnv.main(**files, novel_cameras=str(d / "gt" / "cameras.json"), info=str(folder / f"{v}.json"),
-                 folder=str(folder), view=v, vd=None, params=IbrParams())
+                 folder=str(folder), view=v, params=IbrParams())
         mask, reg = heldout_regions(read_ground_truth(d / "gt" / f"{v}.exr", true_cams[v]),
                                     render_depth(_scene(world), true_cams[v]), EvaluateIbrParams())
         photo = read_rgb(d / "photos" / f"{v}.exr", true_cams[v])

@@ -17,7 +17,7 @@ log = logging.getLogger(__name__)
 
 
 def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: str, frames: str, info: str,
-         images: str, meshes: str, views: list, vd: str | None, renderer: dict, params: Params) -> None:
+         images: str, meshes: str, views: list, renderer: dict, params: Params, vd_texture: str | None = None) -> None:
     """Hybrid frames along :func:`camera_path` through ``views`` of ``novel_cameras`` -> ``<frames>/frame_NNNN.png``
     (sRGB), ``<frames>/path.mp4`` when imageio-ffmpeg is installed, ``<frames>/cameras.json`` and ``info`` (JSON:
     seconds per frame and step, the video or why there is none). Inputs as render_novel_view; ``renderer`` its
@@ -31,7 +31,7 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
     out = Path(frames)
     out.mkdir(parents=True, exist_ok=True)
     save_cameras(out / "cameras.json", path)
-    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd or None)
+    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd_texture or None)
     seconds, pngs = [], []
     with torch.no_grad():
         r = IbrRenderer(inputs, params_from_dict(IbrParams, renderer or {}), torch_device())
@@ -72,4 +72,4 @@ if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
 elif __name__ == "__main__":
     stage.run_cli(main, Params, inputs=("cameras", "tiles", "textured", "texture", "novel_cameras", "images", "meshes"),
-                  outputs=("frames", "info"), extra=("views", "vd", "renderer"))
+                  outputs=("frames", "info"), extra=("views", "vd_texture", "renderer"))

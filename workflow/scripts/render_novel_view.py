@@ -13,17 +13,18 @@ log = logging.getLogger(__name__)
 
 
 def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: str, info: str, images: str,
-         meshes: str, folder: str, view: str, vd: str | None, params: Params) -> None:
+         meshes: str, folder: str, view: str, params: Params, vd_texture: str | None = None) -> None:
     """Render ``view`` of ``novel_cameras`` (metric frame) from the input views of ``cameras`` (``<images>/<v>.exr``
     linear, per-view meshes ``<meshes>/<v>.ply``, ``tiles``), the global mesh ``textured`` with ``texture`` and the
-    view-dependent texture ``vd`` (EXR; "" or None: all diffuse). Writes ``<folder>/<method>/<view>.{exr,png}`` for
-    every method, ``<folder>/hybrid/<view>_mask.png`` and ``info`` (JSON: seconds per step and method, after one
-    untimed warm-up frame; shares of the hybrid's algorithms; hole pixels)."""
+    view-dependent texture ``vd_texture`` (EXR; "" or None: all diffuse). Writes
+    ``<folder>/<method>/<view>.{exr,png}`` for every method, ``<folder>/hybrid/<view>_mask.png`` and ``info``
+    (JSON: seconds per step and method, after one untimed warm-up frame; shares of the hybrid's algorithms; hole
+    pixels)."""
     import torch
     from hybridscene.core.threads import torch_device
 
     t0 = time.perf_counter()
-    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd or None)
+    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd_texture or None)
     load_s = time.perf_counter() - t0
     cam = find_camera(load_cameras(novel_cameras), view, novel_cameras)[1]
     with torch.no_grad():
@@ -48,4 +49,4 @@ if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
 elif __name__ == "__main__":
     stage.run_cli(main, Params, inputs=("cameras", "tiles", "textured", "texture", "novel_cameras", "images", "meshes"),
-                  outputs=("info", "folder"), extra=("view", "vd"))
+                  outputs=("info", "folder"), extra=("view", "vd_texture"))
