@@ -328,6 +328,7 @@ train_materials:
   joint_steps: 1000
   learning_rate: 0.0005
   final_lr_fraction: 0.05
+  joint_lr_fraction: 0.1
   validate_every: 250
   checkpoint_every: 100
   log_every: 20

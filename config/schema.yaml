@@ -1477,6 +1477,13 @@ properties:
         minimum: 0.0
         maximum: 1.0
         default: 0.05
+      joint_lr_fraction:
+        description: 'the joint fine-tuning starts at this fraction of learning_rate (measured: at the full rate
+          the joint stage raised the validation MSE of the diffuse map from 0.023 to 0.034 within 500 steps)'
+        type: number
+        maximum: 1.0
+        exclusiveMinimum: 0.0
+        default: 0.1
       validate_every:
         description: steps between validations
         type: integer

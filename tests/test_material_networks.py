@@ -173,6 +173,22 @@ def test_dataset_statistics_and_views(tiny_dataset):
     assert np.all((n * rays).sum(axis=0) < 1e-3)  # camera-space normals face the camera
 
 
+def test_learning_rate_schedule_and_settings_added_later():
+    """Cosine decay per stage; the joint stage starts at joint_lr_fraction of the rate; a checkpoint written
+    before a setting existed compares equal when the setting is at its default, not otherwise."""
+    from hybridscene.materials.training import TrainParams, _comparable, learning_rate
+
+    p = TrainParams(learning_rate=1e-3, final_lr_fraction=0.05, joint_lr_fraction=0.1)
+    assert learning_rate(0, 100, p, "specular") == pytest.approx(1e-3)
+    assert learning_rate(100, 100, p, "specular") == pytest.approx(5e-5)
+    assert learning_rate(0, 100, p, "joint") == pytest.approx(1e-4)
+    assert learning_rate(100, 100, p, "joint") == pytest.approx(5e-6)
+    now = {"train": vars(TrainParams()), "network": {}, "loss": {}}
+    old = {**now, "train": {k: v for k, v in now["train"].items() if k != "joint_lr_fraction"}}
+    assert _comparable(old) == _comparable(now)
+    assert _comparable(old) != _comparable({**now, "train": {**now["train"], "joint_lr_fraction": 1.0}})
+
+
 @pytest.mark.requires_vectorized
 def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     """A few steps on dataset_tiny lower the training loss of each stage; a run stopped and resumed from its
