@@ -234,6 +234,8 @@ evaluate_harmonization:
   min_value: 0.01
   saturation: 0.99
   depth_tolerance: 0.01
+  highlight_ratio: 1.25
+  highlight_min: 0.02
 # Synthetic training dataset (rules/dataset.smk): results/dataset/ (what training uses, about 30 min on 2 cores)
 # and results/dataset_tiny/ (CI, seconds). Evaluation configurations come from eval_rooms only.
 dataset:

@@ -976,6 +976,17 @@ properties:
         type: number
         exclusiveMinimum: 0.0
         default: 0.01
+      highlight_ratio:
+        description: 'a true highlight: the pixel''s true luminance exceeds this times the median luminance of its
+          surface point over the views that see it'
+        type: number
+        exclusiveMinimum: 1.0
+        default: 1.25
+      highlight_min:
+        description: '... and exceeds that median by at least this much (linear)'
+        type: number
+        minimum: 0.0
+        default: 0.02
   dataset:
     description: 'The synthetic training dataset (rules/dataset.smk, results/dataset/): procedural room configurations,
       their rendered views with ground truth, the report. Evaluation configurations use eval_rooms only.'

@@ -114,3 +114,59 @@ def test_diffuse_error_falls_below_raw(staged):
     # The tiny views' render noise (2 spp, 128x96) dominates the log ratio of dark pixels: a smaller margin there.
     assert d["ours"]["median_abs_log_ratio"] < 0.85 * d["raw"]["median_abs_log_ratio"]
     assert d["baseline"]["rmse"] < d["raw"]["rmse"]
+
+
+def test_true_highlights_and_mask_scores_against_them():
+    """A pixel brighter than its surface point's cross-view median is a highlight; the mask is scored against
+    the highlights beside the glossy-material pixels (counts of both)."""
+    from hybridscene.eval.harmonization_metrics import EvaluateHarmonizeParams, HarmonizationErrors, true_highlights
+
+    p = EvaluateHarmonizeParams(stride=1, highlight_ratio=1.25, highlight_min=0.02)
+    median = np.full((4, 4, 3), 0.2, np.float32)
+    radiance = median.copy()
+    radiance[0, 0] = 0.6  # a highlight
+    radiance[0, 1] = 0.24  # 1.2x: within the ratio
+    radiance[1, 1] = 0.6  # bright but not on the surface
+    valid = np.ones((4, 4), bool)
+    valid[1, 1] = False
+    hl = true_highlights(radiance, median, valid, p)
+    assert hl.sum() == 1 and hl[0, 0]
+    assert not true_highlights(np.full((2, 2, 3), 0.012, np.float32), np.full((2, 2, 3), 0.001, np.float32),
+                               np.ones((2, 2), bool), p).any()  # 12x, but by less than highlight_min
+
+    truth = {"radiance": radiance, "specular": np.zeros((4, 4, 3), np.float32), "roughness": np.ones((4, 4)),
+             "valid": valid, "highlight": hl}
+    truth["specular"][0, :2] = 0.5  # the glossy material: two pixels
+    truth["roughness"][0, :2] = 0.1
+    mask = np.zeros((4, 4), bool)
+    mask[0, 0] = mask[3, 3] = True
+    errors = HarmonizationErrors(["raw"], p)
+    errors.add("v", truth, {"raw": radiance}, mask)
+    s = errors.summary()
+    assert (s["mask"]["tp"], s["mask"]["fp"], s["mask"]["fn"]) == (1, 1, 1)
+    assert (s["mask_highlights"]["tp"], s["mask_highlights"]["fp"], s["mask_highlights"]["fn"]) == (1, 1, 0)
+    assert s["mask_highlights"]["recall"] == 1.0 and s["mask_highlights"]["precision"] == 0.5
+
+
+@pytest.mark.requires_vectorized
+def test_evaluation_stage_reports_both_mask_scores(staged, tmp_path):
+    """evaluate_harmonization on the tiny capture: the report has the errors of each method, the mask against
+    the material pixels and against the true highlights (counts consistent), and the held-out PSNRs."""
+    from conftest import load_stage_module
+
+    root, cams = staged
+    ev = load_stage_module("evaluate_harmonization")
+    for name, psnr in (("raw.json", 20.0), ("rebaked.json", 21.0)):
+        (tmp_path / name).write_text(json.dumps({"mean": {"psnr": psnr, "psnr_true": psnr + 3}}))
+    out = tmp_path / "report"
+    ev.main(str(root / "gt/cameras.json"), str(root / "gt/cameras.json"), str(root / "gt/mesh.ply"),
+            str(root / "textured.ply"), str(tmp_path / "raw.json"), str(tmp_path / "rebaked.json"), str(root / "raw"),
+            str(root / "baseline"), str(root / "ours"), str(root / "ours_masks"), str(root / "ours_info"),
+            str(root / "gt"), str(out / "harmonize.json"), str(out / "harmonize.md"), str(out / "harmonize.png"),
+            "ours", ev.Params())
+    rep = json.loads((out / "harmonize.json").read_text())
+    assert set(rep["methods"]) == {"raw", "baseline", "ours"}
+    hl = rep["mask_highlights"]
+    assert rep["highlight_pixels"] == hl["tp"] + hl["fn"] and 0 <= hl["precision"] <= 1 and 0 <= hl["recall"] <= 1
+    assert rep["heldout_psnr_true"] == {"raw": 23.0, "ours": 24.0}
+    assert "held-out PSNR against the truth" in (out / "harmonize.md").read_text()

@@ -1,11 +1,13 @@
 """Evaluate harmonization on a synthetic scene: diffuse and view-dependent errors against the true radiance, mask
-precision and recall, cross-view spread, held-out PSNR of the rebaked mesh, time per view."""
+precision and recall (against the glossy material pixels and against the true highlights), cross-view spread,
+held-out PSNR of the rebaked mesh, time per view."""
 
 import logging
 from pathlib import Path
 
 import numpy as np
 from hybridscene.appearance.harmonize import vertex_spread
+from hybridscene.appearance.view_statistics import StatsParams, view_statistics
 from hybridscene.core import stage
 from hybridscene.core.cameras import load_cameras
 from hybridscene.core.errors import PipelineError
@@ -17,6 +19,7 @@ from hybridscene.eval.harmonization_metrics import (
     HarmonizationErrors,
     plot_report,
     spread_summary,
+    true_highlights,
     truth_in_view,
     write_report_table,
 )
@@ -46,17 +49,35 @@ def main(cameras: str, true_cameras: str, true_mesh: str, textured: str, texture
     if missing:
         raise PipelineError(f"views without a true camera: {missing}", true_cameras)
     folders = {"raw": Path(raw), "baseline": Path(baseline), "ours": Path(ours)}
-    scene = mesh_scene(read_ply(true_mesh), "gt")
+    true_surface = read_ply(true_mesh)
+    scene = mesh_scene(true_surface, "gt")
     errors = HarmonizationErrors(list(METHODS), params)
+    gts: dict = {}
+
+    def true_radiance(name):  # (H, W, 3) linear, every true view (the other views of the highlight statistics)
+        if name not in gts:
+            gts[name] = read_ground_truth(Path(truth) / f"{name}.exr", true_cams[name])
+        return gts[name].radiance
+
+    n_highlight = 0
     for k, cam in enumerate(cams):
         gt = read_ground_truth(Path(truth) / f"{cam.name}.exr", true_cams[cam.name])
+        # The view's highlights: its true radiance against the median over the true views that see each point.
+        stats, _ = view_statistics(true_surface, list(true_cams.values()), cam.name, true_radiance,
+                                   StatsParams(mesh_source="ground_truth"))
+        highlight = true_highlights(gt.radiance, stats.median, gt.valid & (stats.count > 0), params)
+        n_highlight += int(highlight.sum())
         t = truth_in_view(scene, true_cams[cam.name], cam, gt.radiance, gt.depth, gt.valid, gt.specular,
-                          gt.roughness, params.depth_tolerance)
+                          gt.roughness, params.depth_tolerance, highlight)
         images = {m: read_rgb(folders[m] / f"{cam.name}.exr", cam) for m in METHODS}
         mask = read_vd(Path(masks) / f"{cam.name}.exr", cam) > 0.5
         errors.add(cam.name, t, images, mask)
         log.info("view %s (%d/%d): %d true pixels", cam.name, k + 1, len(cams), int(t["valid"].sum()))
     out = errors.summary()
+    out["highlight_pixels"] = n_highlight
+    log.info("mask: precision %.3f, recall %.3f against the view-dependent material pixels; %.3f, %.3f against "
+             "the %d true highlight pixels", out["mask"]["precision"], out["mask"]["recall"],
+             out["mask_highlights"]["precision"], out["mask_highlights"]["recall"], n_highlight)
     for m, r in out["methods"].items():
         log.info("%s: diffuse RMSE %.4f, median |log ratio| %.4f; view-dependent RMSE %.4f", m,
                  r["diffuse"].get("rmse", 0), r["diffuse"].get("median_abs_log_ratio", 0),

@@ -7,9 +7,14 @@ camera's pixels, the hit points are projected into the true camera and the true 
 bilinear, materials nearest; a pixel counts where the projected depth matches the true depth).
 
 Diffuse pixels: true specular albedo 0 (every channel), raw not saturated. View-dependent pixels: specular albedo
-above ``min_specular`` and roughness below ``glossy_max_roughness``. The errors of a method are measured after
-one global scale per scene (not per view): the least-squares scale over its diffuse pixels for the RMSE, the
-median log ratio for the median |log ratio| (pixels where both values exceed ``min_value``).
+above ``min_specular`` and roughness below ``glossy_max_roughness`` (the material's class: a glossy object is
+view-dependent everywhere, though most of it looks diffuse from most views). Highlights (:func:`true_highlights`):
+pixels whose true radiance exceeds ``highlight_ratio`` times the median true radiance of the same surface point
+over the other views that see it (the reprojected statistics of the material stage, on the true mesh and
+cameras): what a mask of view-dependent pixels should find in this view. The mask is scored against both.
+The errors of a method are measured after one global scale per scene (not per view): the least-squares scale
+over its diffuse pixels for the RMSE, the median log ratio for the median |log ratio| (pixels where both values
+exceed ``min_value``).
 """
 
 from __future__ import annotations
@@ -38,13 +43,30 @@ class EvaluateHarmonizeParams:
                               "can recover them)", exclusive_minimum=0.0)
     depth_tolerance: float = param(0.01, "truth lookup: the metric pixel's surface point and the true depth agree "
                                    "within this fraction of the depth", exclusive_minimum=0.0)
+    highlight_ratio: float = param(1.25, "a true highlight: the pixel's true luminance exceeds this times the "
+                                   "median luminance of its surface point over the views that see it",
+                                   exclusive_minimum=1.0)
+    highlight_min: float = param(0.02, "... and exceeds that median by at least this much (linear)", minimum=0.0)
+
+
+def true_highlights(radiance: np.ndarray, median: np.ndarray, valid: np.ndarray,
+                    params: EvaluateHarmonizeParams) -> np.ndarray:
+    """(H, W) bool highlights of a view: ``radiance`` (H, W, 3) its true linear radiance, ``median`` (H, W, 3) the
+    median true radiance of each pixel's surface point over the views that see it (and the pixel), ``valid``
+    (H, W) bool: luminance above ``highlight_ratio`` x the median's and by at least ``highlight_min``."""
+    from ..core.colour import luminance
+
+    lum, med = luminance(radiance), luminance(median)
+    return valid & (lum > params.highlight_ratio * med) & (lum - med > params.highlight_min)
 
 
 def truth_in_view(true_scene, true_camera: Camera, camera: Camera, radiance: np.ndarray, depth: np.ndarray,
-                  valid: np.ndarray, specular: np.ndarray, roughness: np.ndarray, depth_tolerance: float) -> dict:
+                  valid: np.ndarray, specular: np.ndarray, roughness: np.ndarray, depth_tolerance: float,
+                  highlight: np.ndarray | None = None) -> dict:
     """Ground truth of ``true_camera`` (maps (H_t, W_t, ...)) resampled into ``camera`` (H, W): ``radiance``
-    (H, W, 3) linear, ``specular`` (H, W, 3), ``roughness`` (H, W), ``valid`` (H, W) bool. ``true_scene``: the
-    true mesh's :func:`hybridscene.render.scene.mesh_scene`."""
+    (H, W, 3) linear, ``specular`` (H, W, 3), ``roughness`` (H, W), ``valid`` (H, W) bool, and with
+    ``highlight`` (H_t, W_t) bool (:func:`true_highlights`) ``highlight`` (H, W) bool. ``true_scene``: the true
+    mesh's :func:`hybridscene.render.scene.mesh_scene`."""
     from ..render.gbuffer import render_gbuffer
 
     g = render_gbuffer(true_scene, camera)
@@ -64,6 +86,9 @@ def truth_in_view(true_scene, true_camera: Camera, camera: Camera, radiance: np.
     out["specular"][idx] = specular[yi[ok], xi[ok]]
     out["roughness"][idx] = roughness[yi[ok], xi[ok]]
     out["valid"][idx] = True
+    if highlight is not None:
+        out["highlight"] = np.zeros(h * w, bool)
+        out["highlight"][idx] = highlight[yi[ok], xi[ok]]
     return {k: v.reshape((h, w) + v.shape[1:]) for k, v in out.items()}
 
 
@@ -93,6 +118,7 @@ class HarmonizationErrors:
         self.samples = {(m, c): _Samples() for m in methods for c in ("diffuse", "view_dependent")}
         self.views: list[str] = []
         self.mask_counts = {"tp": 0, "fp": 0, "fn": 0}
+        self.highlight_counts = {"tp": 0, "fp": 0, "fn": 0}
 
     def add(self, view: str, truth: dict, images: dict[str, np.ndarray], mask: np.ndarray | None = None) -> None:
         """One view: ``truth`` of :func:`truth_in_view`, ``images`` {method: (H, W, 3)} (``raw`` among them),
@@ -110,11 +136,14 @@ class HarmonizationErrors:
                 buf.truth.append(t)
                 buf.view.append(np.full(len(t), k, np.int32))
         if mask is not None:
-            vd = classes["view_dependent"]
             on = truth["valid"]
-            self.mask_counts["tp"] += int((mask & vd).sum())
-            self.mask_counts["fp"] += int((mask & ~vd & on).sum())
-            self.mask_counts["fn"] += int((~mask & vd).sum())
+            truths = [(self.mask_counts, classes["view_dependent"])]
+            if "highlight" in truth:
+                truths.append((self.highlight_counts, truth["highlight"] & on))
+            for counts, vd in truths:
+                counts["tp"] += int((mask & vd).sum())
+                counts["fp"] += int((mask & ~vd & on).sum())
+                counts["fn"] += int((~mask & vd).sum())
 
     def _arrays(self, method: str, cls: str):
         b = self.samples[(method, cls)]
@@ -150,9 +179,12 @@ class HarmonizationErrors:
                             "median_abs_log_ratio": float(np.median(lr)) if len(lr) else 0.0,
                             "pixels": int(len(x)), "per_view_rmse": per_view}
             out[m] = res
-        c = self.mask_counts
-        mask = {**c, "precision": c["tp"] / max(c["tp"] + c["fp"], 1), "recall": c["tp"] / max(c["tp"] + c["fn"], 1)}
-        return {"methods": out, "mask": mask}
+        def scores(c):
+            return {**c, "precision": c["tp"] / max(c["tp"] + c["fp"], 1),
+                    "recall": c["tp"] / max(c["tp"] + c["fn"], 1)}
+
+        return {"methods": out, "mask": scores(self.mask_counts),
+                "mask_highlights": scores(self.highlight_counts)}
 
 
 def spread_summary(mean: np.ndarray, std: np.ndarray, count: np.ndarray, min_views: int = 3,
@@ -187,6 +219,9 @@ def write_report_table(path, report: dict) -> None:
     lines = ["# Harmonization (toy scene ground truth)", "", *rows, "",
              f"Mask against the true view-dependent pixels: precision {mask.get('precision', 0):.3f}, "
              f"recall {mask.get('recall', 0):.3f}."]
+    hl = report.get("mask_highlights", {})
+    if hl.get("tp", 0) + hl.get("fn", 0) > 0:
+        lines.append(f"Mask against the true highlights: precision {hl['precision']:.3f}, recall {hl['recall']:.3f}.")
     t = report.get("seconds_per_view")
     if t:
         lines.append(f"Seconds per view (harmonize_view, median, wall): {t.get('median_total', 0):.2f} job, "
