@@ -343,6 +343,7 @@ train_materials:
 # over the held-out configurations below, results/<toy scene>/report/materials.json.
 evaluate_materials:
   configurations: [eval_000, eval_001]
+  models: [ours, no_rp]
   weights: shipped
   glossy_specular: 0.02
   glossy_roughness: 0.5

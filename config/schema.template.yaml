@@ -156,6 +156,12 @@ properties:
       scene's report/materials.json): MSE of D, S, R per view and in the atlas, all and glossy pixels, with the
       baselines (No RP, Ours Im., Texture, constant), seconds per stage, re-rendering PSNR and DSSIM.
     x-params: hybridscene.eval.material_metrics:EvaluateMaterialsParams
+    properties:
+      models:
+        x-param: hybridscene.eval.material_metrics:EvaluateMaterialsParams.models
+        items: {enum: [ours, no_rp]}
+        contains: {const: ours}
+        uniqueItems: true
   pvm_mesh:
     description: Per-view meshes (ibr/pvm/{view}.ply) from the filtered depth maps, discontinuities cut.
     x-params: hybridscene.ibr.pvm:PvmMeshParams

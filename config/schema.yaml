@@ -1552,9 +1552,19 @@ properties:
         items:
           type: string
         default: [eval_000, eval_001]
+      models:
+        description: 'networks evaluated (ours, no_rp; ours always): without no_rp its rows, previews and re-renderings
+          are left out and the goals that compare with it say ''not evaluated'''
+        type: array
+        items:
+          enum: [ours, no_rp]
+        default: [ours, no_rp]
+        contains:
+          const: ours
+        uniqueItems: true
       weights:
-        description: 'networks evaluated (both models, ours and no_rp), as predict_materials.weights: shipped =
-          resources/models/materials_<model>.pt, trained = results/models/materials/<model>/weights.pt'
+        description: 'weights of the networks evaluated (models), as predict_materials.weights: shipped = resources/models/materials_<model>.pt,
+          trained = results/models/materials/<model>/weights.pt'
         type: string
         enum: [shipped, trained]
         default: shipped

@@ -216,8 +216,24 @@ def harmonize_infos(w):
 
 # Evaluation of the materials (rules/evaluate_materials.smk).
 def evaluation_weights(w):
-    """{"weights_ours", "weights_no_rp"}: both models' weights from evaluate_materials.weights."""
-    return {f"weights_{m}": material_weights(m, config["evaluate_materials"]["weights"]) for m in MATERIAL_MODELS}
+    """{"weights_<model>"}: the weights (evaluate_materials.weights) of each network of evaluate_materials.models;
+    a shipped file that is missing stops the planning, naming it."""
+    from hybridscene.core.params import from_mapping
+    from hybridscene.eval.material_metrics import EvaluateMaterialsParams
+
+    p = from_mapping(EvaluateMaterialsParams, config.get("evaluate_materials", {}), "evaluate_materials")
+    unknown = [m for m in p.models if m not in MATERIAL_MODELS]
+    if unknown:
+        raise ValueError(f"evaluate_materials.models: {unknown} not among the trained models {list(MATERIAL_MODELS)}")
+    out = {}
+    for m in p.models:
+        path = material_weights(m, p.weights)
+        if p.weights == "shipped" and not os.path.exists(path):
+            hint = "leave it out (evaluate_materials.models: [ours]) or " if m != "ours" else ""
+            raise ValueError(f"evaluate_materials: the shipped weights of {m} are missing: {path}; {hint}evaluate "
+                             f"trained weights (evaluate_materials.weights: trained, the train_materials rule)")
+        out[f"weights_{m}"] = path
+    return out
 
 
 def material_means_inputs(w):

@@ -1,6 +1,6 @@
 # Evaluation of the material estimation (issue 11, part 4): the training set's mean maps (the constant baseline),
-# one job per evaluated scene (both networks, the merges, the baselines, the re-renderings:
-# results/<name>/report/materials/<scene>.json and previews) and the report over the scenes
+# one job per evaluated scene (the networks of evaluate_materials.models, the merges, the baselines, the
+# re-renderings: results/<name>/report/materials/<scene>.json and previews) and the report over the scenes
 # (results/<name>/report/materials.{json,md,png}). Scenes: the held-out configurations of a dataset
 # (evaluate_materials.configurations) or a toy scene (its SfM cameras, statistics and true atlas).
 

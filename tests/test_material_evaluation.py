@@ -304,3 +304,120 @@ def test_per_view_truth_of_an_estimated_camera_comes_from_the_true_atlas(tiny_da
     both = valid[:-1, :-1] & est_valid
     assert both.mean() > 0.5
     assert np.abs(est.diffuse[both] - gt.diffuse[:-1, :-1][both]).mean() < 0.05  # the same surface, half a pixel off
+
+
+def test_models_setting_and_goals_without_no_rp():
+    """evaluate_materials.models: distinct networks, ours among them; the methods of a subset; a goal that compares
+    with No RP says "not evaluated" without it (never a pass or a fail)."""
+    from hybridscene.core.params import from_mapping
+    from hybridscene.eval.material_metrics import METHODS, NETWORK_MODELS, NOT_EVALUATED, evaluated_methods
+    from hybridscene.materials.inference import MODELS
+
+    assert NETWORK_MODELS == MODELS and P.models == ["ours", "no_rp"]
+    assert from_mapping(EvaluateMaterialsParams, {"models": ["ours"]}, "evaluate_materials").models == ["ours"]
+    for bad in (["no_rp"], ["ours", "ours"], ["ours", "nope"], []):
+        with pytest.raises(PipelineError, match="evaluate_materials.models"):
+            from_mapping(EvaluateMaterialsParams, {"models": bad}, "evaluate_materials")
+    assert evaluated_methods(["ours", "no_rp"]) == list(METHODS)
+    assert evaluated_methods(["ours"]) == ["ours", "ours_im", "texture", "constant"]
+    ok = {"diffuse": 0.01, "specular": 0.008, "roughness": 0.02, "pixels": 10}
+    g = goals({"atlas": {"all": {"ours": ok, "texture": ok}}})
+    assert g["atlas"]["ours_below_no_rp"] == NOT_EVALUATED
+    assert g["atlas"]["ours_at_most_half_of_method"] == {"diffuse": True, "specular": True, "roughness": True}
+
+
+@pytest.mark.requires_vectorized
+def test_stage_with_ours_only(tiny_dataset, tiny_weights, tmp_path, load_stage, restore_threads):
+    """evaluate_materials.models [ours] (no No RP weights): no No RP anywhere in the scene report (errors, weights,
+    re-renderings), previews of ours alone (the atlas preview one row shorter), and in report_materials the goal
+    against No RP "not evaluated", the tables without No RP's rows and columns."""
+    from hybridscene.core.files import read_json
+    from hybridscene.core.image_io import read_photo
+    from hybridscene.core.params import NoParams
+
+    d = tiny_dataset / "eval_000"
+    load_stage("material_means").main(dataset=str(tiny_dataset), configurations="train_000",
+                                      means=str(tmp_path / "means.json"), params=NoParams())
+    out = tmp_path / "out"
+    files = dict(report=str(out / "eval_000.json"), preview_atlas=str(out / "atlas.png"),
+                 preview_views=str(out / "views.png"), preview_rerender=str(out / "rerender.png"))
+    params = EvaluateMaterialsParams(models=["ours"], view_counts=[1], rerender_views=1, novel_views=1,
+                                     rerender_spp=2, preview_texels=32)
+    load_stage("evaluate_materials").main(
+        description=str(tiny_dataset / "configs/eval_000.yaml"), mesh=str(d / "capture/gt/mesh.ply"),
+        cameras=str(d / "capture/gt/cameras.json"), true_cameras=str(d / "capture/gt/cameras.json"),
+        truth=str(d / "capture/gt"), images=str(d / "capture/images"), stats=str(d / "stats"),
+        weights_ours=str(tiny_weights["ours"]), means=str(tmp_path / "means.json"), params=params, name="eval_000",
+        predict={"scale": 1.0}, **files)
+    rep = read_json(out / "eval_000.json")
+    assert rep["models"] == ["ours"] and set(rep["weights"]) == {"ours"}
+    for subset in ("all", "glossy"):
+        assert set(rep["view"][subset]) == {"ours", "ours_im", "texture", "constant"}
+        assert set(rep["atlas"][subset]) == {"ours", "texture", "constant"}
+    assert all(set(v) == {"ours", "ours_im", "texture", "constant"} for v in rep["per_view"].values())
+    assert set(rep["seconds"]["prediction"]["per_view"]) == {"ours"} and set(rep["seconds"]["merge"]) == {"ours",
+                                                                                                         "texture"}
+    for lighting in ("capture", "modified"):
+        assert set(rep["rerender"][lighting]["scores"]["all"]) == {"ours", "texture"}
+    # Previews: atlas rows truth, ours, texture (32 texels each); views: the photo, truth, ours, ours_im, texture,
+    # constant (40 pixels each); re-renderings: truth, ours, texture side by side.
+    assert read_photo(out / "atlas.png").shape[:2] == (3 * 32, 3 * 32)
+    assert read_photo(out / "views.png").shape[:2] == (6 * 40, 3 * 64)
+    rr = read_photo(out / "rerender.png")
+    assert rr.shape[1] == 3 * 64 and rr.shape[0] > 1
+    report = load_stage("report_materials")
+    report.main(scenes=[str(out / "eval_000.json")], report=str(tmp_path / "materials.json"),
+                table=str(tmp_path / "materials.md"), plot=str(tmp_path / "materials.png"), params=NoParams())
+    summary = read_json(tmp_path / "materials.json")
+    assert summary["models"] == ["ours"]
+    for level in ("view", "atlas"):
+        assert "no_rp" not in summary["overall"][level]["all"] and "no_rp_im" not in summary["overall"][level]["all"]
+        assert summary["goals"][level]["ours_below_no_rp"] == "not evaluated"
+    assert set(summary["seconds"]["prediction_per_view"]) == {"ours"}
+    assert set(summary["rerender"]["modified"]["all"]) == {"ours", "texture"}
+    table = (tmp_path / "materials.md").read_text()
+    assert "Not evaluated: No RP" in table and "ours_below_no_rp: not evaluated" in table
+    assert "| No RP |" not in table and "| No RP Im. |" not in table and "No RP PSNR" not in table
+    assert "| No RP, the method on" in table  # the method's published numbers stay
+    assert (tmp_path / "materials.png").stat().st_size > 10000
+
+
+def test_missing_shipped_weights_stop_the_planning(tmp_path):
+    """evaluate_materials.weights shipped, a model's shipped file missing (a copy of the workflow whose
+    resources/models lacks materials_no_rp.pt): the dry run fails naming the file and the two ways out;
+    with evaluate_materials.models [ours] the same dry run plans the evaluation."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    wf = tmp_path / "workflow_copy"
+    wf.mkdir()
+    (wf / "Snakefile").write_text((REPO / "Snakefile").read_text())
+    for name in ("rules", "config", "workflow", "envs"):
+        (wf / name).symlink_to(REPO / name)
+    models = wf / "resources" / "models"
+    models.mkdir(parents=True)
+    for p in (REPO / "resources").iterdir():
+        if p.name != "models":
+            (wf / "resources" / p.name).symlink_to(p)
+    for p in (REPO / "resources" / "models").iterdir():
+        if p.name != "materials_no_rp.pt":
+            (models / p.name).symlink_to(p)
+    assert (models / "materials_ours.pt").exists()
+    work = tmp_path / "work"
+    work.mkdir()
+
+    def dry_run(evaluate):
+        return subprocess.run([sys.executable, "-m", "snakemake", "-s", str(wf / "Snakefile"), "--directory",
+                               str(work), "-n", "results/dataset_tiny/report/materials.json", "--config",
+                               f"evaluate_materials={evaluate}"], capture_output=True, text=True, timeout=600)
+
+    res = dry_run("{configurations: [eval_000], weights: shipped}")
+    said = res.stdout + res.stderr
+    assert res.returncode != 0 and "MissingInputException" not in said, said[-3000:]
+    assert "InputFunctionException" in said and f"{models / 'materials_no_rp.pt'}" in said, said[-3000:]
+    assert "evaluate_materials.models: [ours]" in said and "evaluate_materials.weights: trained" in said
+    res = dry_run("{configurations: [eval_000], weights: shipped, models: [ours]}")
+    assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
+    assert "evaluate_materials_config" in res.stdout and "materials_no_rp" not in res.stdout

@@ -1,7 +1,8 @@
 """Evaluate the material estimation of one synthetic scene against its truth, with the baselines (issue 11, part 4).
 
-Every view's photograph and statistics go through both networks in this process (``ours`` and ``no_rp``,
-materials.inference.predict_view); the per-view maps of each, and the photographs as an all-diffuse material
+Every view's photograph and statistics go through the networks of ``models`` in this process (``ours`` and the
+``no_rp`` ablation by default; ``[ours]`` leaves No RP out everywhere: materials.inference.predict_view); the
+per-view maps of each, and the photographs as an all-diffuse material
 (``texture``: diffuse = the linear photo, specular 0, roughness 1), are merged onto the true mesh with the given
 cameras (geometry.material_merge, the ``merge_materials`` settings), so the Texture baseline is the per-texel
 median RGB of the views. Errors (eval.material_metrics): per view on the pixels that the truth, the statistics
@@ -49,15 +50,15 @@ from hybridscene.eval.material_metrics import (
     benchmark_seconds,
     constant_maps,
     covered_texels,
+    NETWORK_MODELS,
     evenly_spaced,
+    evaluated_methods,
     log_view_seconds,
 )
 from hybridscene.eval.material_metrics import EvaluateMaterialsParams as Params
 from hybridscene.geometry.material_merge import MergeParams, merge_material_views
 
 log = logging.getLogger(__name__)
-
-NETWORK_MODELS = ("ours", "no_rp")
 
 
 def same_camera(a, b) -> bool:
@@ -118,15 +119,17 @@ def maps_strip(maps, size: tuple[int, int] | None = None) -> np.ndarray:
 
 
 def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: str, images: str, stats: str,
-         weights_ours: str, weights_no_rp: str, means: str, report: str, preview_atlas: str, preview_views: str,
+         weights_ours: str, means: str, report: str, preview_atlas: str, preview_views: str,
          preview_rerender: str, params: Params, name: str = "", merge: dict | None = None,
-         predict: dict | None = None, true_atlas: str = "", stats_benchmark: str = "", stats_log: str = "") -> None:
+         predict: dict | None = None, true_atlas: str = "", stats_benchmark: str = "", stats_log: str = "",
+         weights_no_rp: str = "") -> None:
     """Evaluate the scene ``name`` (see the module docstring).
 
     Inputs: ``description`` (scene YAML), ``mesh`` (true mesh PLY with s t), ``cameras`` (cameras.json of the
     views evaluated, true frame), ``true_cameras`` (the capture's), ``truth`` (folder of ``<view>.exr``
     GroundTruthView), ``images`` (folder: linear ``.exr`` or 8-bit ``.png``), ``stats`` (folder of
-    ``material_stats`` EXRs with geometry), ``weights_ours`` / ``weights_no_rp`` (network files), ``means`` (JSON
+    ``material_stats`` EXRs with geometry), ``weights_ours`` / ``weights_no_rp`` (network files of the networks
+    ``params.models``; ``weights_no_rp`` unused, may be empty, without no_rp), ``means`` (JSON
     of the training set's mean maps), optional ``true_atlas`` (EXR), ``stats_benchmark`` / ``stats_log``
     (Snakemake benchmark and log of the statistics, file or folder; read where they exist); ``merge`` and
     ``predict``: the merge_materials and predict_materials settings (of the latter the networks' ``scale`` and
@@ -135,7 +138,8 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     Outputs: ``report`` (JSON), ``preview_atlas`` (PNG: rows truth, ours, no_rp, texture; columns D, S, R),
     ``preview_views`` (PNG of the first view: photo row, then truth, ours, ours_im, no_rp, no_rp_im, texture,
     constant), ``preview_rerender`` (PNG: per lighting, the first input and novel view of truth, ours, no_rp,
-    texture; a 1-pixel placeholder without re-rendering).
+    texture; a 1-pixel placeholder without re-rendering); the rows and columns of a network not in
+    ``params.models`` are left out.
     """
     from hybridscene.core.threads import torch_device
     from hybridscene.materials.inference import PredictParams, predict_view
@@ -161,12 +165,18 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     log.info("%s: %d views, true atlas %dx%d %s; glossy: specular luminance > %g and roughness < %g", name,
              len(cams), size[0], size[1], how, params.glossy_specular, params.glossy_roughness)
 
+    models = [k for k in NETWORK_MODELS if k in params.models]
+    weights = {k: w for k, w in zip(NETWORK_MODELS, (weights_ours, weights_no_rp)) if k in models}
+    missing = [k for k, w in weights.items() if not w]
+    if missing:
+        raise PipelineError(f"evaluate_materials.models names {', '.join(missing)} but no weights file was given")
+    log.info("networks evaluated: %s (evaluate_materials.models)", ", ".join(models))
     device = torch_device()
-    nets = {k: load_weights(w, device) for k, w in zip(NETWORK_MODELS, (weights_ours, weights_no_rp))}
+    nets = {k: load_weights(w, device) for k, w in weights.items()}
     scene = mesh_scene(m, uv=True)
-    views = {k: {} for k in (*NETWORK_MODELS, "texture")}
+    views = {k: {} for k in (*models, "texture")}
     truths, masks, gbufs = {}, {}, {}
-    predict_seconds = {k: [] for k in NETWORK_MODELS}
+    predict_seconds = {k: [] for k in models}
     truth_source = set()
     t_predict = time.perf_counter()
     for i, cam in enumerate(cams):
@@ -184,8 +194,8 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
         truth_source.add(source)
         masks[cam.name] = valid & st.valid & g["valid"]
         if (i + 1) % 10 == 0 or i + 1 == len(cams):
-            log.info("predicted %d / %d views (ours %.2f s, no_rp %.2f s per view)", i + 1, len(cams),
-                     np.mean(predict_seconds["ours"]), np.mean(predict_seconds["no_rp"]))
+            log.info("predicted %d / %d views (%s per view)", i + 1, len(cams),
+                     ", ".join(f"{k} {np.mean(v):.2f} s" for k, v in predict_seconds.items()))
     t_predict = time.perf_counter() - t_predict
     log.info("per-view truth: %s", ", ".join(sorted(truth_source)))
 
@@ -202,10 +212,9 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     for cam in cams:
         if const is None or const.roughness.shape != (cam.height, cam.width):
             const = constant_maps(mean_maps, (cam.height, cam.width))
-        est = {"ours": atlas_in_view(merged["ours"], gbufs[cam.name]),
-               "no_rp": atlas_in_view(merged["no_rp"], gbufs[cam.name]),
-               "ours_im": views["ours"][cam.name], "no_rp_im": views["no_rp"][cam.name],
-               "texture": atlas_in_view(merged["texture"], gbufs[cam.name]), "constant": const}
+        est = {**{k: atlas_in_view(merged[k], gbufs[cam.name]) for k in merged},
+               **{f"{k}_im": views[k][cam.name] for k in models}, "constant": const}
+        est = {k: est[k] for k in evaluated_methods(models)}
         per_view[cam.name] = per_view_errors.add(est, truths[cam.name], masks[cam.name], f"view {cam.name}")
 
     # Atlas: the texels every merge saw (one visibility: they are the same texels).
@@ -251,8 +260,9 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     out = {"scene": name, "views": len(cams), "view_size": [cams[0].width, cams[0].height], "atlas_size": list(size),
            "true_atlas": how, "per_view_truth": sorted(truth_source),
            "thresholds": {"glossy_specular": params.glossy_specular, "glossy_roughness": params.glossy_roughness},
+           "models": models,
            "weights": {k: {"file": w, "step": nets[k][2].get("step"), "total_steps": nets[k][2].get("total_steps")}
-                       for k, w in zip(NETWORK_MODELS, (weights_ours, weights_no_rp))},
+                       for k, w in weights.items()},
            "constant": {k: mean_maps[k] for k in (*MAPS, "pixels", "views") if k in mean_maps},
            "view": per_view_errors.result(), "atlas": atlas_errors.result(),
            "atlas_texels": {"covered": int(covered.sum()), "total": int(covered.size)},
@@ -265,13 +275,14 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
     # Previews.
     pw = (params.preview_texels, params.preview_texels)
     write_photo(preview_atlas, encode_8bit(np.concatenate([maps_strip(a, pw) for a in
-                                                           (atlas_true, merged["ours"], merged["no_rp"],
+                                                           (atlas_true, *(merged[k] for k in models),
                                                             merged["texture"])], axis=0)))
     first = cams[0]
     img = load_image(Path(images), first)
-    est0 = [truths[first.name], atlas_in_view(merged["ours"], gbufs[first.name]), views["ours"][first.name],
-            atlas_in_view(merged["no_rp"], gbufs[first.name]), views["no_rp"][first.name],
-            atlas_in_view(merged["texture"], gbufs[first.name]), constant_maps(mean_maps, img.shape[:2])]
+    est0 = [truths[first.name]]
+    for k in models:
+        est0 += [atlas_in_view(merged[k], gbufs[first.name]), views[k][first.name]]
+    est0 += [atlas_in_view(merged["texture"], gbufs[first.name]), constant_maps(mean_maps, img.shape[:2])]
     rows = [np.concatenate([img, np.zeros_like(img), np.zeros_like(img)], axis=1)] + [maps_strip(e) for e in est0]
     write_photo(preview_views, encode_8bit(np.concatenate(rows, axis=0)))
 
@@ -289,7 +300,7 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
                                     render.a_min, max_depth, render.denoise_quality, params)
         out["rerender"] = {"spp": params.rerender_spp, "max_depth": max_depth, **rep}
         strip = [np.concatenate(imgs, axis=1) for lname in prev
-                 for imgs in zip(*[prev[lname][k] for k in ("truth", "ours", "no_rp", "texture")])]
+                 for imgs in zip(*[prev[lname][k] for k in ("truth", *models, "texture")])]
         write_photo(preview_rerender, np.round(np.concatenate(strip, axis=0) * 255).astype(np.uint8))
     else:
         write_photo(preview_rerender, np.zeros((1, 1, 3), np.uint8))

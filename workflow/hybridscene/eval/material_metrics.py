@@ -15,7 +15,9 @@ roughness below ``glossy_roughness``).
 Where the maps come from (the stage script): per view (``view``) the per-view maps of the networks (``ours_im``,
 ``no_rp_im``), or an atlas looked up at the view's G-buffer of the true mesh (``ours``, ``no_rp``, ``texture``:
 :func:`atlas_in_view`), or the constant baseline (:func:`constant_maps`); in the atlas (``atlas``) the merged
-atlases on the texels some view saw (coverage > 0).
+atlases on the texels some view saw (coverage > 0). The networks evaluated are ``evaluate_materials.models``
+(``ours`` always; without ``no_rp`` its rows, previews and re-renderings are absent and the goals that compare with
+it say :data:`NOT_EVALUATED`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.colour import luminance
+from ..core.errors import PipelineError
 from ..core.params import param
 
 MAPS = ("diffuse", "specular", "roughness")
@@ -36,6 +39,10 @@ SUBSETS = ("all", "glossy")
 # (Texture) and the training set's mean maps everywhere (constant).
 METHODS = ("ours", "no_rp", "ours_im", "no_rp_im", "texture", "constant")
 ATLAS_METHODS = ("ours", "no_rp", "texture", "constant")
+# The networks the stage can evaluate (materials.inference.MODELS, the rules' MATERIAL_MODELS): each gives its
+# atlas (the name) and its per-view maps (the name + "_im").
+NETWORK_MODELS = ("ours", "no_rp")
+NOT_EVALUATED = "not evaluated"  # a goal whose comparison needs a network that evaluate_materials.models left out
 # The method's numbers on Veach Ajar (Prakash 2022, MSE of D / R / S) and the goals of issue 11 on them.
 REFERENCE = {"scene": "Veach Ajar (Prakash 2022)",
              "ours": {"diffuse": 0.022, "roughness": 0.056, "specular": 0.017},
@@ -49,7 +56,10 @@ class EvaluateMaterialsParams:
 
     configurations: list[str] = param(["eval_000", "eval_001"], "dataset evaluation configurations evaluated "
                                       "(held-out base rooms; results/<dataset>/report/materials.json)")
-    weights: str = param("shipped", "networks evaluated (both models, ours and no_rp), as predict_materials.weights: "
+    models: list[str] = param(list(NETWORK_MODELS), "networks evaluated (ours, no_rp; ours always): without no_rp "
+                              "its rows, previews and re-renderings are left out and the goals that compare with it "
+                              "say 'not evaluated'")
+    weights: str = param("shipped", "weights of the networks evaluated (models), as predict_materials.weights: "
                          "shipped = resources/models/materials_<model>.pt, trained = "
                          "results/models/materials/<model>/weights.pt", choices=("shipped", "trained"))
     glossy_specular: float = param(0.02, "glossy pixels: true specular luminance (F0) above this", minimum=0)
@@ -76,6 +86,24 @@ class EvaluateMaterialsParams:
     exposure_key: float = param(0.18, "re-renderings: an exposure per lighting maps the true renders' median "
                                 "luminance to this (the same exposure for every method)", exclusive_minimum=0)
     preview_texels: int = param(256, "side of each atlas in the atlas preview (downsampled)", minimum=16)
+
+    def __post_init__(self):
+        check_models(self.models)
+
+
+def check_models(models) -> None:
+    """``PipelineError`` unless ``models`` (evaluate_materials.models) names networks of :data:`NETWORK_MODELS`,
+    each once, ``ours`` among them."""
+    unknown = [m for m in models if m not in NETWORK_MODELS]
+    if unknown or len(set(models)) != len(models) or "ours" not in models:
+        raise PipelineError(f"evaluate_materials.models must name distinct networks of {list(NETWORK_MODELS)}, "
+                            f"ours among them; got {list(models)}")
+
+
+def evaluated_methods(models, methods=METHODS) -> list[str]:
+    """The methods of ``methods`` (:data:`METHODS` order) that exist when the networks ``models`` are evaluated:
+    the baselines, and each network's atlas and per-view maps (``<model>``, ``<model>_im``) of those in ``models``."""
+    return [m for m in methods if m.removesuffix("_im") not in NETWORK_MODELS or m.removesuffix("_im") in models]
 
 
 @dataclass(frozen=True)
@@ -228,7 +256,8 @@ def evenly_spaced(names: list, k: int) -> list:
 
 def goals(overall: dict) -> dict:
     """The goals of issue 11 on the pooled errors ``overall`` ({"view"|"atlas": {subset: {method: errors}}}): ours
-    <= half of the method's Veach Ajar numbers, and ours below No RP on every map; each {map: bool}, per level."""
+    <= half of the method's Veach Ajar numbers, and ours below No RP on every map; each {map: bool}, per level
+    (``ours_below_no_rp``: :data:`NOT_EVALUATED` when ``overall`` has no No RP, never a pass or a fail)."""
     out = {}
     for level in ("atlas", "view"):
         by = overall.get(level, {}).get("all", {})
@@ -238,8 +267,8 @@ def goals(overall: dict) -> dict:
         out[level] = {
             "ours_at_most_half_of_method": {k: ours[k] is not None and ours[k] <= GOAL_FRACTION * REFERENCE["ours"][k]
                                             for k in MAPS},
-            "ours_below_no_rp": {k: bool(no_rp) and ours[k] is not None and no_rp[k] is not None and ours[k] < no_rp[k]
-                                 for k in MAPS}}
+            "ours_below_no_rp": NOT_EVALUATED if no_rp is None else
+            {k: ours[k] is not None and no_rp[k] is not None and ours[k] < no_rp[k] for k in MAPS}}
     return out
 
 
@@ -284,16 +313,18 @@ LABELS = {"ours": "Ours", "no_rp": "No RP", "ours_im": "Ours Im.", "no_rp_im": "
 def summarize(scenes: list[dict]) -> dict:
     """The report over several scene reports (``evaluate_materials``): per level ("view", "atlas"), subset and
     method the MSE pooled over every scene's pixels; the re-rendering scores and the seconds averaged over the
-    scenes; the method's reference numbers and the goals."""
+    scenes; the method's reference numbers and the goals. ``models``: the networks every scene evaluated (the keys
+    of its ``weights``)."""
     if not scenes:
         raise ValueError("no scene reports")
+    models = [m for m in NETWORK_MODELS if all(m in s["weights"] for s in scenes)]
     overall = {}
     for level in ("view", "atlas"):
         overall[level] = {}
         for subset in SUBSETS:
             methods = [m for m in METHODS if all(m in s[level][subset] for s in scenes)]
             overall[level][subset] = {m: pool([s[level][subset][m] for s in scenes]) for m in methods}
-    out = {"scenes": [s["scene"] for s in scenes], "overall": overall,
+    out = {"scenes": [s["scene"] for s in scenes], "models": models, "overall": overall,
            "thresholds": scenes[0]["thresholds"], "constant": scenes[0]["constant"],
            "weights": scenes[0]["weights"],
            "reference": {**REFERENCE, "rerender_psnr": REFERENCE_RERENDER},
@@ -318,7 +349,8 @@ def summarize(scenes: list[dict]) -> dict:
             out["rerender"][lighting] = {
                 kind: {m: {k: float(np.mean([r[lighting]["scores"][kind][m][k] for r in rr]))
                            for k in ("psnr", "dssim")}
-                       for m in RERENDER_METHODS if all(m in r[lighting]["scores"].get(kind, {}) for r in rr)}
+                       for m in evaluated_methods(models, RERENDER_METHODS)
+                       if all(m in r[lighting]["scores"].get(kind, {}) for r in rr)}
                 for kind in rr[0][lighting]["scores"]}
         mod = out["rerender"].get("modified", {}).get("all", {})
         if "ours" in mod and "texture" in mod:
@@ -352,8 +384,13 @@ def markdown_report(report: dict) -> str:
              f"specular luminance > {report['thresholds']['glossy_specular']} and roughness < "
              f"{report['thresholds']['glossy_roughness']}. Weights: " +
              ", ".join(f"{k} {v['file']} (step {v['step']} of {v['total_steps']})"
-                       for k, v in report["weights"].items()),
+                       for k, v in report["weights"].items()) + ".",
              ""]
+    models = report.get("models", list(NETWORK_MODELS))
+    left_out = [m for m in NETWORK_MODELS if m not in models]
+    if left_out:
+        lines[-2] += (f" {NOT_EVALUATED.capitalize()}: {', '.join(LABELS[m] for m in left_out)} "
+                      "(evaluate_materials.models).")
     ref = report["reference"]
     for level, title in (("view", "per view"), ("atlas", "in the atlas (texels some view saw)")):
         for subset in SUBSETS:
@@ -376,13 +413,14 @@ def markdown_report(report: dict) -> str:
                              f"{_f(e['roughness'])} |")
     lines.append("")
     if "rerender" in report:
+        shown = evaluated_methods(models, RERENDER_METHODS)
         lines += ["## Re-rendering (Mitsuba, the true mesh; sRGB after one exposure per lighting)", "",
-                  "| lighting | views | " + " | ".join(f"{LABELS[m]} PSNR dB / DSSIM" for m in RERENDER_METHODS) + " |",
-                  "| --- | --- | " + " | ".join("---" for _ in RERENDER_METHODS) + " |"]
+                  "| lighting | views | " + " | ".join(f"{LABELS[m]} PSNR dB / DSSIM" for m in shown) + " |",
+                  "| --- | --- | " + " | ".join("---" for _ in shown) + " |"]
         for lighting, by_kind in report["rerender"].items():
             for kind, by in by_kind.items():
                 lines.append(f"| {lighting} | {kind} | " + " | ".join(
-                    f"{by[m]['psnr']:.2f} / {by[m]['dssim']:.4f}" if m in by else "-" for m in RERENDER_METHODS) + " |")
+                    f"{by[m]['psnr']:.2f} / {by[m]['dssim']:.4f}" if m in by else "-" for m in shown) + " |")
         lines += [f"\nThe method: ours {ref['rerender_psnr']['ours']} dB, Texture {ref['rerender_psnr']['texture']} dB "
                   "(mean PSNR).", ""]
     s = report["seconds"]
@@ -401,6 +439,8 @@ def markdown_report(report: dict) -> str:
     lines += ["", "## Goals", ""]
     for level, g in report["goals"].items():
         def said(v):
+            if isinstance(v, str):
+                return v
             if isinstance(v, dict):
                 return ", ".join(f"{m} {'yes' if ok else 'no'}" for m, ok in v.items())
             return ("yes" if v else "no") if isinstance(v, bool) else _f(v, "{:.2f}")
@@ -439,11 +479,12 @@ def plot_report(report: dict, path: str | Path) -> None:
     ax = axes[-1]
     if "rerender" in report:
         lightings = list(report["rerender"])
-        for j, m in enumerate(RERENDER_METHODS):
+        shown = evaluated_methods(report.get("models", NETWORK_MODELS), RERENDER_METHODS)
+        for j, m in enumerate(shown):
             ax.bar(np.arange(len(lightings)) + j * 0.25,
                    [report["rerender"][lg].get("all", {}).get(m, {}).get("psnr", 0.0) for lg in lightings], 0.25,
                    label=LABELS[m], color=colours[m])
-        ax.set_xticks(np.arange(len(lightings)) + 0.25, lightings)
+        ax.set_xticks(np.arange(len(lightings)) + 0.125 * (len(shown) - 1), lightings)
         ax.set_ylabel("PSNR (dB)")
     ax.set_title("re-rendering, all views")
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
