@@ -15,11 +15,15 @@ captured photos decoded to linear (``--source`` forces one). Writes
 ``results/<scene>/report/benchmark_material_stats.{json,md,png}``.
 Usage: ``python benchmarks/material_stats.py [--scene toy] [--views 3] [--repeats 2] [--source auto|mvs|gt]``.
 
-Measured on the toy scene (true mesh, 3 views of 640x480, 41 candidate views each, CPU, one torch thread, on 2
-cores shared with other jobs at a load average of about 13): statistics only 2.9-3.1 s wall, 1.8-2.0 s CPU per
-view for 1, 4 and 12 views (2.3 s CPU with all 14.4 visible views per pixel); the median with 12 views is within
-3% of the median over all views, with 1 view 13%; render_mesh_depth 0.5 s per view, a material_stats job
-3.5 s. The issue's goal (0.15 s per 640x480 view) is not reached on this CPU; CUDA was not available to measure.
+Measured on the toy scene (true mesh, 3 views of 640x480, 47 candidate views each, CPU, one torch thread, on 2
+cores shared with a training run at a load average of 7 to 10), process CPU seconds per view, statistics only: 1.0,
+1.2 and 1.5 s for 1, 4 and 12 views, 2.1 s with all 16.6 visible views per pixel; the code before the threshold
+selection (commit 75abafb), run just before in the same way: 1.9, 2.0, 2.2 and 2.1 s, with the same statistics (max
+abs difference 0 on these views; alternating the two in one process on the same inputs: 0.8-0.9, 1.0-1.1, 1.2-1.3 s
+against 1.7-1.8, 1.9-2.0, 2.1 s). Wall time was 4 to 6 times the CPU time on the loaded machine. The median with 12
+views is within 4% of the median over all views, with 1 view 13%; render_mesh_depth 3.9-6.4 s per view and a
+material_stats job 29-34 s at that load. The issue's goal (0.15 s per 640x480 view) is not reached on this CPU
+(7-10x off); CUDA was not available to measure.
 """
 
 import argparse

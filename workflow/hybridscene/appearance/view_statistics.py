@@ -142,19 +142,20 @@ class _Source:
         pick = torch.index_select  # much faster than advanced indexing on the CPU (3-4x, measured)
         u, v, z, s, d2 = pick(q, 1, idx).unbind(dim=0)
         dist = d2.clamp_min_(1e-12).sqrt_()
-        cos = s / dist
+        cos = s.div_(dist)  # in place from here on: the same rounding as the plain expressions in the comments
         front = _nonzero(torch, cos < -params.min_cos)  # compact before the depth test
         idx, cos, dist, u, v, z = (pick(t, 0, front) for t in (idx, cos, dist, u, v, z))
         # The surface may change depth by z tan(alpha) / f over a pixel; the footprint pixels are up to 1.5 px away.
         c = (-cos).clamp_(min=max(params.min_cos, 1e-3), max=1.0)
-        tol = 1.5 * z * (params.depth_tolerance + (1.0 - c * c).sqrt_() / c / self.f)
-        xf, yf = u / z - 0.5, v / z - 0.5
+        # tol = 1.5 * z * (depth_tolerance + sqrt(1 - c * c) / c / f)
+        tol = (z * 1.5).mul_((c * c).neg_().add_(1.0).sqrt_().div_(c).div_(self.f).add_(params.depth_tolerance))
+        xf, yf = u.div_(z).sub_(0.5), v.div_(z).sub_(0.5)  # u / z - 0.5, v / z - 0.5
         x0, y0 = xf.floor(), yf.floor()
-        flat = (y0 * self.w + x0).long().clamp_(0, self.w * self.h - 1)
+        flat = (y0 * self.w).add_(x0).long().clamp_(0, self.w * self.h - 1)
         lo, hi = pick(self.depth_lo, 0, flat), pick(self.depth_hi, 0, flat)
         keep = lo > 0
         keep &= lo >= z - tol
-        keep &= hi <= z + tol
+        keep &= hi <= tol.add_(z)
         keep = _nonzero(torch, keep)
         # the footprint (the flat index of its top-left pixel, the weights fx, fy of its right column and bottom
         # row) of the points before the depth test, and which of them the test kept: picked in :meth:`colour`
@@ -172,8 +173,12 @@ class _Source:
         flat, fx, fy = pick(flat, 0, at), pick(fx, 0, at)[:, None], pick(fy, 0, at)[:, None]
         x1 = torch.where(flat % self.w < self.w - 1, 1, 0)
         y1 = torch.where(flat < (self.h - 1) * self.w, self.w, 0)
-        return ((_take_rows(torch, im, flat) * (1 - fx) + _take_rows(torch, im, flat + x1) * fx) * (1 - fy)
-                + (_take_rows(torch, im, flat + y1) * (1 - fx) + _take_rows(torch, im, flat + y1 + x1) * fx) * fy)
+        gx = 1 - fx
+        # ((c00 (1 - fx) + c01 fx) (1 - fy) + (c10 (1 - fx) + c11 fx) fy), in place (the same rounding)
+        top = _take_rows(torch, im, flat).mul_(gx).add_(_take_rows(torch, im, flat + x1).mul_(fx)).mul_(1 - fy)
+        flat += y1
+        bottom = _take_rows(torch, im, flat).mul_(gx).add_(_take_rows(torch, im, flat.add_(x1)).mul_(fx)).mul_(fy)
+        return top.add_(bottom)
 
 
 def _features(torch, P, n):
