@@ -415,9 +415,9 @@ rerender:
   edits: [relight, insert_objects, camera_path]
   a_min: 0.001
   depth_tolerance: 0.05
-  dielectric_depth: 4
+  dielectric_depth: 12
   pilot_spp: 2
-  noise_psnr_db: 33.0
+  noise_psnr_db: 36.0
   min_spp: 4
   max_spp: 64
   caustic_spp_factor: 2.0

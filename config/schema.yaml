@@ -1913,21 +1913,24 @@ properties:
         exclusiveMinimum: 0
         default: 0.05
       dielectric_depth:
-        description: path vertices added for a dielectric object (interfaces of a glass)
+        description: 'path vertices added for a dielectric object: a ray through a goblet''s bowl and stem crosses
+          many interfaces, with internal reflections (measured on the toy''s insert_objects edit against the reference:
+          +4 lost 3.3 dB, +8 0.8 dB, +12 0.4 dB, +16 the same, at 7 s per frame each)'
         type: integer
         minimum: 0
-        default: 4
+        default: 12
       pilot_spp:
         description: samples per pixel of each of the two pilot renders that measure the noise
         type: integer
         minimum: 1
         default: 2
       noise_psnr_db:
-        description: noise target before denoising (PSNR of the display image against its expectation, dB) that
-          sets the spp
+        description: 'noise target before denoising (PSNR of the display image against its expectation, dB) that
+          sets the spp (measured on the toy''s camera_path edit: 33 dB gave 32 spp and 1.35 dB below the reference
+          after OIDN, 64 spp 0.6 dB)'
         type: number
         exclusiveMinimum: 0
-        default: 33.0
+        default: 36.0
       min_spp:
         description: fewest samples per pixel of the chosen setting
         type: integer

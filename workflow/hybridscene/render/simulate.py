@@ -9,9 +9,9 @@ The design card (:func:`choose_settings`), from the facts of :func:`inspect_scen
 * Path depth: the depth the diffuse interreflection needs to lose at most ``depth_tolerance`` of the light
   (:func:`hybridscene.render.scene.auto_max_depth`: visible albedo, escaping rays; one more vertex for a
   mirror-like atlas region); +1 for glossy or metal objects, +``dielectric_depth`` for a dielectric (a ray
-  through a glass crosses four interfaces before it reaches what is behind). Depth <= 2 and no specular
-  object: Mitsuba's ``direct`` integrator (one bounce). No Russian roulette (rr_depth = max_depth): the
-  depth is already what the content needs.
+  through a glass crosses its interfaces, with internal reflections, before it reaches what is behind). Depth
+  <= 2 and no specular object: Mitsuba's ``direct`` integrator (one bounce). No Russian roulette (rr_depth =
+  max_depth): the depth is already what the content needs.
 * Samples: two pilot renders of ``pilot_spp`` with the chosen integrator give the per-pixel noise variance
   (display space); the spp that brings the noise to ``noise_psnr_db`` before denoising (variance falls as
   1/spp), times ``caustic_spp_factor`` where a dielectric or metal object can focus light on diffuse receivers
@@ -56,12 +56,16 @@ class RerenderParams:
     a_min: float = param(0.001, "minimum Beckmann a of the project BSDF (docs/conventions.md)", exclusive_minimum=0)
     depth_tolerance: float = param(0.05, "fraction of the interreflected light the chosen path depth may lose",
                                    exclusive_minimum=0, maximum=0.5)
-    dielectric_depth: int = param(4, "path vertices added for a dielectric object (interfaces of a glass)",
-                                  minimum=0)
+    dielectric_depth: int = param(
+        12, "path vertices added for a dielectric object: a ray through a goblet's bowl and stem crosses many "
+        "interfaces, with internal reflections (measured on the toy's insert_objects edit against the reference: "
+        "+4 lost 3.3 dB, +8 0.8 dB, +12 0.4 dB, +16 the same, at 7 s per frame each)", minimum=0)
     pilot_spp: int = param(2, "samples per pixel of each of the two pilot renders that measure the noise",
                            minimum=1)
-    noise_psnr_db: float = param(33.0, "noise target before denoising (PSNR of the display image against its "
-                                       "expectation, dB) that sets the spp", exclusive_minimum=0)
+    noise_psnr_db: float = param(36.0, "noise target before denoising (PSNR of the display image against its "
+                                       "expectation, dB) that sets the spp (measured on the toy's camera_path edit: "
+                                       "33 dB gave 32 spp and 1.35 dB below the reference after OIDN, 64 spp 0.6 "
+                                       "dB)", exclusive_minimum=0)
     min_spp: int = param(4, "fewest samples per pixel of the chosen setting", minimum=1)
     max_spp: int = param(64, "most samples per pixel of the chosen setting: the measured threshold below which "
                              "OIDN helps (render.denoise_below_spp)", minimum=1)
@@ -205,7 +209,7 @@ def choose_settings(facts: dict, params: RerenderParams) -> Settings:
         extra = max(extra, params.dielectric_depth)
         names = ", ".join(n for n, c in facts["objects"].items() if c == "dielectric")
         reasons.append(f"dielectric objects ({names}): "
-                       f"+{params.dielectric_depth} (four interfaces of a glass before what is behind it)")
+                       f"+{params.dielectric_depth} (the interfaces and internal reflections of a glass)")
     depth = int(min(depth + extra, params.full_max_depth))
     specular_objects = bool(classes - {"diffuse"})
     if depth <= 2 and not specular_objects:
