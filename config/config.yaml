@@ -297,7 +297,7 @@ predict_materials:
   model: ours
   weights: shipped
   scale: 0.5
-  precision: auto
+  precision: float32
 material_network:
   width: 32
   levels: 4

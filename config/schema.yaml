@@ -1305,10 +1305,12 @@ properties:
         exclusiveMinimum: 0.0
         default: 0.5
       precision:
-        description: the networks' arithmetic (as train_materials.precision)
+        description: 'the networks'' arithmetic (as train_materials.precision); measured on a 2-core AMX CPU, whole
+          views with the bilateral solver: bfloat16 autocast 12.7 CPU s at 160x96 and 60 s at 320x240, float32 1.1
+          and 7.3 s (bfloat16 pays off on training''s 128x128 crops only)'
         type: string
         enum: [auto, float32, bfloat16]
-        default: auto
+        default: float32
   material_network:
     description: Architecture and input encoding of the two material U-Nets with a global track (rules/training.smk).
     type: object

@@ -36,7 +36,10 @@ class PredictParams:
     scale: float = param(0.5, "the networks run at this fraction of the view's resolution (the training views are "
                          "320x192: 0.5 brings a 640x480 view to their pixel scale at a quarter of the time)",
                          exclusive_minimum=0.0, maximum=1.0)
-    precision: str = param("auto", "the networks' arithmetic (as train_materials.precision)", choices=PRECISIONS)
+    precision: str = param(
+        "float32", "the networks' arithmetic (as train_materials.precision); measured on a 2-core AMX CPU, whole "
+        "views with the bilateral solver: bfloat16 autocast 12.7 CPU s at 160x96 and 60 s at 320x240, float32 1.1 "
+        "and 7.3 s (bfloat16 pays off on training's 128x128 crops only)", choices=PRECISIONS)
 
 
 def _resample(x, size, valid=None):
