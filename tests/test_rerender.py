@@ -57,7 +57,9 @@ def render(prep, cam, params, facts):
     from hybridscene.render.simulate import pilot_settings, render_view
 
     s = pilot_settings(prep.scene, cam, prep.settings, params, facts)
-    img, _ = render_view(prep.scene, cam, s, 0)
+    img, t = render_view(prep.scene, cam, s, 0)
+    # wall and process CPU seconds (the comparison's speed-up), the pilots in both
+    assert s.black or (t["total"] >= t["pilot"] == s.pilot_seconds > 0 and t["cpu"] >= s.pilot_cpu_seconds > 0)
     return img, s
 
 

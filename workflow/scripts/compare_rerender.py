@@ -67,19 +67,21 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
     t_ref = time.perf_counter() - t0
     d_ref = display(ref, e.exposure_ev)
     p_c, p_f = psnr(display(img_c, e.exposure_ev), d_ref), psnr(display(img_f, e.exposure_ev), d_ref)
-    speed = sec_f["total"] / max(sec_c["total"], 1e-9)
+    # The speed-up on process CPU seconds (all threads): wall seconds on a shared machine measure the other jobs.
+    speed = sec_f["cpu"] / max(sec_c["cpu"], 1e-9)
     row = {"edit": e.path.stem, "view": cam.name, "width": w, "height": h,
            "chosen": {**chosen.summary(), "seconds": sec_c, "psnr_db": p_c},
            "full": {"integrator": full.integrator, "spp": full.spp, "denoise": False, "seconds": sec_f, "psnr_db": p_f},
            "reference": {"integrator": full.integrator, "spp": params.reference_spp, "seconds": t_ref},
            "setup_seconds": {"chosen": setup_chosen, "full": setup_full,
                              "note": "once per process (kernel compilation, OIDN start), not in the per-view times"},
-           "speedup": speed, "speedup_with_setup": (sec_f["total"] + setup_full) / max(sec_c["total"] + setup_chosen,
-                                                                                      1e-9),
+           "speedup": speed, "speedup_wall": sec_f["total"] / max(sec_c["total"], 1e-9),
+           "speedup_with_setup": (sec_f["total"] + setup_full) / max(sec_c["total"] + setup_chosen, 1e-9),
            "psnr_loss_db": p_f - p_c,
            "goal": {"speedup_min": 3.0, "psnr_loss_max_db": 1.0, "met": bool(speed >= 3.0 and p_f - p_c <= 1.0)}}
-    log.info("%s: chosen %.1f s %.2f dB, full %.1f s %.2f dB: %.1fx faster, %.2f dB loss", e.path.stem,
-             sec_c["total"], p_c, sec_f["total"], p_f, speed, p_f - p_c)
+    log.info("%s: chosen %.1f CPU s (%.1f s) %.2f dB, full %.1f CPU s (%.1f s) %.2f dB: %.1fx less CPU, %.2f dB "
+             "loss", e.path.stem, sec_c["cpu"], sec_c["total"], p_c, sec_f["cpu"], sec_f["total"], p_f, speed,
+             p_f - p_c)
     write_json(table, row)
     ch = {}
     for name, img in (("chosen", img_c), ("full", img_f), ("reference", ref)):

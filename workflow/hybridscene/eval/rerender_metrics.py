@@ -25,13 +25,17 @@ def _settings(s: dict) -> str:
 def markdown(summary: dict) -> str:
     """The comparison as a Markdown table, one line per edit, and the goal."""
     lines = ["# Re-rendering: simulate only what the edit calls for", "",
-             "| edit | size | chosen | chosen s | chosen PSNR | full | full s | full PSNR | reference | speed-up "
-             "| with set-up | loss dB | goal |",
+             "| edit | size | chosen | chosen CPU s (wall) | chosen PSNR | full | full CPU s (wall) | full PSNR "
+             "| reference | speed-up (CPU) | wall, with set-up | loss dB | goal |",
              "| --- | --- | --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | --- |"]
+
+    def secs(t):
+        return f"{t['cpu']:.1f} ({t['total']:.1f})" if "cpu" in t else f"- ({t['total']:.1f})"
+
     for r in summary["edits"]:
         c, f = r["chosen"], r["full"]
-        lines.append(f"| {r['edit']} | {r['width']}x{r['height']} | {_settings(c)} | {c['seconds']['total']:.1f} | "
-                     f"{c['psnr_db']:.2f} | {_settings(f)} | {f['seconds']['total']:.1f} | {f['psnr_db']:.2f} | "
+        lines.append(f"| {r['edit']} | {r['width']}x{r['height']} | {_settings(c)} | {secs(c['seconds'])} | "
+                     f"{c['psnr_db']:.2f} | {_settings(f)} | {secs(f['seconds'])} | {f['psnr_db']:.2f} | "
                      f"{r['reference']['spp']} spp ({r['reference']['seconds']:.0f} s) | {r['speedup']:.1f}x | "
                      f"{r.get('speedup_with_setup', r['speedup']):.1f}x | "
                      f"{r['psnr_loss_db']:.2f} | {'met' if r['goal']['met'] else 'NOT met'} |")
@@ -40,8 +44,9 @@ def markdown(summary: dict) -> str:
               f"dB PSNR loss against the reference, on every edit: {'met' if g['met_all'] else 'NOT met'} "
               f"(worst: {summary['worst']['speedup']:.1f}x, {summary['worst']['psnr_loss_db']:.2f} dB).",
               "", "PSNR: display images (linear x 2^exposure_ev, clipped, sRGB) against the reference. Chosen seconds "
-              "include the two pilot renders and OIDN; 'with set-up' adds each setting's once-per-process kernel "
-              "compilation and OIDN start (setup_seconds).", ""]
+              "include the two pilot renders and OIDN. The speed-up is on process CPU seconds (all threads; wall "
+              "seconds on a shared machine measure the other jobs too); 'wall, with set-up' is on wall seconds with "
+              "each setting's once-per-process kernel compilation and OIDN start (setup_seconds).", ""]
     for r in summary["edits"]:
         lines.append(f"- {r['edit']}: " + "; ".join(r["chosen"]["reasons"]))
     return "\n".join(lines) + "\n"

@@ -89,7 +89,8 @@ class RerenderParams:
 @dataclass
 class Settings:
     """What to simulate: ``integrator`` (Mitsuba dict), ``spp``, ``denoise``, ``black`` (nothing to simulate),
-    ``reasons`` (the decision in words), ``dropped`` (keys of emitters left out), ``pilot_seconds``."""
+    ``reasons`` (the decision in words), ``dropped`` (keys of emitters left out), ``pilot_seconds`` (wall) and
+    ``pilot_cpu_seconds`` (process CPU, all threads) of the pilot renders."""
 
     integrator: dict
     spp: int
@@ -98,11 +99,12 @@ class Settings:
     reasons: list[str] = field(default_factory=list)
     dropped: list[str] = field(default_factory=list)
     pilot_seconds: float = 0.0
+    pilot_cpu_seconds: float = 0.0
 
     def summary(self) -> dict:
         return {"integrator": dict(self.integrator), "spp": self.spp, "denoise": self.denoise, "black": self.black,
                 "reasons": list(self.reasons), "dropped_emitters": list(self.dropped),
-                "pilot_seconds": self.pilot_seconds}
+                "pilot_seconds": self.pilot_seconds, "pilot_cpu_seconds": self.pilot_cpu_seconds}
 
 
 def display(radiance: np.ndarray, exposure_ev: float = 0.0) -> np.ndarray:
@@ -246,7 +248,7 @@ def pilot_settings(scene, camera: Camera, settings: Settings, params: RerenderPa
     """Set ``settings.spp`` from two pilot renders (module docstring); appends the reason."""
     if settings.black:
         return settings
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     a = display(render_raw(scene, camera, settings.integrator, params.pilot_spp, params.seed + 10_007), exposure_ev)
     b = display(render_raw(scene, camera, settings.integrator, params.pilot_spp, params.seed + 20_011), exposure_ev)
     var = float(np.mean((a - b) ** 2) / 2.0)
@@ -265,6 +267,7 @@ def pilot_settings(scene, camera: Camera, settings: Settings, params: RerenderPa
                                 f"x{params.caustic_spp_factor:g}, within max_spp")
     settings.spp = spp
     settings.pilot_seconds = time.perf_counter() - t0
+    settings.pilot_cpu_seconds = time.process_time() - c0
     return settings
 
 
@@ -275,14 +278,16 @@ def full_integrator(params: RerenderParams) -> dict:
 def render_view(scene, camera: Camera, settings: Settings, seed: int, quality: str = "high",
                 mesh_name: str = "mesh") -> tuple[np.ndarray, dict]:
     """Render ``camera`` with ``settings``: ((H, W, 3) float32 linear radiance, finite, >= 0; timings {"render",
-    "denoise", "pilot", "total"} s). Black settings give zeros without simulating."""
+    "denoise", "pilot", "total"} wall s and "cpu" (process CPU s of all threads, pilots included: comparable on
+    a shared machine)). Black settings give zeros without simulating."""
     from .capture import mesh_view_maps
     from .scene import denoise, mesh_shape_index
 
     h, w = camera.height, camera.width
     if settings.black:
-        return np.zeros((h, w, 3), np.float32), {"render": 0.0, "denoise": 0.0, "pilot": 0.0, "total": 0.0}
-    t0 = time.perf_counter()
+        return np.zeros((h, w, 3), np.float32), {"render": 0.0, "denoise": 0.0, "pilot": 0.0, "total": 0.0,
+                                                 "cpu": 0.0}
+    t0, c0 = time.perf_counter(), time.process_time()
     img = render_raw(scene, camera, settings.integrator, settings.spp, seed)
     t1 = time.perf_counter()
     if settings.denoise:
@@ -291,7 +296,8 @@ def render_view(scene, camera: Camera, settings: Settings, seed: int, quality: s
     t2 = time.perf_counter()
     img = np.maximum(np.nan_to_num(img, nan=0.0, posinf=0.0, neginf=0.0), 0.0).astype(np.float32)
     return img, {"render": t1 - t0, "denoise": t2 - t1, "pilot": settings.pilot_seconds,
-                 "total": t2 - t0 + settings.pilot_seconds}
+                 "total": t2 - t0 + settings.pilot_seconds,
+                 "cpu": time.process_time() - c0 + settings.pilot_cpu_seconds}
 
 
 def mean_luminance(img: np.ndarray) -> float:
