@@ -38,8 +38,8 @@ class PredictParams:
                          exclusive_minimum=0.0, maximum=1.0)
     precision: str = param(
         "float32", "the networks' arithmetic (as train_materials.precision); measured on a 2-core AMX CPU, whole "
-        "views with the bilateral solver: bfloat16 autocast 12.7 CPU s at 160x96 and 60 s at 320x240, float32 1.1 "
-        "and 7.3 s (bfloat16 pays off on training's 128x128 crops only)", choices=PRECISIONS)
+        "dataset views at scale 0.5 with the bilateral solver: bfloat16 autocast 8.4-10.6 CPU s per view, float32 "
+        "3.6-4.7 s (bfloat16 pays off on training's 128x128 crops only)", choices=PRECISIONS)
 
 
 def _resample(x, size, valid=None):
