@@ -183,6 +183,7 @@ def test_design_card_depth_and_integrator():
     assert choose_settings(base, p).integrator == {"type": "path", "max_depth": 5, "rr_depth": 5}
     glass = choose_settings({**base, "objects": {"cup": "dielectric", "ring": "mirror"}}, p)
     assert glass.integrator["max_depth"] == 5 + p.dielectric_depth
+    assert glass.integrator["rr_depth"] == 5  # Russian roulette past the atlas depth only
     shallow = choose_settings({**base, "atlas_depth": 2}, p)
     assert shallow.integrator == {"type": "direct"}
     env = choose_settings({**base, "environment": True, "environment_positive": True}, p)

@@ -10,8 +10,9 @@ The design card (:func:`choose_settings`), from the facts of :func:`inspect_scen
   (:func:`hybridscene.render.scene.auto_max_depth`: visible albedo, escaping rays; one more vertex for a
   mirror-like atlas region); +1 for glossy or metal objects, +``dielectric_depth`` for a dielectric (a ray
   through a glass crosses its interfaces, with internal reflections, before it reaches what is behind). Depth
-  <= 2 and no specular object: Mitsuba's ``direct`` integrator (one bounce). No Russian roulette (rr_depth =
-  max_depth): the depth is already what the content needs.
+  <= 2 and no specular object: Mitsuba's ``direct`` integrator (one bounce). Russian roulette only past the
+  atlas depth (rr_depth = the atlas depth; none without specular objects): the depth is already what the
+  content needs, and the extra vertices serve the specular paths whose throughput the roulette keeps.
 * Samples: two pilot renders of ``pilot_spp`` with the chosen integrator give the per-pixel noise variance
   (display space); the spp that brings the noise to ``noise_psnr_db`` before denoising (variance falls as
   1/spp), times ``caustic_spp_factor`` where a dielectric or metal object can focus light on diffuse receivers
@@ -212,11 +213,18 @@ def choose_settings(facts: dict, params: RerenderParams) -> Settings:
         names = ", ".join(n for n, c in facts["objects"].items() if c == "dielectric")
         reasons.append(f"dielectric objects ({names}): "
                        f"+{params.dielectric_depth} (the interfaces and internal reflections of a glass)")
+    diffuse_depth = int(min(depth, params.full_max_depth))
     depth = int(min(depth + extra, params.full_max_depth))
     specular_objects = bool(classes - {"diffuse"})
     if depth <= 2 and not specular_objects:
         integ = {"type": "direct"}
         reasons.append("depth <= 2 and no specular object: direct illumination only (integrator direct)")
+    elif depth > diffuse_depth:
+        # The extra vertices are for paths through and off specular objects, whose throughput Russian roulette
+        # keeps; diffuse paths past the atlas depth are the ones it ends (measured on insert_objects' goblet at
+        # 64 spp: 15.5 CPU s at 36.20 dB without it, 5.8 s at 35.97 dB with it from the atlas depth).
+        integ = {"type": "path", "max_depth": depth, "rr_depth": diffuse_depth}
+        reasons.append(f"integrator path, max_depth {depth}, Russian roulette from the atlas depth {diffuse_depth}")
     else:
         integ = {"type": "path", "max_depth": depth, "rr_depth": depth}
         reasons.append(f"integrator path, max_depth {depth}, no Russian roulette")
