@@ -40,3 +40,4 @@ rule all:
         "results/toy/report/mvs.json",
         "results/toy/report/texture.json",
         "results/toy/atlas.exr",
+        "results/toy/report/rerender.json",  # the example edits (config/edits/), compared with the full setting
