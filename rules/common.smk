@@ -74,16 +74,19 @@ def dense_depths(kind):
     return inputs
 
 
+def _heldout_files(w, pattern):
+    """``pattern`` ("results/{scene}/...{view}...") for every held-out view of the scene."""
+    return expand(pattern, scene=w.scene, view=_scenes.scene_views(scene_cfg(w.scene))[1])
+
+
 def heldout_images(w):
     """Linear captured images of the held-out views."""
-    heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
-    return expand("results/{scene}/capture/linear/{view}.exr", scene=w.scene, view=heldout)
+    return _heldout_files(w, "results/{scene}/capture/linear/{view}.exr")
 
 
 def heldout_photos(w):
     """The captured 8-bit images of the held-out views (register_heldout)."""
-    heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
-    return expand("results/{scene}/capture/images/{view}.png", scene=w.scene, view=heldout)
+    return _heldout_files(w, "results/{scene}/capture/images/{view}.png")
 
 
 def registered_heldout(scene):
@@ -96,8 +99,7 @@ def registered_heldout(scene):
 
 def heldout_truth(w):
     """Ground truth (capture/gt/{view}.exr: radiance before exposure and white balance) of the held-out views."""
-    heldout = _scenes.scene_views(scene_cfg(w.scene))[1]
-    return expand("results/{scene}/capture/gt/{view}.exr", scene=w.scene, view=heldout)
+    return _heldout_files(w, "results/{scene}/capture/gt/{view}.exr")
 
 
 # Materials (rules/materials.smk).

@@ -54,14 +54,17 @@ def main(cameras: str, true_cameras: str, true_mesh: str, textured: str, texture
     errors = HarmonizationErrors(list(METHODS), params)
     gts: dict = {}
 
-    def true_radiance(name):  # (H, W, 3) linear, every true view (the other views of the highlight statistics)
+    def true_view(name):  # every true view, read once (the other views of the highlight statistics too)
         if name not in gts:
             gts[name] = read_ground_truth(Path(truth) / f"{name}.exr", true_cams[name])
-        return gts[name].radiance
+        return gts[name]
+
+    def true_radiance(name):  # (H, W, 3) linear
+        return true_view(name).radiance
 
     n_highlight = 0
     for k, cam in enumerate(cams):
-        gt = read_ground_truth(Path(truth) / f"{cam.name}.exr", true_cams[cam.name])
+        gt = true_view(cam.name)
         # The view's highlights: its true radiance against the median over the true views that see each point.
         stats, _ = view_statistics(true_surface, list(true_cams.values()), cam.name, true_radiance,
                                    StatsParams(mesh_source="ground_truth"))
