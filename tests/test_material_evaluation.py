@@ -421,3 +421,28 @@ def test_missing_shipped_weights_stop_the_planning(tmp_path):
     res = dry_run("{configurations: [eval_000], weights: shipped, models: [ours]}")
     assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
     assert "evaluate_materials_config" in res.stdout and "materials_no_rp" not in res.stdout
+
+
+@pytest.mark.requires_vectorized
+def test_rerender_with_input_and_novel_cameras_of_different_sizes(tiny_dataset):
+    """The toy's undistorted input cameras (638x478) and its novel cameras (640x480) scale to different sizes:
+    the re-rendering scores each view on its own mask (the toy's materials evaluation crashed stacking them)."""
+    from hybridscene.core.cameras import Camera, load_cameras
+    from hybridscene.core.mesh_io import read_ply
+    from hybridscene.data.scenes import resolve_description
+    from hybridscene.eval.material_rerender import rerender_scores
+
+    d = tiny_dataset / "eval_000"
+    desc = resolve_description(str(tiny_dataset / "configs/eval_000.yaml"), None)
+    cams = [Camera(c.name, c.width - 2, c.height - 2, c.K, c.R, c.t)
+            for c in load_cameras(d / "capture/gt/cameras.json")]
+    atlas = {"diffuse": np.full((8, 8, 3), 0.5, np.float32), "specular": np.full((8, 8, 3), 0.04, np.float32),
+             "roughness": np.full((8, 8), 0.3, np.float32)}
+    params = EvaluateMaterialsParams(rerender_views=1, novel_views=1, rerender_spp=2, rerender_width=64)
+    rep, prev = rerender_scores(read_ply(d / "capture/gt/mesh.ply"), atlas, {"texture": atlas}, desc, cams,
+                                0.1, 4, "fast", params)
+    for lighting in rep:
+        sizes = {im.shape for im in prev[lighting]["truth"]}
+        assert len(sizes) == 2, sizes  # the input and the novel view differ in size
+        # The same atlas as the truth, with the same sample seeds: a perfect score on every view.
+        assert all(v["psnr"] > 60 for v in rep[lighting]["per_view"]["texture"].values())

@@ -18,7 +18,7 @@ TARGETS = [TARGET, f"{SCENE}/report/mvs.json", f"{SCENE}/report/texture.json"]
 # Files that differ between identical runs by design: logs and timings.
 NOT_COMPARED = ("logs", "benchmarks")
 # JSON keys whose values are measured times or machine load, not results.
-TIMING_KEYS = ("seconds", "time", "elapsed", "load", "duration")
+TIMING_KEYS = ("seconds", "time", "timing", "elapsed", "load", "duration")
 
 
 def snakemake(workdir: Path, *args: str, check: bool = True, env: dict | None = None,
@@ -45,6 +45,16 @@ def _drop_timings(obj):
     return obj
 
 
+def _differing_keys(a, b, path: str = "") -> list[str]:
+    """The key paths (``a.b.0.c``) where two parsed JSON values differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [p for k in sorted(set(a) | set(b), key=str) for p in
+                (_differing_keys(a[k], b[k], f"{path}{k}.") if k in a and k in b else [f"{path}{k} (missing)"])]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [p for i, (u, v) in enumerate(zip(a, b)) for p in _differing_keys(u, v, f"{path}{i}.")]
+    return [] if a == b else [path.rstrip(".") or "(root)"]
+
+
 def file_difference(a: Path, b: Path) -> str | None:
     """None when ``a`` and ``b`` hold the same result: the same bytes; or, for JSON, the same values once the
     timing keys (:data:`TIMING_KEYS`) are dropped; or, for EXR, the same channels and pixel values bit for bit
@@ -53,7 +63,7 @@ def file_difference(a: Path, b: Path) -> str | None:
         return None
     if a.suffix == ".json":
         ja, jb = (_drop_timings(json.loads(p.read_text())) for p in (a, b))
-        return None if ja == jb else "JSON values differ"
+        return None if ja == jb else f"JSON values differ: {', '.join(_differing_keys(ja, jb)[:5])}"
     if a.suffix == ".exr":
         from hybridscene.core.image_io import exr_channel_names, read_exr
 

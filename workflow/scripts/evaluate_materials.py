@@ -301,6 +301,9 @@ def main(description: str, mesh: str, cameras: str, true_cameras: str, truth: st
         out["rerender"] = {"spp": params.rerender_spp, "max_depth": max_depth, **rep}
         strip = [np.concatenate(imgs, axis=1) for lname in prev
                  for imgs in zip(*[prev[lname][k] for k in ("truth", *models, "texture")])]
+        # Input and novel views may differ in size (undistorted input cameras): rows padded to the widest.
+        width = max(row.shape[1] for row in strip)
+        strip = [np.pad(row, ((0, 0), (0, width - row.shape[1]), (0, 0))) for row in strip]
         write_photo(preview_rerender, np.round(np.concatenate(strip, axis=0) * 255).astype(np.uint8))
     else:
         write_photo(preview_rerender, np.zeros((1, 1, 3), np.uint8))

@@ -87,10 +87,11 @@ def novel_cameras(description: dict, params: EvaluateMaterialsParams) -> list[Ca
 
 
 def render_atlases(mesh: Mesh, atlases: dict[str, dict], cameras: list[Camera], lighting: Lighting, a_min: float,
-                   max_depth: int, spp: int, denoise_quality: str, seed: int = 0) -> tuple[dict, np.ndarray, float]:
+                   max_depth: int, spp: int, denoise_quality: str, seed: int = 0) -> tuple[dict, list, float]:
     """Path-trace ``mesh`` with each atlas of ``atlases`` ({name: {"diffuse", "specular", "roughness"}}) at
-    every camera under ``lighting``: ({name: [(H, W, 3) linear radiance per camera]}, (n_cameras, H, W) bool
-    pixels that see the mesh (of the first atlas's scene: the geometry is the same), seconds). View i has the
+    every camera under ``lighting``: ({name: [(H, W, 3) linear radiance per camera]}, [(H, W) bool pixels that
+    see the mesh per camera] (of the first atlas's scene: the geometry is the same; the cameras' sizes may
+    differ), seconds). View i has the
     sample seed ``seed + i`` for every atlas."""
     from ..render.capture import mesh_view_maps, render_radiance
     from ..render.scene import mesh_shape_index, scene_dict
@@ -112,10 +113,10 @@ def render_atlases(mesh: Mesh, atlases: dict[str, dict], cameras: list[Camera], 
             out[name].append(shot.radiance)
             if k == 0:
                 masks.append(maps.valid)
-    return out, np.array(masks), time.perf_counter() - t0
+    return out, masks, time.perf_counter() - t0
 
 
-def exposure(true_renders: list[np.ndarray], masks: np.ndarray, key: float) -> float:
+def exposure(true_renders: list[np.ndarray], masks: list[np.ndarray], key: float) -> float:
     """The factor mapping the median luminance of the true renders on their mesh pixels to ``key`` (1 if dark)."""
     lum = np.concatenate([luminance(r[m]) for r, m in zip(true_renders, masks)]) if len(masks) else np.zeros(0)
     med = float(np.median(lum)) if lum.size else 0.0
