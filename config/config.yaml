@@ -364,6 +364,7 @@ evaluate_materials:
 pvm_mesh:
   depth_jump: 0.03
   min_island_faces: 100
+  stride: 2
 pvm_tiles:
   coarse_resolution: 32
   fine_factor: 4

@@ -1664,6 +1664,13 @@ properties:
         type: integer
         minimum: 0
         default: 100
+      stride:
+        description: 'pixel step of the mesh''s vertices (1: every pixel; 2: every other row and column, 4x fewer
+          triangles to rasterize per layer; the colours stay the view''s full-resolution image, looked up at the
+          interpolated pixel position)'
+        type: integer
+        minimum: 1
+        default: 2
   pvm_tiles:
     description: The two-level voxel grid slicing the per-view meshes into tiles (ibr/tiles/index.npz).
     type: object

@@ -76,7 +76,9 @@ def world():
     for c in cams:
         images[c.name], g = truth(scene, c)
         depths[c.name] = (g["depth"], g["valid"])
-    meshes = {c.name: depth_mesh(*depths[c.name], c, PvmMeshParams()) for c in cams}
+    # Stride 1: at these small images a 2-pixel vertex step would blur the cube's silhouettes into a band of
+    # uncertain geometry (at the toy's 640x480, stride 2 keeps the hybrid's shares: README, hybrid IBR).
+    meshes = {c.name: depth_mesh(*depths[c.name], c, PvmMeshParams(stride=1)) for c in cams}
     tiles = build_tiles(meshes, TileParams(coarse_resolution=8, fine_factor=4))
     textured, bake = bake_texture(mesh, cams, images.__getitem__, TextureParams(resolution=192, padding=2))
     no_cube, bake2 = bake_texture(ground(), cams, images.__getitem__, TextureParams(resolution=128, padding=2))
@@ -108,14 +110,19 @@ def test_renderers_match_truth(world):
     assert share["tm"] > 0.5 and share["computed_pvm"] < 0.5, share  # diffuse, well reconstructed: mostly TM
 
 
-def test_depth_mesh_cuts_discontinuities_and_drops_islands():
+@pytest.mark.parametrize("stride", [1, 2])
+def test_depth_mesh_cuts_discontinuities_and_drops_islands(stride):
     cam = cameras(1, w=40, h=30)[0]
     z = np.full((30, 40), 2.0, np.float32)
     z[:, 20:] = 3.0  # a step: cut, not bridged
-    z[5:7, 5:7] = 1.0  # a 2x2 island (2 triangles): dropped
+    z[4:8, 4:8] = 1.0  # an island of 2x2 vertices at stride 2 (4x4 at stride 1): dropped
     valid = np.ones_like(z, bool)
     valid[0, 0] = False
-    m = depth_mesh(z, valid, cam, PvmMeshParams(depth_jump=0.03, min_island_faces=10))
+    m = depth_mesh(z, valid, cam, PvmMeshParams(depth_jump=0.03, min_island_faces=20, stride=stride))
+    # Vertices on every stride-th row and column: (30 / stride) x (40 / stride) pixels, less the invalid corner
+    # and the island.
+    island = (4 // stride) ** 2
+    assert len(m.vertices) == (30 // stride) * (40 // stride) - 1 - island
     zf = cam.world_to_camera(m.vertices[m.faces].reshape(-1, 3))[:, 2].reshape(-1, 3)
     assert np.all(zf.max(1) - zf.min(1) < 0.05)  # no triangle spans the step
     assert not np.any(np.abs(zf - 1.0) < 1e-3)  # the island is gone

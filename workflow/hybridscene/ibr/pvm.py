@@ -1,8 +1,9 @@
 """Per-view meshes (PVM) from filtered depth maps and their tiling by a two-level voxel grid (method Ch. 3.5).
 
-A per-view mesh has one vertex per valid pixel centre of its depth map (unprojected into the metric world frame,
-metres) and two triangles per 2x2 pixel block whose corners are valid and whose edges do not cross a depth
-discontinuity (edges are cut, not bridged); connected pieces with few triangles are dropped. Its ``s t`` are the
+A per-view mesh has one vertex per valid pixel centre of its depth map (every ``stride``-th row and column),
+unprojected into the metric world frame (metres), and two triangles per 2x2 block of those pixels whose corners are
+valid and whose edges do not cross a depth discontinuity (edges are cut, not bridged); connected pieces with few
+triangles are dropped. Its ``s t`` are the
 pixel centres in the view's own image (texel convention of docs/conventions.md), so a vertex's colour is the
 view's image at ``(s, t)``.
 
@@ -35,6 +36,9 @@ class PvmMeshParams:
     depth_jump: float = param(0.03, "cut an edge between neighbouring pixels whose depths differ by more than this "
                                     "fraction of the nearer depth (a depth discontinuity)", exclusive_minimum=0)
     min_island_faces: int = param(100, "drop connected pieces of the mesh with fewer triangles than this", minimum=0)
+    stride: int = param(2, "pixel step of the mesh's vertices (1: every pixel; 2: every other row and column, 4x "
+                           "fewer triangles to rasterize per layer; the colours stay the view's full-resolution "
+                           "image, looked up at the interpolated pixel position)", minimum=1)
 
 
 @dataclass
@@ -55,9 +59,11 @@ def depth_mesh(z: np.ndarray, valid: np.ndarray, camera: Camera, params: PvmMesh
     image. A map without a valid 2x2 block gives a mesh with no vertices and no faces."""
     z = np.asarray(z, np.float64)
     valid = np.asarray(valid, bool) & np.isfinite(z) & (z > 0)
-    h, w = z.shape
-    if (camera.width, camera.height) != (w, h):
+    if (camera.width, camera.height) != (z.shape[1], z.shape[0]):
         raise ValueError(f"depth_mesh: depth map of shape {z.shape} for a {camera.width}x{camera.height} camera")
+    step = params.stride
+    z, valid = z[::step, ::step], valid[::step, ::step]
+    h, w = z.shape
     idx = np.full((h, w), -1, np.int64)
     idx[valid] = np.arange(int(valid.sum()))
 
@@ -77,9 +83,10 @@ def depth_mesh(z: np.ndarray, valid: np.ndarray, camera: Camera, params: PvmMesh
     used[faces.ravel()] = True
     remap = np.cumsum(used) - 1
     ys, xs = np.nonzero(valid)
-    px = pixel_grid(w, h).reshape(h, w, 2)[ys[used], xs[used]]
+    px = pixel_grid(camera.width, camera.height).reshape(camera.height, camera.width, 2)[ys[used] * step,
+                                                                                          xs[used] * step]
     verts = camera.unproject(px, z[ys[used], xs[used]])
-    uv = np.stack([px[:, 0] / w, 1.0 - px[:, 1] / h], 1)
+    uv = np.stack([px[:, 0] / camera.width, 1.0 - px[:, 1] / camera.height], 1)
     return Mesh(verts.astype(np.float32), remap[faces].astype(np.int32).reshape(-1, 3), uv=uv.astype(np.float32))
 
 
