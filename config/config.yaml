@@ -412,7 +412,7 @@ sweep_ibr:
   views: 3
   inputs: harmonized
 rerender:
-  asset: truth
+  asset: estimated
   edits: [relight, insert_objects, camera_path]
   a_min: 0.001
   depth_tolerance: 0.05

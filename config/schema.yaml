@@ -1899,11 +1899,11 @@ properties:
     default: {}
     properties:
       asset:
-        description: 'which asset to render: truth (capture/gt/mesh.ply + atlas.exr, true cameras) or estimated
-          (the scene''s mesh.ply + atlas.exr of merge_materials, metric cameras)'
+        description: 'which asset to render: estimated (the scene''s mesh.ply + atlas.exr of merge_materials, metric
+          cameras) or truth (a synthetic scene''s capture/gt/mesh.ply + atlas.exr, true cameras)'
         type: string
         enum: [truth, estimated]
-        default: truth
+        default: estimated
       edits:
         description: edits (config/edits/<name>.yaml) that the rerender_all target renders
         type: array
