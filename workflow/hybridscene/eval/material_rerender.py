@@ -91,8 +91,7 @@ def render_atlases(mesh: Mesh, atlases: dict[str, dict], cameras: list[Camera], 
     """Path-trace ``mesh`` with each atlas of ``atlases`` ({name: {"diffuse", "specular", "roughness"}}) at
     every camera under ``lighting``: ({name: [(H, W, 3) linear radiance per camera]}, [(H, W) bool pixels that
     see the mesh per camera] (of the first atlas's scene: the geometry is the same; the cameras' sizes may
-    differ), seconds). View i has the
-    sample seed ``seed + i`` for every atlas."""
+    differ), seconds). View i has the sample seed ``seed + i`` for every atlas."""
     from ..render.capture import mesh_view_maps, render_radiance
     from ..render.scene import mesh_shape_index, scene_dict
     from ..render.variant import use_mitsuba

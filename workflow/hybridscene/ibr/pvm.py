@@ -3,9 +3,8 @@
 A per-view mesh has one vertex per valid pixel centre of its depth map (every ``stride``-th row and column),
 unprojected into the metric world frame (metres), and two triangles per 2x2 block of those pixels whose corners are
 valid and whose edges do not cross a depth discontinuity (edges are cut, not bridged); connected pieces with few
-triangles are dropped. Its ``s t`` are the
-pixel centres in the view's own image (texel convention of docs/conventions.md), so a vertex's colour is the
-view's image at ``(s, t)``.
+triangles are dropped. Its ``s t`` are the pixel centres in the view's own image (texel convention of
+docs/conventions.md), so a vertex's colour is the view's full-resolution image at ``(s, t)``.
 
 Tiles: a coarse grid (``coarse_resolution`` voxels per axis over the bounds of all per-view meshes) finds the
 voxels a novel view sees; a fine grid (``fine_factor`` x finer per axis) slices every per-view mesh into tiles,

@@ -50,8 +50,8 @@ class RerenderParams:
     """Re-rendering of the recovered asset with edits (config section ``rerender``)."""
 
     asset: str = param("estimated", "which asset to render: estimated (the scene's mesh.ply + atlas.exr of "
-                                    "merge_materials, metric cameras) or truth (a synthetic scene's capture/gt/mesh.ply "
-                                    "+ atlas.exr, true cameras)",
+                                    "merge_materials, metric cameras) or truth (a synthetic scene's "
+                                    "capture/gt/mesh.ply + atlas.exr, true cameras)",
                        choices=("truth", "estimated"))
     edits: list[str] = param(["relight", "insert_objects", "camera_path"],
                              "edits (config/edits/<name>.yaml) that the rerender_all target renders")
