@@ -235,3 +235,23 @@ def test_scene_xml_renders_like_the_dict(tmp_path, room):
     b = render_raw(prep.scene, cams[0], integ, 256, 1)
     err = np.abs(a - b).mean() / b.mean()
     assert err < 0.12, err  # two independent 256-spp renders of the same scene (noise only)
+
+
+def test_from_view_camera_of_another_aspect_ratio_keeps_square_pixels(tmp_path):
+    """The toy's undistorted views are 638x478 and the edits render them at 320x240: one scale for both axes
+    (Mitsuba's pixels are square), the source's pose, field of view along x and principal-point offset; the
+    estimated asset's re-rendering failed on the per-axis scale."""
+    from hybridscene.core.cameras import Camera, camera_to_mitsuba
+    from hybridscene.render.edits import edit_cameras, load_edit
+
+    K = np.array([[460.0, 0.0, 318.0], [0.0, 460.0, 240.0], [0.0, 0.0, 1.0]])
+    src = Camera("view_012", 638, 478, K, np.eye(3), np.array([0.1, 0.2, 0.3]))
+    e = load_edit(write_edit(tmp_path, cameras={"width": 320, "height": 240,
+                                                "views": [{"name": "front", "from_view": "view_012"}]}))
+    (cam,) = edit_cameras(e, [src])
+    assert (cam.width, cam.height) == (320, 240)
+    assert cam.K[0, 0] == pytest.approx(cam.K[1, 1]) and cam.K[0, 0] == pytest.approx(460.0 * 320 / 638)
+    assert cam.K[0, 2] - 160 == pytest.approx((318 - 319) * 320 / 638)
+    assert cam.K[1, 2] - 120 == pytest.approx((240 - 239) * 320 / 638)
+    assert np.allclose(cam.R, src.R) and np.allclose(cam.t, src.t)
+    assert camera_to_mitsuba(cam)["fov"] == pytest.approx(camera_to_mitsuba(src)["fov"])

@@ -136,9 +136,14 @@ def edit_cameras(edit: Edit, cameras: list[Camera] | None) -> list[Camera]:
                 raise PipelineError(f"cameras.views: {v['name']}: no view {v['from_view']!r} in the cameras file",
                                     edit.path)
             src = found[0]
+            # One scale for both axes (Mitsuba's pixels are square): the view's field of view along x, its
+            # principal point's offset from the image centre scaled alike; an aspect ratio other than the
+            # source's (the toy's undistorted 638x478 views at 320x240) crops or extends along y.
+            scale = w / src.width
             Kv = src.K.copy()
-            Kv[0] *= w / src.width
-            Kv[1] *= h / src.height
+            Kv[:2, :2] *= scale
+            Kv[0, 2] = w / 2 + (src.K[0, 2] - src.width / 2) * scale
+            Kv[1, 2] = h / 2 + (src.K[1, 2] - src.height / 2) * scale
             out.append(Camera(v["name"], w, h, Kv, src.R, src.t))
         else:
             out.append(placed(v["name"], v["position"], v["target"]))
