@@ -418,7 +418,7 @@ rerender:
   depth_tolerance: 0.05
   dielectric_depth: 12
   pilot_spp: 2
-  noise_psnr_db: 36.0
+  noise_psnr_db: 40.0
   min_spp: 4
   max_spp: 64
   caustic_spp_factor: 2.0

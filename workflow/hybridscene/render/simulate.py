@@ -64,10 +64,11 @@ class RerenderParams:
         "+4 lost 3.3 dB, +8 0.8 dB, +12 0.4 dB, +16 the same, at 7 s per frame each)", minimum=0)
     pilot_spp: int = param(2, "samples per pixel of each of the two pilot renders that measure the noise",
                            minimum=1)
-    noise_psnr_db: float = param(36.0, "noise target before denoising (PSNR of the display image against its "
+    noise_psnr_db: float = param(40.0, "noise target before denoising (PSNR of the display image against its "
                                        "expectation, dB) that sets the spp (measured on the toy's camera_path edit: "
-                                       "33 dB gave 32 spp and 1.35 dB below the reference after OIDN, 64 spp 0.6 "
-                                       "dB)", exclusive_minimum=0)
+                                       "true asset, 33 dB gave 32 spp and 1.35 dB below the reference after OIDN, "
+                                       "64 spp 0.6 dB; estimated asset, 36 dB gave 22 spp and 3.94 dB below the full "
+                                       "setting)", exclusive_minimum=0)
     min_spp: int = param(4, "fewest samples per pixel of the chosen setting", minimum=1)
     max_spp: int = param(64, "most samples per pixel of the chosen setting: the measured threshold below which "
                              "OIDN helps (render.denoise_below_spp)", minimum=1)
