@@ -1,5 +1,6 @@
 """Memory and time per stage against the number of views: the toy scene at 24, 96 and 200 views of a cheap
-configuration (160x120, 2 spp), each run by Snakemake in its own folder, then per rule the peak RSS (the
+configuration (320x240, 2 spp; at 160x120 SfM registered 7 of 21 train views of the 24-view ring), each run by
+Snakemake in its own folder, then per rule the peak RSS (the
 largest ``max_rss`` of its jobs' benchmark files), the jobs and their summed wall seconds.
 
     .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json]
@@ -56,6 +57,7 @@ def main() -> None:
     ap.add_argument("--views", type=int, nargs="+", default=[24, 96, 200])
     ap.add_argument("--target", default="report/texture.json")
     ap.add_argument("--cores", default="2")
+    ap.add_argument("--size", type=int, nargs=2, default=[320, 240], metavar=("WIDTH", "HEIGHT"))
     ap.add_argument("--table", type=Path, help="only print the table of this finished scene folder")
     args = ap.parse_args()
     if args.table:
@@ -67,15 +69,18 @@ def main() -> None:
     tables = {}
     for n in args.views:
         scene = f"toy_scale_{n}"
-        work = args.work / scene
+        work = args.work.resolve() / scene
         work.mkdir(parents=True, exist_ok=True)
         cfg = work / "scale.yaml"
         cfg.write_text(yaml.safe_dump({"scenes": {scene: {
             "kind": "toy", "description": str(REPO / "resources/scenes/toy/scene.yaml"),
-            "overrides": {"camera_rig": {"n_views": n, "width": 160, "height": 120}, "render": {"spp": 2}}}}}))
-        subprocess.run([sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "--directory", str(work),
-                        "--workflow-profile", str(REPO / "profiles/local"), "--cores", args.cores, "--configfile",
-                        str(REPO / "config/config.yaml"), str(cfg), f"results/{scene}/{args.target}"], check=True)
+            "overrides": {"camera_rig": {"n_views": n, "width": args.size[0], "height": args.size[1]},
+                          "render": {"spp": 2}}}}}))
+        # The target first: --configfile takes every value after it.
+        subprocess.run([sys.executable, "-m", "snakemake", f"results/{scene}/{args.target}", "-s",
+                        str(REPO / "Snakefile"), "--directory", str(work), "--workflow-profile",
+                        str(REPO / "profiles/local"), "--cores", args.cores, "--configfile",
+                        str(REPO / "config/config.yaml"), str(cfg)], check=True)
         tables[n] = stage_table(work / "results" / scene)
     text = markdown(tables)
     (args.work / "scale.md").write_text(text + "\n")

@@ -1937,7 +1937,7 @@ properties:
         description: 'noise target before denoising (PSNR of the display image against its expectation, dB) that
           sets the spp (measured on the toy''s camera_path edit: true asset, 33 dB gave 32 spp and 1.35 dB below
           the reference after OIDN, 64 spp 0.6 dB; estimated asset, 36 dB gave 22 spp and 3.94 dB below the full
-          setting)'
+          setting, 40 dB 56 spp and 2.54 dB)'
         type: number
         exclusiveMinimum: 0
         default: 40.0
