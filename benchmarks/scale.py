@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,8 +22,13 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 
 
+PEAK = re.compile(r"finished in [0-9.]+ s, peak RSS ([0-9.]+) MB")
+
+
 def stage_table(scene_dir: Path) -> dict[str, dict]:
-    """rule -> {"jobs", "wall_s", "max_rss_mb"} from ``scene_dir/benchmarks`` (per-view rules: one folder)."""
+    """rule -> {"jobs", "wall_s", "max_rss_mb"} from ``scene_dir/benchmarks`` (per-view rules: one folder). The
+    peak RSS of a job is the stage's own figure (the last line of its log under ``scene_dir/logs``, the same path:
+    exact) where the log has it, else the benchmark's ``max_rss`` (sampled every 0.5 s, after 30 s every 30 s)."""
     rows: dict[str, dict] = {}
     for tsv in sorted((scene_dir / "benchmarks").rglob("*.tsv")):
         rel = tsv.relative_to(scene_dir / "benchmarks")
@@ -33,7 +39,10 @@ def stage_table(scene_dir: Path) -> dict[str, dict]:
         r["jobs"] += 1
         r["wall_s"] += float(rec["s"])
         rss = rec.get("max_rss", "NA")
-        r["max_rss_mb"] = max(r["max_rss_mb"], float(rss) if rss not in ("NA", "-", "") else 0.0)
+        sampled = float(rss) if rss not in ("NA", "-", "") else 0.0
+        log = scene_dir / "logs" / rel.with_suffix(".log")
+        exact = PEAK.findall(log.read_text(errors="replace")) if log.is_file() else []
+        r["max_rss_mb"] = max(r["max_rss_mb"], float(exact[-1]) if exact else sampled)
     return rows
 
 

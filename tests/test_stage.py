@@ -93,3 +93,22 @@ def _help() -> str:
     with contextlib.redirect_stdout(buf), pytest.raises(SystemExit):
         stage.run_cli(lambda out, params: None, P, inputs=(), outputs=("out",), argv=["--help"])
     return buf.getvalue()
+
+
+def test_finished_line_reports_the_peak_memory(tmp_path, caplog):
+    """A stage's last log line has its time and its exact peak RSS, at least the memory it allocated
+    (benchmarks/scale.py reads it; Snakemake's benchmark samples too rarely to see a short job's peak)."""
+    import logging
+    import re
+
+    import numpy as np
+
+    def main() -> None:
+        big = np.ones(64 * 2**20 // 8)  # 64 MB, touched
+        assert big.sum() > 0
+
+    with caplog.at_level(logging.INFO, logger="hybridscene"):
+        stage._guard(main, "main")  # what run_cli and run_snakemake call
+    line = [r.getMessage() for r in caplog.records if "finished in" in r.getMessage()][-1]
+    peak = float(re.search(r"peak RSS (\d+) MB", line).group(1))
+    assert peak >= 64 and peak == pytest.approx(stage.peak_rss_mb(), abs=1)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import resource
 import sys
 import time
 import typing
@@ -60,7 +61,13 @@ def _guard(fn: Callable[[], None], name: str) -> None:
         log.error("%s failed: %s", name, message)
         print(f"error: {message}", file=sys.stderr)
         sys.exit(1)
-    log.info("%s finished in %.1f s", name, time.perf_counter() - start)
+    log.info("%s finished in %.1f s, peak RSS %.0f MB", name, time.perf_counter() - start, peak_rss_mb())
+
+
+def peak_rss_mb() -> float:
+    """The largest resident set size of this process so far (MB; Linux reports ``ru_maxrss`` in KiB): exact,
+    unlike Snakemake's benchmark, which samples the job every 0.5 s and after 30 s every 30 s."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run_snakemake(main: Callable, params_cls, smk) -> None:
