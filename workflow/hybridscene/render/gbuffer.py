@@ -24,6 +24,8 @@ def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
     (N, 3) world geometric normal, ``uv`` (N, 2) in the project's (s, t up) convention. Misses are 0.
     """
     mi = use_mitsuba()
+    import drjit as dr
+
     if not mi.variant().startswith(("llvm_", "cuda_")):
         raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
                             f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
@@ -35,12 +37,16 @@ def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
     ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
     pi = scene.ray_intersect_preliminary(ray, coherent=True)
     si = pi.compute_surface_interaction(ray, mi.RayFlags.All)
-    valid = np.array(si.is_valid(), dtype=bool).reshape(n)
+    # One kernel for every output: each conversion to numpy below would otherwise evaluate its own variable,
+    # tracing the intersection again.
+    hits = [pi.shape == mi.ShapePtr(shape) for shape in scene.shapes()]
+    valid_mask = si.is_valid()
+    dr.eval(valid_mask, si.t, si.uv, si.p, si.sh_frame.n, si.n, pi.prim_index, pi.prim_uv, *hits)
+    valid = np.array(valid_mask, dtype=bool).reshape(n)
 
     shape_idx = np.full(n, -1, np.int32)
-    for k, shape in enumerate(scene.shapes()):
-        hit = np.array(pi.shape == mi.ShapePtr(shape), dtype=bool).reshape(n)  # a Bool mask (Dr.Jit >= 1.0)
-        shape_idx[hit & valid] = k
+    for k, hit in enumerate(hits):
+        shape_idx[np.array(hit, dtype=bool).reshape(n) & valid] = k  # a Bool mask (Dr.Jit >= 1.0)
 
     def vec(x, dims):
         return np.stack([np.array(x[i], dtype=np.float32).reshape(n) for i in range(dims)], axis=1)
