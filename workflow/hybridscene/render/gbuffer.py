@@ -106,7 +106,11 @@ def render_depth(scene, camera: Camera) -> np.ndarray:
     o = [float(c) for c in camera.center]
     pi = scene.ray_intersect_preliminary(mi.Ray3f(mi.Point3f(*o), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2])),
                                          coherent=True)
-    valid = np.array(pi.is_valid(), dtype=bool).reshape(-1)
+    import drjit as dr
+
+    hit = pi.is_valid()
+    dr.eval(hit, pi.t)  # one kernel for both (see cast_rays)
+    valid = np.array(hit, dtype=bool).reshape(-1)
     t = np.array(pi.t, dtype=np.float64).reshape(-1)
     depth = np.where(valid, np.nan_to_num(t, posinf=0.0) * (dirs @ camera.forward), 0.0)
     return depth.astype(np.float32).reshape(h, w)
