@@ -12,17 +12,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import re
 import subprocess
 import sys
 from pathlib import Path
 
 import yaml
+from hybridscene.core.stage import logged_peak_rss_mb
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-PEAK = re.compile(r"finished in [0-9.]+ s, peak RSS ([0-9.]+) MB")
 
 
 def stage_table(scene_dir: Path) -> dict[str, dict]:
@@ -41,8 +38,8 @@ def stage_table(scene_dir: Path) -> dict[str, dict]:
         rss = rec.get("max_rss", "NA")
         sampled = float(rss) if rss not in ("NA", "-", "") else 0.0
         log = scene_dir / "logs" / rel.with_suffix(".log")
-        exact = PEAK.findall(log.read_text(errors="replace")) if log.is_file() else []
-        r["max_rss_mb"] = max(r["max_rss_mb"], float(exact[-1]) if exact else sampled)
+        exact = logged_peak_rss_mb(log.read_text(errors="replace")) if log.is_file() else None
+        r["max_rss_mb"] = max(r["max_rss_mb"], exact if exact is not None else sampled)
     return rows
 
 

@@ -99,7 +99,6 @@ def test_finished_line_reports_the_peak_memory(tmp_path, caplog):
     """A stage's last log line has its time and its exact peak RSS, at least the memory it allocated
     (benchmarks/scale.py reads it; Snakemake's benchmark samples too rarely to see a short job's peak)."""
     import logging
-    import re
 
     import numpy as np
 
@@ -109,6 +108,6 @@ def test_finished_line_reports_the_peak_memory(tmp_path, caplog):
 
     with caplog.at_level(logging.INFO, logger="hybridscene"):
         stage._guard(main, "main")  # what run_cli and run_snakemake call
-    line = [r.getMessage() for r in caplog.records if "finished in" in r.getMessage()][-1]
-    peak = float(re.search(r"peak RSS (\d+) MB", line).group(1))
-    assert peak >= 64 and peak == pytest.approx(stage.peak_rss_mb(), abs=1)
+    peak = stage.logged_peak_rss_mb("\n".join(r.getMessage() for r in caplog.records))
+    assert peak is not None and peak >= 64 and peak == pytest.approx(stage.peak_rss_mb(), abs=1)
+    assert stage.logged_peak_rss_mb("main failed: disk full") is None

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import re
 import resource
 import sys
 import time
@@ -64,10 +65,21 @@ def _guard(fn: Callable[[], None], name: str) -> None:
     log.info("%s finished in %.1f s, peak RSS %.0f MB", name, time.perf_counter() - start, peak_rss_mb())
 
 
+# The last line of a stage's log (:func:`_guard`), as :func:`logged_peak_rss_mb` reads it back.
+_FINISHED = re.compile(r"finished in [0-9.]+ s, peak RSS ([0-9.]+) MB")
+
+
 def peak_rss_mb() -> float:
     """The largest resident set size of this process so far (MB; Linux reports ``ru_maxrss`` in KiB): exact,
     unlike Snakemake's benchmark, which samples the job every 0.5 s and after 30 s every 30 s."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def logged_peak_rss_mb(log_text: str) -> float | None:
+    """The peak RSS (MB) a stage logged on its last line (:func:`_guard`), or None when the text has none (a
+    failed job, or a log written before stages logged it)."""
+    found = _FINISHED.findall(log_text)
+    return float(found[-1]) if found else None
 
 
 def run_snakemake(main: Callable, params_cls, smk) -> None:
