@@ -97,6 +97,8 @@ def render_depth(scene, camera: Camera) -> np.ndarray:
     surface, 0 where no hit. The ``depth`` of :func:`render_gbuffer` from a preliminary intersection only
     (no surface interaction, no per-shape lookup): measured about 4x faster at 640x480."""
     mi = use_mitsuba()
+    import drjit as dr
+
     if not mi.variant().startswith(("llvm_", "cuda_")):
         raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
                             f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
@@ -106,8 +108,6 @@ def render_depth(scene, camera: Camera) -> np.ndarray:
     o = [float(c) for c in camera.center]
     pi = scene.ray_intersect_preliminary(mi.Ray3f(mi.Point3f(*o), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2])),
                                          coherent=True)
-    import drjit as dr
-
     hit = pi.is_valid()
     dr.eval(hit, pi.t)  # one kernel for both (see cast_rays)
     valid = np.array(hit, dtype=bool).reshape(-1)
