@@ -17,7 +17,7 @@ from ..core.cameras import Camera
 from ..core.image_io import GroundTruthView
 from ..core.pixels import pixel_grid
 from .scene import denoise, sensor_dict
-from .variant import use_mitsuba
+from .variant import use_mitsuba, use_vectorized_mitsuba
 
 log = logging.getLogger(__name__)
 
@@ -102,12 +102,7 @@ def mesh_view_maps(scene, camera: Camera, mesh_index: int) -> MeshViewMaps:
     evaluated at the hits (Mitsuba's bilinear bitmap lookup, the twin of :func:`sample_atlas`)."""
     import drjit as dr
 
-    mi = use_mitsuba()
-    if not mi.variant().startswith(("llvm_", "cuda_")):
-        from ..core.errors import PipelineError
-
-        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
-                            f"got {mi.variant()}")
+    mi = use_vectorized_mitsuba()
     shape = scene.shapes()[mesh_index]
     bsdf = shape.bsdf()
     if not hasattr(bsdf, "m_diffuse"):

@@ -9,9 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.cameras import Camera
-from ..core.errors import PipelineError
 from ..core.pixels import pixel_grid
-from .variant import use_mitsuba
+from .variant import use_vectorized_mitsuba
 
 
 def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
@@ -23,12 +22,9 @@ def cast_rays(scene, origins: np.ndarray, directions: np.ndarray) -> dict:
     ``scene.shapes()`` (-1 none), ``position`` (N, 3), ``normal`` (N, 3) world shading normal, ``geo_normal``
     (N, 3) world geometric normal, ``uv`` (N, 2) in the project's (s, t up) convention. Misses are 0.
     """
-    mi = use_mitsuba()
+    mi = use_vectorized_mitsuba()
     import drjit as dr
 
-    if not mi.variant().startswith(("llvm_", "cuda_")):
-        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
-                            f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
     o = np.ascontiguousarray(np.asarray(origins, np.float32).reshape(-1, 3))
     d = np.ascontiguousarray(np.asarray(directions, np.float32).reshape(-1, 3))
     n = len(d)
@@ -96,12 +92,9 @@ def render_depth(scene, camera: Camera) -> np.ndarray:
     """(H, W) float32 depth of ``camera`` through its pixel centres: z along the camera axis (m) of the first
     surface, 0 where no hit. The ``depth`` of :func:`render_gbuffer` from a preliminary intersection only
     (no surface interaction, no per-shape lookup): measured about 4x faster at 640x480."""
-    mi = use_mitsuba()
+    mi = use_vectorized_mitsuba()
     import drjit as dr
 
-    if not mi.variant().startswith(("llvm_", "cuda_")):
-        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
-                            f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
     w, h = int(camera.width), int(camera.height)
     dirs = camera.pixel_rays(pixel_grid(w, h))
     d = np.ascontiguousarray(dirs, np.float32)

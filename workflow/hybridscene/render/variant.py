@@ -249,3 +249,13 @@ def use_mitsuba(preference: tuple[str, ...] = DEFAULT_PREFERENCE):
     except (ImportError, RuntimeError, AttributeError) as e:
         raise PipelineError(f"cannot set Mitsuba variant {name}: {e}") from None
     return mi
+
+
+def use_vectorized_mitsuba(preference: tuple[str, ...] = DEFAULT_PREFERENCE):
+    """:func:`use_mitsuba`, requiring a vectorized variant (``llvm_`` or ``cuda_``: one call casts every ray);
+    raises :class:`PipelineError` on ``scalar_rgb``."""
+    mi = use_mitsuba(preference)
+    if not mi.variant().startswith(("llvm_", "cuda_")):
+        raise PipelineError(f"ray casting needs a vectorized Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), "
+                            f"got {mi.variant()}; install LLVM >= 16 (e.g. apt-get install libllvm19)")
+    return mi
