@@ -279,7 +279,8 @@ def _rules() -> dict[str, dict]:
 def test_gpu_use_is_found_statically():
     scripts = REPO / "workflow" / "scripts"
     assert "estimate_depth" in gpu_use(scripts / "estimate_depth.py")
-    assert "use_mitsuba" in gpu_use(scripts / "texture_mesh.py")
+    texturing = gpu_use(scripts / "texture_mesh.py")  # Mitsuba/Dr.Jit reached through the baker's ray casts
+    assert texturing.startswith(("import mitsuba", "import drjit")) and texturing.endswith("<- texture_mesh.py")
     assert gpu_use(scripts / "decode_image.py") is None
     assert gpu_use(scripts / "run_sfm.py") is None  # pycolmap on the CPU
 
