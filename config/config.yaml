@@ -134,8 +134,11 @@ fuse_depth:
   max_reproj_error: 2.0
   max_depth_error: 0.01
   max_normal_error: 10.0
+  check_num_images: 50
   overlap_samples: 300
+  overlap_points_per_pair: 10
   seed: 0
+  cache_gb: 0.5
 mesh_points:
   depth: 9
   samples_per_node: 1.5

@@ -505,15 +505,33 @@ properties:
         description: degrees between the normals of pixels of one point
         type: number
         default: 10.0
+      check_num_images:
+        description: overlapping views fusion checks for each view's pixels (the most overlapping, as the workspace's
+          sparse points rank them)
+        type: integer
+        minimum: 1
+        default: 50
       overlap_samples:
         description: pixels sampled per view to tell fusion which views overlap
         type: integer
         minimum: 1
         default: 300
+      overlap_points_per_pair:
+        description: 'sparse points written for a fully overlapping view pair (fewer for less overlap): the resolution
+          of fusion''s overlap ranking'
+        type: integer
+        minimum: 1
+        default: 10
       seed:
         description: seed of the overlap sampling
         type: integer
         default: 0
+      cache_gb:
+        description: GB of views (image, depth, normals) fusion keeps in memory; it reads the others when it needs
+          them, so memory does not grow with the view count
+        type: number
+        exclusiveMinimum: 0
+        default: 0.5
   mesh_points:
     description: The global mesh from the fused points (screened Poisson, cleaning, decimation).
     type: object

@@ -320,7 +320,8 @@ cams = [Camera(f"v{i}", W, H, intrinsics_from_fov(W, H, 60), np.eye(3), [-0.3 * 
 zs = [(3.0 + 0.003 * rng.standard_normal((H, W))).astype(np.float32) for _ in cams]
 ns = [np.broadcast_to(np.float32([0, 0, -1]), (H, W, 3)).copy() for _ in cams]
 ws = Path(tempfile.mkdtemp(dir=sys.argv[1]))
-write_workspace(ws / "dense", cams, [np.full((H, W, 3), 128, np.uint8)] * len(cams), zs, ns, seed=0)
+views = {c.name: (np.full((H, W, 3), 128, np.uint8), z, n) for c, z, n in zip(cams, zs, ns)}
+write_workspace(ws / "dense", cams, lambda c: views[c.name], seed=0)
 run_fusion(ws / "dense", ws / "fused.ply")
 c = read_ply(ws / "fused.ply")
 print(len(c.vertices), hashlib.sha256(c.vertices.tobytes() + c.normals.tobytes()).hexdigest())
@@ -343,3 +344,34 @@ def test_fusion_is_reproducible_across_processes(repo, tmp_path):
         outs.append(res.stdout.split()[-2:])
     assert outs[0] == outs[1], outs
     assert int(outs[0][0]) > 1000
+
+
+def test_overlap_tracks_rank_view_pairs_by_overlap_reading_one_map_at_a_time():
+    """8 views along a line over a plane at z = 3 m: each view writes two-view points only with its
+    ``max_views`` most overlapping neighbours (the nearest), fewer for less overlap; each depth map is asked
+    for twice and never kept (the workspace no longer grows with views squared: 9 million observations at
+    175 views before)."""
+    from hybridscene.core.cameras import Camera, intrinsics_from_fov
+    from hybridscene.geometry.colmap_dense import overlap_tracks
+
+    W, H = 96, 72
+    cams = [Camera(f"v{i}", W, H, intrinsics_from_fov(W, H, 60), np.eye(3), [-0.4 * i, 0, 0]) for i in range(8)]
+    calls = []
+
+    def depth_of(i):
+        calls.append(i)
+        return np.full((H, W), 3.0, np.float32)
+
+    points, tracks = overlap_tracks(cams, depth_of, samples=200, max_views=3, points_per_pair=10, seed=0)
+    assert sorted(calls) == sorted(list(range(8)) * 2)
+    assert len(tracks) == len(points) <= 8 * 3 * 10
+    partners: dict[int, dict[int, int]] = {}
+    for p, track in zip(points, tracks):
+        assert len(track) == 2
+        for view, x, y in track:
+            uv, z = cams[view].project(p[None])
+            assert z[0] == pytest.approx(3.0) and np.allclose(uv[0], [x, y], atol=1e-6)
+        partners.setdefault(track[0][0], {}).setdefault(track[1][0], 0)
+        partners[track[0][0]][track[1][0]] += 1
+    assert set(partners[0]) == {1, 2, 3} and set(partners[4]) in ({2, 3, 5}, {3, 5, 6})
+    assert partners[0][1] > partners[0][2] > partners[0][3] >= 1

@@ -111,3 +111,20 @@ def test_finished_line_reports_the_peak_memory(tmp_path, caplog):
     peak = stage.logged_peak_rss_mb("\n".join(r.getMessage() for r in caplog.records))
     assert peak is not None and peak >= 64 and peak == pytest.approx(stage.peak_rss_mb(), abs=1)
     assert stage.logged_peak_rss_mb("main failed: disk full") is None
+
+
+def test_peak_memory_is_the_jobs_own_not_its_parents(repo):
+    """A job started by a big process (Snakemake's, which grows with the DAG) reports its own peak: getrusage's
+    ru_maxrss survives fork + exec and reported the parent's size instead."""
+    import os
+    import subprocess
+    import sys
+
+    parent = bytearray(400 * 2**20)
+    parent[::4096] = b"\1" * len(parent[::4096])  # 400 MB resident in this process
+    res = subprocess.run([sys.executable, "-c", "from hybridscene.core.stage import peak_rss_mb; print(peak_rss_mb())"],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(repo / "workflow")})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert 5 < float(res.stdout) < 300, res.stdout
+    del parent

@@ -36,27 +36,29 @@ def main(cameras: str, images: str, depths: str, fused: str, params: Params) -> 
     nx ny nz world normals, red green blue sRGB). Views without a depth file are skipped (logged)."""
     cams = load_cameras(cameras)
     dfolder, ifolder = Path(depths), Path(images)
-    used, imgs, zs, ns = [], [], [], []
+    used = []
     for c in cams:
-        path = dfolder / f"{c.name}.exr"
-        if not path.exists():
-            log.warning("%s: no depth map %s, skipped", c.name, path)
-            continue
-        dm = read_depth(path, c, normals=True)
-        used.append(c)
-        zs.append(dm.z)
-        ns.append(dm.normals)
-        imgs.append(_colours(ifolder, c))
+        if (dfolder / f"{c.name}.exr").exists():
+            used.append(c)
+        else:
+            log.warning("%s: no depth map %s, skipped", c.name, dfolder / f"{c.name}.exr")
     if len(used) < 2:
         raise PipelineError(f"fusion needs depth maps of >= 2 views, found {len(used)}", depths)
+
+    def load_view(c):  # one view at a time: the workspace is written view by view (write_workspace)
+        dm = read_depth(dfolder / f"{c.name}.exr", c, normals=True)
+        return _colours(ifolder, c), dm.z, dm.normals
+
     out = Path(fused)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.stem}.fusion-", dir=out.parent))
     try:
-        write_workspace(work / "dense", used, imgs, zs, ns, overlap_samples=params.overlap_samples,
-                        overlap_tol=params.max_depth_error, seed=params.seed)
+        write_workspace(work / "dense", used, load_view, overlap_samples=params.overlap_samples,
+                        overlap_tol=params.max_depth_error, seed=params.seed,
+                        overlap_views=params.check_num_images,
+                        overlap_points_per_pair=params.overlap_points_per_pair)
         run_fusion(work / "dense", work / "fused.ply", params.min_num_pixels, params.max_reproj_error,
-                   params.max_depth_error, params.max_normal_error)  # 1 thread: reproducible (run_fusion)
+                   params.max_depth_error, params.max_normal_error, params.check_num_images, params.cache_gb)  # 1 thread: reproducible (run_fusion)
         cloud = read_ply(work / "fused.ply")
         if len(cloud.vertices) == 0:
             raise PipelineError("stereo fusion produced no points (depth maps inconsistent?)", depths)

@@ -70,8 +70,21 @@ _FINISHED = re.compile(r"finished in [0-9.]+ s, peak RSS ([0-9.]+) MB")
 
 
 def peak_rss_mb() -> float:
-    """The largest resident set size of this process so far (MB; Linux reports ``ru_maxrss`` in KiB): exact,
-    unlike Snakemake's benchmark, which samples the job every 0.5 s and after 30 s every 30 s."""
+    """The largest resident set size of this process so far (MB): exact, unlike Snakemake's benchmark, which
+    samples the job every 0.5 s and after 30 s every 30 s.
+
+    Linux: ``VmHWM`` of ``/proc/self/status``, the high-water mark of this program's own memory.
+    ``getrusage``'s ``ru_maxrss`` is not that: it survives ``fork`` + ``exec``, so a job started by Snakemake
+    reported at least Snakemake's own size (measured: a one-image job logged 168, 216 and 377 MB under DAGs
+    of 24, 96 and 200 views; a 14 MB process started by a 513 MB one reports 513). Elsewhere ``ru_maxrss``
+    (KiB), an upper bound."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 

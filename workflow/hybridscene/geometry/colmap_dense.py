@@ -21,8 +21,9 @@ i.e. it puts pixel centres at integer coordinates, whereas the project puts them
 that fused points land where the project's cameras put them.
 
 Fusion also needs to know which views overlap: COLMAP derives that from shared sparse points
-(``Model::GetMaxOverlappingImages``). The workspace's ``points3D.txt`` holds points sampled from the depth
-maps themselves, each observed by the views whose depth maps agree with it (:func:`overlap_tracks`).
+(``Model::GetMaxOverlappingImages``). The workspace's ``points3D.txt`` holds two-view points sampled from the
+depth maps themselves, as many per view pair as ranks the pairs by how much their depth maps agree
+(:func:`overlap_tracks`).
 
 ``pycolmap.patch_match_stereo`` (COLMAP's PatchMatch) needs a CUDA build of pycolmap (the PyPI wheels are
 CPU-only; :func:`patch_match_available` says whether this one has it) and processes all views of a workspace
@@ -35,6 +36,7 @@ leaves are read by :func:`read_colmap_array`. The pipeline uses the plane sweep 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,41 +97,65 @@ def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
-def overlap_tracks(cameras: list[Camera], depths: list[np.ndarray], samples: int = 300,
-                   rel_tol: float = 0.01, seed: int = 0) -> tuple[np.ndarray, list[list[tuple[int, float, float]]]]:
-    """Sparse points that tell COLMAP's fusion which views overlap.
+def overlap_tracks(cameras: list[Camera], depth_of: Callable[[int], np.ndarray], samples: int = 300,
+                   rel_tol: float = 0.01, seed: int = 0, max_views: int = 50,
+                   points_per_pair: int = 10) -> tuple[np.ndarray, list[list[tuple[int, float, float]]]]:
+    """Sparse points that tell COLMAP's fusion which views overlap, as few as that needs.
 
-    For each view, ``samples`` seeded random valid pixels of its (H, W) depth map (z, m; 0 = none) become
-    world points; a point is observed by every view that sees it in front, inside the image, with a depth
-    map value within ``rel_tol`` (relative) of its own depth. Returns ((P, 3) world points, per point the
-    list of (view index, x, y) observations in the project's pixel convention), only points seen by >= 2 views.
+    ``depth_of(i)``: the (H, W) depth map (z, m; 0 = none) of view ``i``, asked for twice per view and never
+    kept, so one map is in memory at a time. For each view, ``samples`` seeded random valid pixels become
+    world points; view ``j`` sees such a point when it is in front, inside the image, with a depth map value
+    within ``rel_tol`` (relative) of its own depth. The overlap of view ``i`` with ``j`` is the fraction
+    ``f`` of ``i``'s points that ``j`` sees; for each view's ``max_views`` most overlapping others
+    (COLMAP's fusion checks that many, ``check_num_images``) this writes ``max(1, round(f *
+    points_per_pair))`` two-view points of ``i`` seen by ``j``, so COLMAP, which ranks views by shared
+    points, ranks them by overlap. (One point per sample with every view that sees it would make the model,
+    and COLMAP's pair counting, grow with views squared: 9 million observations at 175 views.)
+
+    Returns ((P, 3) world points, per point its two (view index, x, y) observations in the project's pixel
+    convention, the sampling view first).
     """
     rng = np.random.default_rng(seed)
-    points, tracks = [], []
-    for i, (cam, d) in enumerate(zip(cameras, depths)):
+    n = len(cameras)
+    worlds, owners, pxs = [], [], []
+    for i, cam in enumerate(cameras):
+        d = depth_of(i)
         ys, xs = np.nonzero(d > 0)
         if len(ys) == 0:
             continue
         pick = rng.choice(len(ys), size=min(samples, len(ys)), replace=False)
         px = np.stack([xs[pick] + 0.5, ys[pick] + 0.5], axis=1)
-        z = d[ys[pick], xs[pick]].astype(np.float64)
-        world = cam.unproject(px, z)
-        obs = [[(i, float(a), float(b))] for a, b in px]
-        for j, (cj, dj) in enumerate(zip(cameras, depths)):
-            if j == i:
-                continue
-            uv, zj = cj.project(world)
-            col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
-            inside = (zj > 0) & (col >= 0) & (row >= 0) & (col < dj.shape[1]) & (row < dj.shape[0])
-            dval = np.zeros(len(world))
-            dval[inside] = dj[row[inside], col[inside]]
-            ok = inside & (dval > 0) & (np.abs(dval - zj) <= rel_tol * np.maximum(zj, 1e-9))
-            for k in np.nonzero(ok)[0]:
-                obs[k].append((j, float(uv[k, 0]), float(uv[k, 1])))
-        keep = [k for k in range(len(world)) if len(obs[k]) >= 2]
-        points += [world[k] for k in keep]
-        tracks += [obs[k] for k in keep]
-    return (np.array(points, np.float64).reshape(-1, 3), tracks)
+        worlds.append(cam.unproject(px, d[ys[pick], xs[pick]].astype(np.float64)))
+        owners.append(np.full(len(px), i))
+        pxs.append(px)
+    if not worlds:
+        return np.zeros((0, 3)), []
+    world, owner, px = np.concatenate(worlds), np.concatenate(owners), np.concatenate(pxs)
+    sampled = np.bincount(owner, minlength=n)
+    seen = np.zeros((n, n), np.int64)  # seen[i, j]: points of view i that view j sees
+    first: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # (i, j) -> first points, their uv in j
+    for j, cj in enumerate(cameras):
+        dj = depth_of(j)
+        uv, zj = cj.project(world)
+        col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+        inside = (owner != j) & (zj > 0) & (col >= 0) & (row >= 0) & (col < dj.shape[1]) & (row < dj.shape[0])
+        dval = np.zeros(len(world))
+        dval[inside] = dj[row[inside], col[inside]]
+        ok = np.nonzero(inside & (dval > 0) & (np.abs(dval - zj) <= rel_tol * np.maximum(zj, 1e-9)))[0]
+        seen[:, j] = np.bincount(owner[ok], minlength=n)
+        for i in np.nonzero(seen[:, j])[0]:
+            k = ok[owner[ok] == i][:points_per_pair]
+            first[(int(i), j)] = (k, uv[k])
+    points, tracks = [], []
+    for i in range(n):
+        others = [j for j in np.argsort(-seen[i], kind="stable")[:max_views] if seen[i, j] > 0]
+        for j in others:
+            k, uv = first[(i, int(j))]
+            m = max(1, int(round(seen[i, j] / sampled[i] * points_per_pair)))
+            for kk, (x, y) in zip(k[:m], uv[:m]):
+                points.append(world[kk])
+                tracks.append([(i, float(px[kk, 0]), float(px[kk, 1])), (int(j), float(x), float(y))])
+    return np.array(points, np.float64).reshape(-1, 3), tracks
 
 
 def write_sparse_text(folder: Path, cameras: list[Camera], points: np.ndarray,
@@ -158,33 +184,40 @@ def write_sparse_text(folder: Path, cameras: list[Camera], points: np.ndarray,
     (folder / "points3D.txt").write_text("\n".join(point_lines) + ("\n" if point_lines else ""))
 
 
-def write_workspace(workspace: str | Path, cameras: list[Camera], images_srgb: list[np.ndarray],
-                    depths: list[np.ndarray], normals_world: list[np.ndarray],
+def write_workspace(workspace: str | Path, cameras: list[Camera],
+                    load_view: Callable[[Camera], tuple[np.ndarray, np.ndarray, np.ndarray]],
                     neighbours: dict[str, list[str]] | None = None, overlap_samples: int = 300,
-                    overlap_tol: float = 0.01, seed: int = 0) -> None:
-    """Write a COLMAP dense workspace (module doc) for ``cameras`` (the metric frame).
+                    overlap_tol: float = 0.01, seed: int = 0, overlap_views: int = 50,
+                    overlap_points_per_pair: int = 10) -> None:
+    """Write a COLMAP dense workspace (module doc) for ``cameras`` (the metric frame), one view at a time.
 
-    ``images_srgb``: (H, W, 3) uint8 per view; ``depths``: (H, W) z in metres (0 = invalid) of the camera
-    size; ``normals_world``: (H, W, 3) unit world-space normals (rotated into each camera frame here).
-    ``neighbours``: sources per view for ``patch-match.cfg`` (default: COLMAP's ``__auto__, 20``).
+    ``load_view(camera)`` -> (image, depth, normals) of that view: (H, W, 3) uint8 sRGB, (H, W) z in metres
+    (0 = invalid) of the camera size, (H, W, 3) unit world-space normals (rotated into the camera frame
+    here). Each view is loaded once and written out before the next, and the overlap points are found from
+    the written depth maps (:func:`overlap_tracks`), so memory does not grow with the number of views.
+    ``neighbours``: sources per view for ``patch-match.cfg`` (default: COLMAP's ``__auto__, 20``);
+    ``overlap_*`` and ``seed``: :func:`overlap_tracks`'s ``samples``, ``rel_tol``, ``max_views``,
+    ``points_per_pair`` and ``seed``.
     """
     from ..core.image_io import write_photo
 
     ws = Path(workspace)
     for sub in ("images", "sparse", "stereo/depth_maps", "stereo/normal_maps"):
         (ws / sub).mkdir(parents=True, exist_ok=True)
-    for cam, img, d, n in zip(cameras, images_srgb, depths, normals_world):
+    depth_files = [ws / "stereo/depth_maps" / f"{cam.name}.png.geometric.bin" for cam in cameras]
+    for cam, depth_file in zip(cameras, depth_files):
+        img, d, n = load_view(cam)
         if d.shape != (cam.height, cam.width) or img.shape[:2] != d.shape or n.shape[:2] != d.shape:
             raise ValueError(f"view {cam.name}: image {img.shape}, depth {d.shape}, normal {n.shape} do not "
                              f"match the camera {cam.width}x{cam.height}")
         write_photo(ws / "images" / f"{cam.name}.png", img)
         valid = d > 0
-        write_colmap_array(ws / "stereo/depth_maps" / f"{cam.name}.png.geometric.bin",
-                           np.where(valid, d, 0.0))
+        write_colmap_array(depth_file, np.where(valid, d, 0.0))
         n_cam = (n.reshape(-1, 3) @ cam.R.T).reshape(n.shape)
         write_colmap_array(ws / "stereo/normal_maps" / f"{cam.name}.png.geometric.bin",
                            np.where(valid[..., None], n_cam, 0.0))
-    points, tracks = overlap_tracks(cameras, depths, overlap_samples, overlap_tol, seed)
+    points, tracks = overlap_tracks(cameras, lambda i: read_colmap_array(depth_files[i])[..., 0], overlap_samples,
+                                    overlap_tol, seed, overlap_views, overlap_points_per_pair)
     log.info("fusion workspace %s: %d views, %d overlap points", ws, len(cameras), len(points))
     write_sparse_text(ws / "sparse", cameras, points, tracks)
     pm = []
@@ -198,9 +231,13 @@ def write_workspace(workspace: str | Path, cameras: list[Camera], images_srgb: l
 
 def run_fusion(workspace: str | Path, output_ply: str | Path, min_num_pixels: int = 3,
                max_reproj_error: float = 2.0, max_depth_error: float = 0.01, max_normal_error: float = 10.0,
-               num_threads: int = 1) -> None:
+               check_num_images: int = 50, cache_gb: float = 0.5, num_threads: int = 1) -> None:
     """``pycolmap.stereo_fusion`` (CPU) on a workspace from :func:`write_workspace` -> PLY at ``output_ply``
     (COLMAP's PLY: x y z nx ny nz red green blue, plus a ``.vis`` file next to it).
+
+    ``cache_gb``: fusion reads each view's image, depth and normal map when it first needs them and keeps at
+    most this many GB of them (COLMAP's ``use_cache``), instead of loading every view up front; the fused
+    cloud is the same, and the memory no longer grows with the number of views.
 
     ``num_threads`` is 1 whatever the job's threads, for reproducibility: with more, COLMAP's fusion threads
     race for the pixels they fuse and every run gives another cloud (measured, 8 views of 320 x 240, fresh
@@ -215,6 +252,9 @@ def run_fusion(workspace: str | Path, output_ply: str | Path, min_num_pixels: in
     opts.max_depth_error = float(max_depth_error)
     opts.max_normal_error = float(max_normal_error)
     opts.num_threads = int(num_threads)
+    opts.check_num_images = int(check_num_images)
+    opts.use_cache = True
+    opts.cache_size = float(cache_gb)
     pycolmap.stereo_fusion(str(output_ply), str(workspace), workspace_format="COLMAP", input_type="geometric",
                            options=opts, output_type="PLY")
     if not Path(output_ply).exists():
@@ -239,5 +279,13 @@ class FusionParams:
     max_reproj_error: float = param(2.0, "pixels: reprojection tolerance when collecting pixels of one point")
     max_depth_error: float = param(0.01, "relative depth tolerance (also for the overlap graph)")
     max_normal_error: float = param(10.0, "degrees between the normals of pixels of one point")
+    check_num_images: int = param(50, "overlapping views fusion checks for each view's pixels (the most "
+                                      "overlapping, as the workspace's sparse points rank them)", minimum=1)
     overlap_samples: int = param(300, "pixels sampled per view to tell fusion which views overlap", minimum=1)
+    overlap_points_per_pair: int = param(10, "sparse points written for a fully overlapping view pair (fewer "
+                                             "for less overlap): the resolution of fusion's overlap ranking",
+                                         minimum=1)
     seed: int = param(0, "seed of the overlap sampling")
+    cache_gb: float = param(0.5, "GB of views (image, depth, normals) fusion keeps in memory; it reads the "
+                                 "others when it needs them, so memory does not grow with the view count",
+                            exclusive_minimum=0)
