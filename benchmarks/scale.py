@@ -3,7 +3,7 @@ configuration (320x240, 2 spp; at 160x120 SfM registered 7 of 21 train views of 
 Snakemake in its own folder, then per rule the peak RSS (the
 largest ``max_rss`` of its jobs' benchmark files), the jobs and their summed wall seconds.
 
-    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json]
+    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json] [--forceall]
     .venv/bin/python benchmarks/scale.py --table RUN_DIR/results/SCENE   # the table of a finished run only
 
 Writes ``<work>/scale.md`` (and prints it). Long: 200 views are 200 renders and 3 x 175 depth jobs."""
@@ -64,6 +64,9 @@ def main() -> None:
     ap.add_argument("--target", default="report/texture.json")
     ap.add_argument("--cores", default="2")
     ap.add_argument("--size", type=int, nargs=2, default=[320, 240], metavar=("WIDTH", "HEIGHT"))
+    ap.add_argument("--forceall", action="store_true",
+                    help="rerun every job (a table of one code version: after changing a stage or the "
+                         "measurement, old logs would mix in)")
     ap.add_argument("--table", type=Path, help="only print the table of this finished scene folder")
     args = ap.parse_args()
     if args.table:
@@ -86,7 +89,8 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "snakemake", f"results/{scene}/{args.target}", "-s",
                         str(REPO / "Snakefile"), "--directory", str(work), "--workflow-profile",
                         str(REPO / "profiles/local"), "--cores", args.cores, "--configfile",
-                        str(REPO / "config/config.yaml"), str(cfg)], check=True)
+                        str(REPO / "config/config.yaml"), str(cfg)] + (["--forceall"] if args.forceall else []),
+                       check=True)
         tables[n] = stage_table(work / "results" / scene)
     text = markdown(tables)
     (args.work / "scale.md").write_text(text + "\n")
