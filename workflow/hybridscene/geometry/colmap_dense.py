@@ -143,8 +143,9 @@ def overlap_tracks(cameras: list[Camera], depth_of: Callable[[int], np.ndarray],
         dval[inside] = dj[row[inside], col[inside]]
         ok = np.nonzero(inside & (dval > 0) & (np.abs(dval - zj) <= rel_tol * np.maximum(zj, 1e-9)))[0]
         seen[:, j] = np.bincount(owner[ok], minlength=n)
+        starts = np.searchsorted(owner[ok], np.arange(n))  # owner is sorted: view i's points are one run of ok
         for i in np.nonzero(seen[:, j])[0]:
-            k = ok[owner[ok] == i][:points_per_pair]
+            k = ok[starts[i]:starts[i] + min(points_per_pair, seen[i, j])]
             first[(int(i), j)] = (k, uv[k])
     points, tracks = [], []
     for i in range(n):
