@@ -3,7 +3,8 @@ configuration (320x240, 2 spp; at 160x120 SfM registered 7 of 21 train views of 
 Snakemake in its own folder, then per rule the peak RSS (the
 largest ``max_rss`` of its jobs' benchmark files), the jobs and their summed wall seconds.
 
-    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json] [--forceall]
+    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json] \
+        [--forceall]
     .venv/bin/python benchmarks/scale.py --table RUN_DIR/results/SCENE   # the table of a finished run only
 
 Writes ``<work>/scale.md`` (and prints it). Long: 200 views are 200 renders and 3 x 175 depth jobs."""

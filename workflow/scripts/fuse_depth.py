@@ -57,8 +57,9 @@ def main(cameras: str, images: str, depths: str, fused: str, params: Params) -> 
                         overlap_tol=params.max_depth_error, seed=params.seed,
                         overlap_views=params.check_num_images,
                         overlap_points_per_pair=params.overlap_points_per_pair)
+        # 1 thread: reproducible (run_fusion)
         run_fusion(work / "dense", work / "fused.ply", params.min_num_pixels, params.max_reproj_error,
-                   params.max_depth_error, params.max_normal_error, params.check_num_images, params.cache_gb)  # 1 thread: reproducible (run_fusion)
+                   params.max_depth_error, params.max_normal_error, params.check_num_images, params.cache_gb)
         cloud = read_ply(work / "fused.ply")
         if len(cloud.vertices) == 0:
             raise PipelineError("stereo fusion produced no points (depth maps inconsistent?)", depths)
