@@ -262,6 +262,22 @@ def test_gain_compensation(mi):
     assert psnr(a * g.astype(np.float32), b, mask) > 80 and psnr(a, b, mask) < 25
 
 
+def test_gain_fitted_view_by_view_equals_the_fit_over_all_views():
+    """evaluate_texture fits the scene's gain one view at a time (memory of one view): the same gain as one fit
+    over every view's pixels, saturated pixels and masks included."""
+    from hybridscene.eval.image_metrics import RGBGainFit, rgb_gain
+
+    rng = np.random.default_rng(1)
+    views = [(rng.uniform(0, 1.2, (6, 9, 3)).astype(np.float32), rng.uniform(0, 1.2, (6, 9, 3)).astype(np.float32),
+              rng.uniform(size=(6, 9)) < 0.7) for _ in range(4)]
+    fit = RGBGainFit()
+    for rendered, target, mask in views:
+        fit.add(rendered, target, mask)
+    whole = rgb_gain(*(np.concatenate([v[i] for v in views]) for i in range(3)))
+    np.testing.assert_allclose(fit.gain(), whole, rtol=1e-12)
+    assert np.all(RGBGainFit().gain() == 1.0)  # no pixels: gain 1
+
+
 @pytest.mark.requires_vectorized
 def test_holes_degenerate_faces_finite(mi, tmp_path, load_stage):
     mesh = cube(4)

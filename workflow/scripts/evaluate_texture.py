@@ -12,7 +12,7 @@ from hybridscene.core.files import write_json
 from hybridscene.core.image_io import read_ground_truth, read_rgb, read_texture, write_preview
 from hybridscene.core.mesh_io import read_ply
 from hybridscene.data.scenes import read_views
-from hybridscene.eval.image_metrics import heldout_view_scores, mean_scores, psnr, render_textured, rgb_gain
+from hybridscene.eval.image_metrics import RGBGainFit, heldout_view_scores, mean_scores, psnr, render_textured
 from hybridscene.eval.image_metrics import EvaluateTextureParams as Params
 
 log = logging.getLogger(__name__)
@@ -49,7 +49,7 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         raise PipelineError(f"held-out views without a camera: {missing}", cameras)
     scene = mesh_scene(mesh, uv=True)
     Path(previews).mkdir(parents=True, exist_ok=True)
-    per_view, renders = {}, {}
+    per_view, scene_fit = {}, RGBGainFit()
     for name in heldout:
         cam = cams[name]
         path = Path(images) / f"{name}.exr"
@@ -62,16 +62,16 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
                  per_view[name]["coverage"])
         diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
         write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
-        renders[name] = rendered, mask
+        if truth:
+            scene_fit.add(rendered, read_ground_truth(Path(truth) / f"{name}.exr", cam).radiance, mask)
     scene_gain = None
     if truth and per_view:
-        true = {n: read_ground_truth(Path(truth) / f"{n}.exr", cams[n]).radiance for n in heldout}
-        scene_gain = rgb_gain(np.concatenate([renders[n][0] for n in heldout]),
-                              np.concatenate([true[n] for n in heldout]),
-                              np.concatenate([renders[n][1] for n in heldout]))
+        # A second pass renders each view again: one view in memory at a time whatever the number of views.
+        scene_gain = scene_fit.gain()
         for n in heldout:
-            rendered, mask = renders[n]
-            per_view[n]["psnr_true"] = psnr(rendered * scene_gain.astype(np.float32), true[n], mask)
+            rendered, mask = render_textured(scene, cams[n], tex)
+            true = read_ground_truth(Path(truth) / f"{n}.exr", cams[n]).radiance
+            per_view[n]["psnr_true"] = psnr(rendered[..., :3] * scene_gain.astype(np.float32), true, mask)
         log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB",
                  np.round(scene_gain, 3).tolist(), np.mean([v["psnr_true"] for v in per_view.values()]))
     summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "coverage", "observed"))

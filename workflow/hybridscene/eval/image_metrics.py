@@ -39,11 +39,28 @@ def rgb_gain(rendered: np.ndarray, target: np.ndarray, mask: np.ndarray, saturat
     Fitted on the pixels where both images are below ``saturation`` in every channel: clipped highlights, light
     sources and light baked into the texture would bias it. 1 where undefined.
     """
-    use = mask & np.all(target < saturation, axis=-1) & np.all(rendered < saturation, axis=-1)
-    x = rendered[use].astype(np.float64)
-    y = target[use].astype(np.float64)
-    den = (x * x).sum(axis=0)
-    return np.where(den > 1e-12, (x * y).sum(axis=0) / np.maximum(den, 1e-12), 1.0)
+    fit = RGBGainFit(saturation)
+    fit.add(rendered, target, mask)
+    return fit.gain()
+
+
+class RGBGainFit:
+    """:func:`rgb_gain` over several images added one at a time (its sums, not the images, are kept)."""
+
+    def __init__(self, saturation: float = 0.99):
+        self.saturation = saturation
+        self.xy, self.xx = np.zeros(3), np.zeros(3)
+
+    def add(self, rendered: np.ndarray, target: np.ndarray, mask: np.ndarray) -> None:
+        """``rendered``, ``target`` (H, W, 3) linear RGB, ``mask`` (H, W) bool."""
+        use = mask & np.all(target < self.saturation, axis=-1) & np.all(rendered < self.saturation, axis=-1)
+        x = rendered[use].astype(np.float64)
+        self.xy += (x * target[use]).sum(axis=0)
+        self.xx += (x * x).sum(axis=0)
+
+    def gain(self) -> np.ndarray:
+        """(3,) gain; 1 for a channel with no usable pixels."""
+        return np.where(self.xx > 1e-12, self.xy / np.maximum(self.xx, 1e-12), 1.0)
 
 
 def render_textured(scene, camera: Camera, texture: np.ndarray, gbuffer: dict | None = None
