@@ -195,7 +195,8 @@ def write_workspace(workspace: str | Path, cameras: list[Camera],
     ``load_view(camera)`` -> (image, depth, normals) of that view: (H, W, 3) uint8 sRGB, (H, W) z in metres
     (0 = invalid) of the camera size, (H, W, 3) unit world-space normals (rotated into the camera frame
     here). Each view is loaded once and written out before the next, and the overlap points are found from
-    the written depth maps (:func:`overlap_tracks`), so memory does not grow with the number of views.
+    the written depth maps (:func:`overlap_tracks`): one view's maps in memory at a time, plus the overlap
+    samples (``overlap_samples`` points per view) and an (N, N) table of counts.
     ``neighbours``: sources per view for ``patch-match.cfg`` (default: COLMAP's ``__auto__, 20``);
     ``overlap_*`` and ``seed``: :func:`overlap_tracks`'s ``samples``, ``rel_tol``, ``max_views``,
     ``points_per_pair`` and ``seed``.
