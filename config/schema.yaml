@@ -527,8 +527,8 @@ properties:
         type: integer
         default: 0
       cache_gb:
-        description: GB of views (image, depth, normals) fusion keeps in memory; it reads the others when it needs
-          them, so memory does not grow with the view count
+        description: 'GB of views (image, depth, normals) fusion keeps in memory, reading the others when it needs
+          them; smaller than the overlapping views: slower'
         type: number
         exclusiveMinimum: 0
         default: 0.5

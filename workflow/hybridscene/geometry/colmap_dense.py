@@ -239,7 +239,8 @@ def run_fusion(workspace: str | Path, output_ply: str | Path, min_num_pixels: in
 
     ``cache_gb``: fusion reads each view's image, depth and normal map when it first needs them and keeps at
     most this many GB of them (COLMAP's ``use_cache``), instead of loading every view up front; the fused
-    cloud is the same, and the memory no longer grows with the number of views.
+    cloud is the same. Memory is bounded by it, but a cache smaller than the set of views that overlap makes
+    fusion reread maps (4.7x slower at 0.15 GB for 175 views of 320x240, measured).
 
     ``num_threads`` is 1 whatever the job's threads, for reproducibility: with more, COLMAP's fusion threads
     race for the pixels they fuse and every run gives another cloud (measured, 8 views of 320 x 240, fresh
@@ -288,6 +289,6 @@ class FusionParams:
                                              "for less overlap): the resolution of fusion's overlap ranking",
                                          minimum=1)
     seed: int = param(0, "seed of the overlap sampling")
-    cache_gb: float = param(0.5, "GB of views (image, depth, normals) fusion keeps in memory; it reads the "
-                                 "others when it needs them, so memory does not grow with the view count",
+    cache_gb: float = param(0.5, "GB of views (image, depth, normals) fusion keeps in memory, reading the "
+                                 "others when it needs them; smaller than the overlapping views: slower",
                             exclusive_minimum=0)
