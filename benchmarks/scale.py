@@ -4,7 +4,7 @@ Snakemake in its own folder, then per rule the peak RSS (the
 largest ``max_rss`` of its jobs' benchmark files), the jobs and their summed wall seconds; last, the CPU seconds of
 Snakemake's own process (scheduling, job submission, file checks) against the run's wall seconds.
 
-    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json] \
+    .venv/bin/python benchmarks/scale.py --work /tmp/scale [--views 24 96 200] [--target report/texture.json ...] \
         [--forceall] [--scheduler ilp]
     .venv/bin/python benchmarks/scale.py --table RUN_DIR/results/SCENE   # the table of a finished run only
 
@@ -89,12 +89,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--work", type=Path)
     ap.add_argument("--views", type=int, nargs="+", default=[24, 96, 200])
-    ap.add_argument("--target", default="report/texture.json")
+    ap.add_argument("--target", nargs="+", default=["report/texture.json"],
+                    help="files under results/<scene>/ to make (e.g. atlas.exr report/ibr.json for the whole DAG)")
     ap.add_argument("--cores", default="2")
     ap.add_argument("--size", type=int, nargs=2, default=[320, 240], metavar=("WIDTH", "HEIGHT"))
     ap.add_argument("--forceall", action="store_true",
                     help="rerun every job (a table of one code version: after changing a stage or the "
                          "measurement, old logs would mix in)")
+    ap.add_argument("--rerun-triggers", nargs="+", metavar="TRIGGER",
+                    help="Snakemake's rerun triggers (e.g. mtime input: extend a finished run to more targets "
+                         "without rerunning the jobs whose code or parameters changed since)")
     ap.add_argument("--scheduler", choices=("greedy", "ilp"),
                     help="Snakemake's job scheduler (default: the local profile's, greedy)")
     ap.add_argument("--table", type=Path, help="only print the table of this finished scene folder")
@@ -116,14 +120,16 @@ def main() -> None:
             "overrides": {"camera_rig": {"n_views": n, "width": args.size[0], "height": args.size[1]},
                           "render": {"spp": 2}}}}}))
         # The target first: --configfile takes every value after it.
-        cmd = [sys.executable, "-m", "snakemake", f"results/{scene}/{args.target}", "-s", str(REPO / "Snakefile"),
+        cmd = [sys.executable, "-m", "snakemake", *(f"results/{scene}/{t}" for t in args.target), "-s",
+               str(REPO / "Snakefile"),
                "--directory", str(work), "--workflow-profile", str(REPO / "profiles/local"), "--cores", args.cores]
         cmd += ["--scheduler", args.scheduler] if args.scheduler else []
         cmd += ["--forceall"] if args.forceall else []
+        cmd += ["--rerun-triggers", *args.rerun_triggers] if args.rerun_triggers else []
         own[n] = run_measuring_own_cpu(cmd + ["--configfile", str(REPO / "config/config.yaml"), str(cfg)])
         tables[n] = stage_table(work / "results" / scene)
-    text = markdown(tables, own)
-    (args.work / "scale.md").write_text(text + "\n")
+        text = markdown(tables, own)
+        (args.work / "scale.md").write_text(text + "\n")  # after each run: a stopped sweep keeps what it measured
     print(text)
 
 

@@ -36,6 +36,7 @@ KILLED = [
     ("capture", f"{SCENE}/capture/images/view_008.png", "render_toy_views/view_008-view_015.tsv"),
 ]
 KILL_AT, KILL_MAX_S = 0.5, 20.0  # at half of the job's time, at most 20 s after it started
+KILL_ATTEMPTS = 3  # a job that finished before the kill is started and killed again, at half the delay
 # What the tiny toy runs read of the repository: the scene descriptions and the configuration.
 INPUTS = (REPO / "resources/scenes", REPO / "config/config.yaml")
 
@@ -88,27 +89,24 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
     then the same command again: it completes, and every file equals the uninterrupted run's."""
     files = result_files(tiny_run)
     inputs = checksums(*INPUTS)
-    (work / target).unlink()
     delay = min(KILL_AT * _job_seconds(tiny_run, benchmark), KILL_MAX_S)
-    command = _command(work, target)
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    started = _wait_for_job(proc, work, family)
-    time.sleep(max(0.0, started + delay - time.monotonic()))
-    victims = [proc.pid] + _descendants(proc.pid)
-    assert proc.poll() is None, f"the {family} job ended before it could be killed (after {delay:.1f} s)"
-    for pid in victims:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    proc.wait(30)
-    # No partial file at a final path: what the killed job had written there is complete (its other
-    # outputs, e.g. the first views of a render batch) or absent.
-    present = [f for f in files if (work / f).exists()]
+    for attempt in range(KILL_ATTEMPTS):
+        victims = _kill_mid_job(work, family, target, delay)
+        # No partial file at a final path: what the killed job had written there is complete (its other
+        # outputs, e.g. the first views of a render batch) or absent.
+        present = [f for f in files if (work / f).exists()]
+        partial = compare_runs(tiny_run, work, present)
+        assert not partial, partial
+        if any((work / ".snakemake/incomplete").iterdir()):
+            break
+        # The job had finished before the kill (faster than in the uninterrupted run, e.g. with Dr.Jit's kernels
+        # cached since): the kill tested nothing, so again, earlier.
+        snakemake(work, "--unlock", target)
+        delay /= 2
+    else:
+        raise AssertionError(f"the {family} job finished before the kill {KILL_ATTEMPTS} times (last after "
+                             f"{delay * 2:.1f} s): Snakemake never had it incomplete")
     assert target not in present or family == "capture", f"{target} written before the kill at {delay:.1f} s"
-    partial = compare_runs(tiny_run, work, present)
-    assert not partial, partial
-    assert any((work / ".snakemake/incomplete").iterdir()), "Snakemake did not mark the killed job incomplete"
     # Snakemake's lock outlives a killed run (it cannot tell a stale lock): --unlock, then the same command.
     snakemake(work, "--unlock", target)
     res = snakemake(work, *LOCAL, target)
@@ -119,6 +117,25 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
     assert not diffs, diffs
     assert checksums(*INPUTS) == inputs
     print(f"\n{family}: killed {len(victims)} processes after {delay:.1f} s, rerun equal in {len(files)} files")
+
+
+def _kill_mid_job(work: Path, family: str, target: str, delay: float) -> list[int]:
+    """Remove ``target``, start the command that makes it and SIGKILL Snakemake and every process below it
+    ``delay`` seconds after the job's script started; -> the pids killed."""
+    (work / target).unlink(missing_ok=True)
+    proc = subprocess.Popen(_command(work, target), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    started = _wait_for_job(proc, work, family)
+    time.sleep(max(0.0, started + delay - time.monotonic()))
+    victims = [proc.pid] + _descendants(proc.pid)
+    assert proc.poll() is None, f"the {family} job ended before it could be killed (after {delay:.1f} s)"
+    for pid in victims:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    proc.wait(30)
+    return victims
 
 
 def _command(workdir: Path, target: str) -> list[str]:

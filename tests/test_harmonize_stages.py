@@ -157,7 +157,8 @@ def test_evaluation_stage_reports_both_mask_scores(staged, tmp_path):
     root, cams = staged
     ev = load_stage_module("evaluate_harmonization")
     for name, psnr in (("raw.json", 20.0), ("rebaked.json", 21.0)):
-        (tmp_path / name).write_text(json.dumps({"mean": {"psnr": psnr, "psnr_true": psnr + 3}}))
+        (tmp_path / name).write_text(json.dumps({"mean": {"psnr": psnr, "psnr_true": psnr + 3, "psnr_gain": psnr + 2,
+                                                          "psnr_oracle": 30.0}}))
     out = tmp_path / "report"
     ev.main(str(root / "gt/cameras.json"), str(root / "gt/cameras.json"), str(root / "gt/mesh.ply"),
             str(root / "textured.ply"), str(tmp_path / "raw.json"), str(tmp_path / "rebaked.json"), str(root / "raw"),
@@ -169,4 +170,5 @@ def test_evaluation_stage_reports_both_mask_scores(staged, tmp_path):
     hl = rep["mask_highlights"]
     assert rep["highlight_pixels"] == hl["tp"] + hl["fn"] and 0 <= hl["precision"] <= 1 and 0 <= hl["recall"] <= 1
     assert rep["heldout_psnr_true"] == {"raw": 23.0, "ours": 24.0}
-    assert "held-out PSNR against the truth" in (out / "harmonize.md").read_text()
+    md = (out / "harmonize.md").read_text()
+    assert "held-out PSNR against the truth" in md and "raw 22.00, ours 23.00 dB" in md and "scores 30.00 dB" in md

@@ -245,6 +245,9 @@ def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
     assert rep["mean"]["psnr_gain"] > 30.0 and rep["mean"]["psnr_gain"] > rep["mean"]["psnr"] + 5.0
     assert rep["mean"]["psnr_true"] > 30.0 and rep["mean"]["psnr_true"] > rep["mean"]["psnr"] + 5.0
     assert np.allclose(rep["scene_gain"], 2.0, rtol=0.05)
+    # The truth itself pays for the two photos' opposite white balances as the near-perfect texture does.
+    oracle = rep["mean"]["psnr_oracle"]
+    assert abs(oracle - rep["mean"]["psnr"]) < 2.0 < rep["mean"]["psnr_gain"] - oracle
     assert 0.05 < rep["mean"]["coverage"] < 0.9
     assert 0.8 < rep["mean"]["observed"] <= 1.0
     assert sorted(p.name for p in (tmp_path / "previews").iterdir()) == ["held_000.png", "held_001.png"]

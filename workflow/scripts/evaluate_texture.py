@@ -30,8 +30,10 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     ``capture/gt/<view>.exr``) also ``psnr_true``: against the true radiance (before the capture's exposure and
     white balance) after one RGB gain for the whole scene, fitted over all held-out views together. A held-out
     photo has its own exposure and white balance, which no texture can know: ``psnr`` pays for it, ``psnr_gain``
-    removes it per view, ``psnr_true`` measures the texture's own colours. ``previews`` (folder): ``<view>.png``
-    sRGB, rendered | captured | |diff|.
+    removes it per view, ``psnr_true`` measures the texture's own colours. Also ``psnr_oracle``: the true radiance
+    itself, after one RGB gain for the scene, against the photo over the same pixels: what a perfect renderer that
+    does not know each held-out photo's exposure scores (the ceiling of ``psnr``). ``previews`` (folder):
+    ``<view>.png`` sRGB, rendered | captured | |diff|.
     """
     from hybridscene.render.scene import mesh_scene
 
@@ -49,7 +51,7 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         raise PipelineError(f"held-out views without a camera: {missing}", cameras)
     scene = mesh_scene(mesh, uv=True)
     Path(previews).mkdir(parents=True, exist_ok=True)
-    per_view, scene_fit = {}, RGBGainFit()
+    per_view, scene_fit, oracle_fit = {}, RGBGainFit(), RGBGainFit()
     for name in heldout:
         cam = cams[name]
         path = Path(images) / f"{name}.exr"
@@ -63,18 +65,23 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
         write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
         if truth:
-            scene_fit.add(rendered, read_ground_truth(Path(truth) / f"{name}.exr", cam).radiance, mask)
+            true = read_ground_truth(Path(truth) / f"{name}.exr", cam).radiance
+            scene_fit.add(rendered, true, mask)
+            oracle_fit.add(true, img, mask)
     scene_gain = None
     if truth and per_view:
         # A second pass renders each view again: one view in memory at a time whatever the number of views.
-        scene_gain = scene_fit.gain()
+        scene_gain, oracle_gain = scene_fit.gain(), oracle_fit.gain().astype(np.float32)
         for n in heldout:
             rendered, mask = render_textured(scene, cams[n], tex)
             true = read_ground_truth(Path(truth) / f"{n}.exr", cams[n]).radiance
             per_view[n]["psnr_true"] = psnr(rendered[..., :3] * scene_gain.astype(np.float32), true, mask)
-        log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB",
-                 np.round(scene_gain, 3).tolist(), np.mean([v["psnr_true"] for v in per_view.values()]))
-    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "coverage", "observed"))
+            per_view[n]["psnr_oracle"] = psnr(true * oracle_gain, read_rgb(Path(images) / f"{n}.exr", cams[n]), mask)
+        log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB; the true radiance "
+                 "against the photos (one gain for the scene): %.2f dB", np.round(scene_gain, 3).tolist(),
+                 np.mean([v["psnr_true"] for v in per_view.values()]),
+                 np.mean([v["psnr_oracle"] for v in per_view.values()]))
+    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "psnr_oracle", "coverage", "observed"))
     if not per_view:
         log.info("no held-out views in %s: empty report", views)
     write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,

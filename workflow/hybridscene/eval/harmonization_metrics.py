@@ -216,7 +216,17 @@ def write_report_table(path, report: dict) -> None:
         rows.append(f"| {m} | {fmt(d.get('rmse'))} | {fmt(d.get('median_abs_log_ratio'))} | {fmt(v.get('rmse'))} "
                     f"| {fmt(spread)} | {fmt(psnr, 2)} | {fmt(psnr_true, 2)} |")
     mask = report.get("mask", {})
-    lines = ["# Harmonization (toy scene ground truth)", "", *rows, "",
+    held = report.get("heldout", {})
+    notes = []
+    if held:
+        gains = ", ".join(f"{m} {r['psnr_gain']:.2f}" for m, r in held.items() if "psnr_gain" in r)
+        notes.append(f"Held-out PSNR after a per-view RGB gain (each photo's own exposure removed): {gains} dB.")
+        oracle = next((r["psnr_oracle"] for r in held.values() if "psnr_oracle" in r), None)
+        if oracle is not None:
+            notes.append(f"The true radiance itself, after one RGB gain for the scene, scores {oracle:.2f} dB against "
+                         "the held-out photos: the ceiling of the held-out PSNR for anything that does not know each "
+                         "photo's exposure.")
+    lines = ["# Harmonization (toy scene ground truth)", "", *rows, "", *notes,
              f"Mask against the true view-dependent pixels: precision {mask.get('precision', 0):.3f}, "
              f"recall {mask.get('recall', 0):.3f}."]
     hl = report.get("mask_highlights", {})
