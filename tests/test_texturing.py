@@ -248,6 +248,10 @@ def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
     # The truth itself pays for the two photos' opposite white balances as the near-perfect texture does.
     oracle = rep["mean"]["psnr_oracle"]
     assert abs(oracle - rep["mean"]["psnr"]) < 2.0 < rep["mean"]["psnr_gain"] - oracle
+    # No specular albedo in this truth: every covered pixel is diffuse.
+    assert rep["mean"]["glossy_fraction"] == 0.0
+    for k in ("psnr", "psnr_gain", "psnr_oracle"):
+        assert rep["mean"][f"{k}_diffuse"] == pytest.approx(rep["mean"][k])
     assert 0.05 < rep["mean"]["coverage"] < 0.9
     assert 0.8 < rep["mean"]["observed"] <= 1.0
     assert sorted(p.name for p in (tmp_path / "previews").iterdir()) == ["held_000.png", "held_001.png"]

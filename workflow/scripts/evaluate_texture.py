@@ -32,7 +32,9 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     photo has its own exposure and white balance, which no texture can know: ``psnr`` pays for it, ``psnr_gain``
     removes it per view, ``psnr_true`` measures the texture's own colours. Also ``psnr_oracle``: the true radiance
     itself, after one RGB gain for the scene, against the photo over the same pixels: what a perfect renderer that
-    does not know each held-out photo's exposure scores (the ceiling of ``psnr``). ``previews`` (folder):
+    does not know each held-out photo's exposure scores (the ceiling of ``psnr``). The same three (``psnr_diffuse``,
+    ``psnr_gain_diffuse``, ``psnr_oracle_diffuse``) over the covered pixels whose true specular albedo is 0 (what a
+    diffuse texture can render; ``glossy_fraction`` of the covered pixels are not). ``previews`` (folder):
     ``<view>.png`` sRGB, rendered | captured | |diff|.
     """
     from hybridscene.render.scene import mesh_scene
@@ -74,14 +76,23 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         scene_gain, oracle_gain = scene_fit.gain(), oracle_fit.gain().astype(np.float32)
         for n in heldout:
             rendered, mask = render_textured(scene, cams[n], tex)
-            true = read_ground_truth(Path(truth) / f"{n}.exr", cams[n]).radiance
-            per_view[n]["psnr_true"] = psnr(rendered[..., :3] * scene_gain.astype(np.float32), true, mask)
-            per_view[n]["psnr_oracle"] = psnr(true * oracle_gain, read_rgb(Path(images) / f"{n}.exr", cams[n]), mask)
+            gt = read_ground_truth(Path(truth) / f"{n}.exr", cams[n])
+            img, rendered = read_rgb(Path(images) / f"{n}.exr", cams[n]), rendered[..., :3]
+            per_view[n]["psnr_true"] = psnr(rendered * scene_gain.astype(np.float32), gt.radiance, mask)
+            per_view[n]["psnr_oracle"] = psnr(gt.radiance * oracle_gain, img, mask)
+            # The pixels a diffuse texture can render: true specular albedo 0.
+            diffuse = mask & np.all(gt.specular <= 0, axis=-1)
+            per_view[n].update(psnr_diffuse=psnr(rendered, img, diffuse), psnr_oracle_diffuse=psnr(
+                gt.radiance * oracle_gain, img, diffuse), psnr_gain_diffuse=psnr(
+                rendered * np.float32(per_view[n]["gain"]), img, diffuse), glossy_fraction=float(
+                1.0 - diffuse.sum() / max(mask.sum(), 1)))
         log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB; the true radiance "
                  "against the photos (one gain for the scene): %.2f dB", np.round(scene_gain, 3).tolist(),
                  np.mean([v["psnr_true"] for v in per_view.values()]),
                  np.mean([v["psnr_oracle"] for v in per_view.values()]))
-    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "psnr_oracle", "coverage", "observed"))
+    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "psnr_oracle", "psnr_diffuse",
+                                          "psnr_gain_diffuse", "psnr_oracle_diffuse", "glossy_fraction", "coverage",
+                                          "observed"))
     if not per_view:
         log.info("no held-out views in %s: empty report", views)
     write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,

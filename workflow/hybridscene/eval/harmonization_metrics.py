@@ -226,6 +226,14 @@ def write_report_table(path, report: dict) -> None:
             notes.append(f"The true radiance itself, after one RGB gain for the scene, scores {oracle:.2f} dB against "
                          "the held-out photos: the ceiling of the held-out PSNR for anything that does not know each "
                          "photo's exposure.")
+        diffuse = {m: r for m, r in held.items() if "psnr_diffuse" in r}
+        if diffuse:
+            first = next(iter(diffuse.values()))
+            scores = ", ".join(f"{m} {r['psnr_diffuse']:.2f} ({r['psnr_gain_diffuse']:.2f} after the per-view gain)"
+                               for m, r in diffuse.items())
+            notes.append("On the pixels a diffuse texture can render (true specular albedo 0; the other "
+                         f"{first['glossy_fraction']:.1%} are glossy): held-out PSNR {scores} dB; the true radiance "
+                         f"{first['psnr_oracle_diffuse']:.2f} dB.")
     lines = ["# Harmonization (toy scene ground truth)", "", *rows, "", *notes,
              f"Mask against the true view-dependent pixels: precision {mask.get('precision', 0):.3f}, "
              f"recall {mask.get('recall', 0):.3f}."]
