@@ -86,11 +86,12 @@ def world():
             "tiles": tiles, "textured": textured, "texture": bake.rgb, "no_cube": no_cube, "no_cube_texture": bake2.rgb}
 
 
-def renderer(world, global_mesh="textured", vd=None, **params):
+def renderer(world, global_mesh="textured", vd=None, images=None, meshes=None, **params):
     from hybridscene.ibr.novel_view import IbrInputs, IbrParams, IbrRenderer
 
     tex = world["texture"] if global_mesh == "textured" else world["no_cube_texture"]
-    inputs = IbrInputs(world["cams"], world["images"], world["meshes"], world["tiles"], world[global_mesh], tex, vd)
+    inputs = IbrInputs(world["cams"], world["images"] if images is None else images,
+                       world["meshes"] if meshes is None else meshes, world["tiles"], world[global_mesh], tex, vd)
     return IbrRenderer(inputs, IbrParams(**params))
 
 
@@ -108,6 +109,30 @@ def test_renderers_match_truth(world):
     assert all(v > 24 for v in scores.values()), scores
     share = out["hybrid"]["share"]
     assert share["tm"] > 0.5 and share["computed_pvm"] < 0.5, share  # diffuse, well reconstructed: mostly TM
+
+
+@pytest.mark.requires_vectorized
+def test_reading_only_the_views_used_gives_the_same_frames(world):
+    """A renderer built without images and meshes finds the views a frame uses from the cameras, the global mesh
+    and the tiles; with only those loaded every method's frame equals the fully loaded renderer's, and a frame that
+    needs a view not loaded is refused naming it."""
+    from hybridscene.ibr.novel_view import METHODS
+
+    full = renderer(world, ulr_candidates=3, layers=1)
+    light = renderer(world, ulr_candidates=3, layers=1, images={}, meshes={})
+    # Close to one side of the cube, a narrow field of view: the views behind the cube see none of it.
+    R, t = look_at(np.array([2.0, 0.1, 0.3]), [0.0, -0.1, 0.1])
+    cam = Camera("close", W, H, intrinsics_from_fov(W, H, 30.0), R, t)
+    used = light.views_used(cam)
+    assert 3 <= len(used) < len(world["cams"]), used
+    light.load({v: world["images"][v] for v in used}, {v: world["meshes"][v] for v in used})
+    ref, out = full.render(cam), light.render(cam)
+    for m in METHODS:
+        np.testing.assert_array_equal(out[m]["image"], ref[m]["image"], err_msg=m)
+    short = used[1:]
+    light.load({v: world["images"][v] for v in short}, {v: world["meshes"][v] for v in short})
+    with pytest.raises(ValueError, match=used[0]):
+        light.render(cam)
 
 
 @pytest.mark.parametrize("stride", [1, 2])

@@ -10,7 +10,7 @@ from hybridscene.core.cameras import find_camera, load_cameras, save_cameras
 from hybridscene.core.files import write_json
 from hybridscene.core.image_io import write_preview
 from hybridscene.core.stage import params_from_dict
-from hybridscene.ibr.novel_view import IbrParams, IbrRenderer, camera_path, load_inputs
+from hybridscene.ibr.novel_view import IbrParams, IbrRenderer, camera_path, load_inputs, load_views
 from hybridscene.ibr.novel_view import PathParams as Params
 
 log = logging.getLogger(__name__)
@@ -31,10 +31,14 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
     out = Path(frames)
     out.mkdir(parents=True, exist_ok=True)
     save_cameras(out / "cameras.json", path)
-    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd_texture or None)
+    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd_texture or None, views=[])
     seconds, pngs = [], []
     with torch.no_grad():
         r = IbrRenderer(inputs, params_from_dict(IbrParams, renderer or {}), torch_device())
+        # The images and meshes of the input views some frame uses, read once.
+        used = sorted({v for cam in path for v in r.views_used(cam)})
+        r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
+        log.info("%d of %d input views used by the %d frames", len(used), len(r.names), len(path))
         for i, cam in enumerate(path):
             t0 = time.perf_counter()
             res = r.render(cam, ("hybrid",))["hybrid"]

@@ -6,7 +6,7 @@ import time
 from hybridscene.core import stage
 from hybridscene.core.cameras import find_camera, load_cameras
 from hybridscene.core.files import write_json
-from hybridscene.ibr.novel_view import METHODS, IbrRenderer, load_inputs, write_frame
+from hybridscene.ibr.novel_view import METHODS, IbrRenderer, load_inputs, load_views, write_frame
 from hybridscene.ibr.novel_view import IbrParams as Params
 
 log = logging.getLogger(__name__)
@@ -19,19 +19,27 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
     view-dependent texture ``vd_texture`` (EXR; "" or None: all diffuse). Writes
     ``<folder>/<method>/<view>.{exr,png}`` for every method, ``<folder>/hybrid/<view>_mask.png`` and ``info``
     (JSON: seconds per step and method, after one untimed warm-up frame; shares of the hybrid's algorithms; hole
-    pixels)."""
+    pixels; the input views read). Only the images and meshes of the input views the frame uses are read."""
     import torch
     from hybridscene.core.threads import torch_device
 
     t0 = time.perf_counter()
-    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd_texture or None)
-    load_s = time.perf_counter() - t0
+    inputs = load_inputs(cameras, images, meshes, tiles, textured, texture, vd_texture or None, views=[])
     cam = find_camera(load_cameras(novel_cameras), view, novel_cameras)[1]
+    load_s = time.perf_counter() - t0
     with torch.no_grad():
         r = IbrRenderer(inputs, params, torch_device())
+        t0 = time.perf_counter()
+        used = r.views_used(cam)
+        plan_s = time.perf_counter() - t0
+        r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
+        load_s += time.perf_counter() - t0 - plan_s
+        log.info("%s: %d of %d input views used (found in %.2f s); inputs read in %.1f s", view, len(used),
+                 len(r.names), plan_s, load_s)
         r.render(cam)  # warm-up: first calls of torch kernels and Dr.Jit compilation
         out = r.render(cam)
-    record = {"view": view, "load_seconds": load_s, "setup_seconds": r.setup_seconds, "methods": {}}
+    record = {"view": view, "load_seconds": load_s, "setup_seconds": r.setup_seconds, "plan_seconds": plan_s,
+              "views_used": used, "methods": {}}
     for m in METHODS:
         write_frame(folder, m, view, out[m])
         rec = {"seconds": out[m]["seconds"], "holes": int(out[m]["hole"].sum())}

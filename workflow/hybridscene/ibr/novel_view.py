@@ -3,7 +3,10 @@
 :class:`IbrRenderer` holds what is built once per scene (the global mesh's Mitsuba scene, the input views' global
 depth for ULR visibility, the stacked input images, the per-view meshes as one vertex / face array in tile order,
 the coarse occupancy of the tiles) and renders frames with :meth:`IbrRenderer.render`. Every renderer shares one
-G-buffer of the global mesh per frame (:func:`hybridscene.render.gbuffer.render_gbuffer`).
+G-buffer of the global mesh per frame (:func:`hybridscene.render.gbuffer.render_gbuffer`). The images and per-view
+meshes of only some views can be loaded (:meth:`IbrRenderer.load`): those a frame uses,
+:meth:`IbrRenderer.views_used` (ULR's candidates and the views of the PVM tiles kept), which needs neither, so a job
+reads the views its frames use, not all of them, with the same result.
 
 * TM: the texture of the global mesh at the G-buffer uv.
 * ULR: each pixel's global-mesh point reprojected into the ``ulr_candidates`` input views chosen for the frame,
@@ -103,6 +106,8 @@ class IbrRenderer:
     """Per-scene state of the novel-view renderers (see the module doc)."""
 
     def __init__(self, inputs: IbrInputs, params: IbrParams, device=None):
+        """Per-scene state from ``inputs``; the images and meshes it has (every tiled view, or none: then
+        :meth:`load` those of the views to render with, e.g. :meth:`views_used`) are loaded."""
         import torch
 
         from ..render.gbuffer import render_depth
@@ -113,39 +118,20 @@ class IbrRenderer:
         self.tiles = inputs.tiles
         by_name = {c.name: c for c in inputs.cameras}
         self.names = list(self.tiles.views)
-        missing = [n for n in self.names if n not in by_name or n not in inputs.images or n not in inputs.meshes]
+        missing = [n for n in self.names if n not in by_name]
         if missing:
-            raise ValueError(f"IbrRenderer: tiled views without a camera, image or mesh: {missing}")
+            raise ValueError(f"IbrRenderer: tiled views without a camera: {missing}")
         self.cams = [by_name[n] for n in self.names]
         self.texture, self.vd = inputs.texture, inputs.vd
         self.scene = mesh_scene(inputs.global_mesh, uv=True)
-        self.images = ImageStack.of([np.asarray(inputs.images[n], np.float32) for n in self.names], self.dev)
         self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
         def T(a, dt=torch.float32):
             return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
 
         self.centres = T([c.center for c in self.cams])
         self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
-        # Per-view meshes as one vertex array (world, own-view pixel coordinates, view) and faces in tile order.
-        verts, pix, vview, faces, face_offset, v_off, f_off = [], [], [], [], [], 0, 0
-        for i, (n, c) in enumerate(zip(self.names, self.cams)):
-            m = inputs.meshes[n]
-            nf = 0 if m.faces is None else len(m.faces)
-            verts.append(m.vertices)
-            uv = m.uv if m.uv is not None else np.zeros((len(m.vertices), 2), np.float32)
-            pix.append(np.stack([uv[:, 0] * c.width, (1 - uv[:, 1]) * c.height], 1))
-            vview.append(np.full(len(m.vertices), i, np.int64))
-            faces.append(m.faces[self.tiles.order[n]].astype(np.int64) + v_off if nf else np.zeros((0, 3), np.int64))
-            face_offset.append(f_off)
-            v_off += len(m.vertices)
-            f_off += nf
-        self.verts = T(np.concatenate(verts))
-        self.vpix = T(np.concatenate(pix))
-        self.vview = T(np.concatenate(vview), torch.int64)
-        self.faces = T(np.concatenate(faces), torch.int64)
         g = self.tiles.grid
         self.grid = g
-        self.tile_start = T(np.asarray(face_offset, np.int64)[self.tiles.view] + self.tiles.start, torch.int64)
         self.tile_count = T(self.tiles.count, torch.int64)
         self.tile_view = T(self.tiles.view, torch.int64)
         self.tile_voxel = T(self.tiles.voxel, torch.int64)
@@ -156,7 +142,64 @@ class IbrRenderer:
         self.coarse_centre = T(g.centres(occupied, g.coarse))
         self.coarse_radius = float(0.5 * np.linalg.norm(g.extent / g.coarse))
         self.fine_radius = float(0.5 * np.linalg.norm(g.extent / g.fine))
+        self.load(inputs.images, inputs.meshes)
         self.setup_seconds = time.perf_counter() - t0
+
+    def load(self, images: dict[str, np.ndarray], meshes: dict[str, Mesh]) -> None:
+        """Use the linear RGB ``images`` (H, W, 3) and per-view ``meshes`` of these views (the same keys, tiled
+        views; replaces what was loaded). A frame that uses a view not loaded raises ``ValueError``."""
+        import torch
+
+        names = set(images)
+        if names != set(meshes) or not names <= set(self.names):
+            raise ValueError(f"IbrRenderer.load: images of {sorted(images)} and meshes of {sorted(meshes)}: the same "
+                             f"tiled views expected (tiled: {self.names})")
+        empty = Mesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32))
+
+        def T(a, dt=torch.float32):
+            return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
+
+        self.loaded = T([n in names for n in self.names], torch.bool)
+        # Views not loaded hold a 1 x 1 placeholder image and no faces: no frame may use them (checked).
+        none = np.zeros((1, 1, 3), np.float32)
+        self.images = ImageStack.of([np.asarray(images[n], np.float32) if n in names else none for n in self.names],
+                                    self.dev)
+        # Per-view meshes as one vertex array (world, own-view pixel coordinates, view) and faces in tile order.
+        verts, pix, vview, faces, face_offset, v_off, f_off = [], [], [], [], [], 0, 0
+        for i, (n, c) in enumerate(zip(self.names, self.cams)):
+            m = meshes.get(n, empty)
+            nf = 0 if m.faces is None else len(m.faces)
+            verts.append(m.vertices)
+            uv = m.uv if m.uv is not None else np.zeros((len(m.vertices), 2), np.float32)
+            pix.append(np.stack([uv[:, 0] * c.width, (1 - uv[:, 1]) * c.height], 1))
+            vview.append(np.full(len(m.vertices), i, np.int64))
+            faces.append(m.faces[self.tiles.order[n]].astype(np.int64) + v_off if nf else np.zeros((0, 3), np.int64))
+            face_offset.append(f_off)
+            v_off += len(m.vertices)
+            f_off += nf
+        self.verts = T(np.concatenate(verts)).view(-1, 3)
+        self.vpix = T(np.concatenate(pix)).view(-1, 2)
+        self.vview = T(np.concatenate(vview), torch.int64)
+        self.faces = T(np.concatenate(faces), torch.int64).view(-1, 3)
+        self.tile_start = T(np.asarray(face_offset, np.int64)[self.tiles.view] + self.tiles.start, torch.int64)
+
+    def views_used(self, camera: Camera) -> list[str]:
+        """The input views a frame of ``camera`` uses (any method): ULR's candidates and the views of the PVM tiles
+        kept in the coarse voxels it sees; from the cameras, the global mesh and the tiles alone."""
+        from ..render.gbuffer import render_gbuffer
+
+        frame = _Frame(self, camera, render_gbuffer(self.scene, camera))
+        used = set(frame.candidates().tolist())
+        kept, _ = frame.kept_tiles(None, {})
+        used.update(self.tile_view[kept].unique().tolist())
+        return [self.names[i] for i in sorted(used)]
+
+    def _check_loaded(self, views, what: str) -> None:
+        """``views`` (K,) int64: raise ``ValueError`` naming those not loaded."""
+        missing = views[~self.loaded[views]].unique().tolist()
+        if missing:
+            raise ValueError(f"IbrRenderer: the frame's {what} use views not loaded: "
+                             f"{[self.names[i] for i in missing]} (load them: views_used)")
 
     # ----------------------------------------------------------------------------------------------------------
     def render(self, camera: Camera, methods=METHODS) -> dict:
@@ -255,7 +298,7 @@ class _Frame:
         uvw = torch.einsum("kij,pkj->pki", K, cam)
         zs = torch.where(z.abs() > 1e-9, z, torch.full_like(z, 1e-9))
         x, y = uvw[..., 0] / zs, uvw[..., 1] / zs
-        wv, hv = self.r.images.width[views].float(), self.r.images.height[views].float()
+        wv, hv = self.r.view_depth.width[views].float(), self.r.view_depth.height[views].float()
         inside = (z > 1e-6) & (x >= 0) & (y >= 0) & (x < wv) & (y < hv)
         vv = views[None].expand_as(z)
         dz = self.r.view_depth.nearest(vv.reshape(-1), x.reshape(-1), y.reshape(-1)).view(z.shape)
@@ -267,6 +310,7 @@ class _Frame:
 
         t0 = time.perf_counter()
         views = self.candidates()
+        self.r._check_loaded(views, "ULR candidates")
         pts = self.position[pix]
         vis, x, y = self._visible(pts, views)
         pen = blend.ulr_penalty(pts, self.centre, self.r.centres[views], self.p.resolution_weight)
@@ -281,18 +325,19 @@ class _Frame:
         return (pix, img), vis.any(1)
 
     # ---- PVM -------------------------------------------------------------------------------------------------
-    def layers(self, scale: int, region, sec, colour: bool):
-        """PVM depth layers at 1/``scale`` resolution; ``region`` (H, W) bool numpy or None: only tiles that may
-        cover it. Returns a dict with the per-layer raster, colours and penalties of the covered pixels."""
+    def kept_tiles(self, region, sec):
+        """The tiles of the coarse voxels the frame sees, ``layers`` per fine voxel: (tile indices (T,), their rank
+        (T,) = layer); ``region`` (H, W) bool numpy or None: only tiles that may cover it (every tile of a fine
+        voxel has the voxel's centre, so a voxel keeps all or none of them and the ranks do not change)."""
         import torch
 
         r, p = self.r, self.p
+        f = float(self.Kn[0, 0])
         t0 = time.perf_counter()
         # Voxel lookup: occupied coarse voxels in the frustum and not behind the global mesh.
         cc = r.coarse_centre
         cam = cc @ self.Rn.T + self.tn
         z = cam[:, 2]
-        f = float(self.Kn[0, 0])
         zs = torch.clamp(z, min=1e-6)
         x, y = self.Kn[0, 0] * cam[:, 0] / zs + self.Kn[0, 2], self.Kn[1, 1] * cam[:, 1] / zs + self.Kn[1, 2]
         rad = r.coarse_radius
@@ -332,8 +377,18 @@ class _Frame:
         group_start = torch.cummax(torch.where(first, pos, torch.zeros_like(pos)), 0).values
         rank = pos - group_start
         keep = rank < p.layers
-        kept, kept_rank = tiles[order[keep]], rank[keep]
         _add(sec, "tile_sort", t0)
+        return tiles[order[keep]], rank[keep]
+
+    def layers(self, scale: int, region, sec, colour: bool):
+        """PVM depth layers at 1/``scale`` resolution of the tiles :meth:`kept_tiles` keeps for ``region`` (H, W)
+        bool numpy or None. Returns a dict with the per-layer raster, colours and penalties of the covered
+        pixels."""
+        import torch
+
+        r, p = self.r, self.p
+        kept, kept_rank = self.kept_tiles(region, sec)
+        r._check_loaded(r.tile_view[kept], "PVM tiles")
         t0 = time.perf_counter()
         cnt = r.tile_count[kept]
         face_idx = torch.repeat_interleave(r.tile_start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
@@ -573,15 +628,14 @@ def _finish(result, ok, w: int, h: int, sec: dict) -> dict:
 
 
 def load_inputs(cameras: str, images: str, meshes: str, tiles: str, textured: str, texture: str,
-                vd: str | None = None) -> IbrInputs:
+                vd: str | None = None, views: list[str] | None = None) -> IbrInputs:
     """Read an :class:`IbrInputs`: metric ``cameras``, ``<images>/<view>.exr`` (linear RGB) and ``<meshes>/<view>.ply``
-    of the tiled views, the ``tiles`` index, the global mesh ``textured`` (PLY with s t) and its ``texture`` (EXR
-    R G B), ``vd`` the view-dependent texture (EXR ``vd``, same uv) or None."""
-    from pathlib import Path
-
+    of the tiled views (``views``: only those, e.g. [] to find :meth:`IbrRenderer.views_used` first), the ``tiles``
+    index, the global mesh ``textured`` (PLY with s t) and its ``texture`` (EXR R G B), ``vd`` the view-dependent
+    texture (EXR ``vd``, same uv) or None."""
     from ..core.cameras import load_cameras
     from ..core.errors import PipelineError
-    from ..core.image_io import read_rgb, read_texture, read_vd
+    from ..core.image_io import read_texture, read_vd
     from ..core.mesh_io import read_ply
     from .pvm import read_tiles
 
@@ -593,9 +647,25 @@ def load_inputs(cameras: str, images: str, meshes: str, tiles: str, textured: st
     mesh = read_ply(textured)
     if mesh.uv is None or mesh.faces is None or len(mesh.faces) == 0:
         raise PipelineError("the global mesh needs faces and s t texture coordinates", textured)
-    return IbrInputs([cams[v] for v in t.views], {v: read_rgb(Path(images) / f"{v}.exr", cams[v]) for v in t.views},
-                     {v: read_ply(Path(meshes) / f"{v}.ply") for v in t.views}, t, mesh,
-                     read_texture(texture).channels()[..., :3], None if vd is None else read_vd(vd))
+    unknown = sorted(set(views or ()) - set(t.views))
+    if unknown:
+        raise PipelineError(f"views not in the tile index: {unknown}", tiles)
+    imgs, view_meshes = load_views(cams, images, meshes, t.views if views is None else views)
+    return IbrInputs([cams[v] for v in t.views], imgs, view_meshes, t, mesh, read_texture(texture).channels()[..., :3],
+                     None if vd is None else read_vd(vd))
+
+
+def load_views(cameras: dict[str, Camera], images: str, meshes: str, views: list[str]
+               ) -> tuple[dict[str, np.ndarray], dict[str, Mesh]]:
+    """The linear RGB ``<images>/<view>.exr`` (H, W, 3) and the per-view meshes ``<meshes>/<view>.ply`` of ``views``
+    ({name: camera} gives the image sizes), for :meth:`IbrRenderer.load`."""
+    from pathlib import Path
+
+    from ..core.image_io import read_rgb
+    from ..core.mesh_io import read_ply
+
+    return ({v: read_rgb(Path(images) / f"{v}.exr", cameras[v]) for v in views},
+            {v: read_ply(Path(meshes) / f"{v}.ply") for v in views})
 
 
 def write_frame(folder: str, method: str, name: str, result: dict) -> None:
