@@ -35,8 +35,14 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
     seconds, pngs = [], []
     with torch.no_grad():
         r = IbrRenderer(inputs, params_from_dict(IbrParams, renderer or {}), torch_device())
-        # The images and meshes of the input views some frame uses, read once.
-        used = sorted({v for cam in path for v in r.views_used(cam)})
+        # The images and meshes of the input views some frame uses, read once (the search stops when every view is
+        # used, as on the toy scene from the first frame on).
+        used: set[str] = set()
+        for cam in path:
+            used.update(r.views_used(cam))
+            if len(used) == len(r.names):
+                break
+        used = sorted(used)
         r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
         log.info("%d of %d input views used by the %d frames", len(used), len(r.names), len(path))
         for i, cam in enumerate(path):
