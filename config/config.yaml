@@ -286,6 +286,7 @@ material_stats:
   depth_tolerance: 0.01
   border_px: 0.5
   chunk_pixels: 524288
+  max_candidates: 48
 merge_materials:
   geometry: mvs
   resolution: 1024

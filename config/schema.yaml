@@ -1248,6 +1248,13 @@ properties:
         type: integer
         minimum: 1
         default: 524288
+      max_candidates:
+        description: 'at most this many other views are read per view (their depth and image): where more may see
+          it, those most often among the max_views of lowest cost of its surface points, occlusion not tested (memory
+          and time bounded whatever the number of views)'
+        type: integer
+        minimum: 1
+        default: 48
   merge_materials:
     description: 'Texture-space merge of the per-view material maps (materials/views) into results/<scene>/atlas.exr:
       per texel the median of the views that see it, unseen texels filled from neighbours (coverage 0).'

@@ -151,6 +151,39 @@ def test_statistics_match_ground_truth(max_views):
         assert info["selected"][names[i][0]] > 0
 
 
+@pytest.mark.parametrize("max_candidates", [2, 3, 6, 48])
+def test_candidate_views_keep_those_most_often_selected(max_candidates):
+    """Of the views that may see the reference's surface (not the one from behind), at most ``max_candidates``:
+    those most often among each point's ``max_views`` of lowest cost (the analytic rule of :func:`expected`, no
+    occlusion on the plane), in the cameras' order; all of them when there are not more."""
+    from collections import Counter
+
+    from hybridscene.appearance.view_statistics import candidate_views
+    from hybridscene.core.image_io import DepthMap
+
+    params = StatsParams(max_views=2, max_candidates=max_candidates)
+    _, depth, _ = render(REF, GAINS["ref"])
+    _, hit = plane_hit(REF)
+    surface = DepthMap(depth, hit, np.broadcast_to(np.array([0.0, 0.0, 1.0], np.float32), (H, W, 3)))
+    got = [c.name for c in candidate_views(REF, surface, [REF, *OTHERS], params)]
+    seeing = [c.name for c in OTHERS if c.name != "under"]
+    if max_candidates >= len(seeing):
+        assert got == seeing
+        return
+    names, _, _, _ = expected(params)
+    votes = Counter(n for sel, h in zip(names, hit.ravel()) if h for n in sel)
+    ranked = sorted(seeing, key=lambda n: -votes[n])
+    assert votes[ranked[max_candidates - 1]] > votes[ranked[max_candidates]]  # no tie at the cut here
+    assert got == [n for n in seeing if n in ranked[:max_candidates]]
+    # The statistics from those views alone: the pixels whose selection they contain are unchanged.
+    full, _ = run(params)
+    part, _ = run(params, srcs=[s for s in sources() if s.camera.name in got])
+    inside = np.array([all(n in got for n in sel) for sel in names]).reshape(H, W) & hit
+    assert inside.mean() > 0.1
+    for key in ("min", "median", "max"):
+        np.testing.assert_array_equal(getattr(part, key)[inside], getattr(full, key)[inside])
+
+
 def test_black_and_saturated_pixels_are_observations():
     params = StatsParams(max_views=12)
     stats, _ = run(params)

@@ -67,6 +67,10 @@ class StatsParams:
                              "(0.5: the whole bilinear footprint)", minimum=0.5)
     chunk_pixels: int = param(1 << 19, "pixels processed together (memory: about 100 bytes per pixel and other "
                               "view that sees it)", minimum=1)
+    max_candidates: int = param(48, "at most this many other views are read per view (their depth and image): "
+                                "where more may see it, those most often among the max_views of lowest cost of "
+                                "its surface points, occlusion not tested (memory and time bounded whatever the "
+                                "number of views)", minimum=1)
 
 
 @dataclass
@@ -394,17 +398,24 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
     return stats, info
 
 
+def _sight(camera: Camera, points: np.ndarray, normals: np.ndarray, params: StatsParams
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Of the (N, 3) ``points`` with (N, 3) unit ``normals`` (facing the view they come from): (N,) bool in the
+    image of ``camera`` and seen from the front (occlusion not tested), (N,) cos(alpha), (N,) distance (m)."""
+    xy, z = camera.project(points)
+    ray = points - camera.center
+    dist = np.maximum(np.linalg.norm(ray, axis=1), 1e-12)
+    cos = np.einsum("ij,ij->i", ray, normals) / dist
+    m = params.border_px
+    ok = ((z > 1e-6) & (xy[:, 0] >= m) & (xy[:, 0] <= camera.width - m) & (xy[:, 1] >= m)
+          & (xy[:, 1] <= camera.height - m) & (cos < -params.min_cos))
+    return ok, cos, dist
+
+
 def may_see(camera: Camera, points: np.ndarray, normals: np.ndarray, params: StatsParams) -> bool:
     """Whether ``camera`` may see any of the (N, 3) ``points`` with (N, 3) unit ``normals`` (facing the view
     they come from): in its image and from the front, occlusion not tested."""
-    if len(points) == 0:
-        return False
-    xy, z = camera.project(points)
-    ray = points - camera.center
-    cos = np.einsum("ij,ij->i", ray, normals) / np.maximum(np.linalg.norm(ray, axis=1), 1e-12)
-    m = params.border_px
-    return bool(np.any((z > 1e-6) & (xy[:, 0] >= m) & (xy[:, 0] <= camera.width - m) & (xy[:, 1] >= m)
-                       & (xy[:, 1] <= camera.height - m) & (cos < -params.min_cos)))
+    return len(points) > 0 and bool(_sight(camera, points, normals, params)[0].any())
 
 
 def surface_points(camera: Camera, z: np.ndarray) -> np.ndarray:
@@ -418,11 +429,28 @@ def surface_points(camera: Camera, z: np.ndarray) -> np.ndarray:
 
 def candidate_views(camera: Camera, surface: DepthMap, cameras: list[Camera], params: StatsParams) -> list[Camera]:
     """The cameras other than ``camera`` that :func:`may_see` the surface of ``surface`` (its depth map with
-    normals facing it), tested on up to about 20000 of its points."""
+    normals facing it), tested on up to about 20000 of its points; of more than ``max_candidates`` of them, the
+    ``max_candidates`` that are most often among the ``max_views`` of lowest cost (module docstring, step 2) of
+    those points, occlusion not tested (ties: the cameras' order), in the cameras' order."""
     P = surface_points(camera, surface.z)[surface.valid]
     n = np.asarray(surface.normals, np.float64)[surface.valid]
     probe = slice(None, None, max(1, len(P) // 20000))
-    return [c for c in cameras if c.name != camera.name and may_see(c, P[probe], n[probe], params)]
+    P, n = P[probe], n[probe]
+    others = [c for c in cameras if c.name != camera.name]
+    if len(P) == 0:
+        return []
+    ok, cos, dist = (np.stack(a, axis=1) for a in zip(*(_sight(c, P, n, params) for c in others)))  # (N, C)
+    seen = ok.any(axis=0)
+    if int(seen.sum()) <= params.max_candidates:
+        return [c for c, s in zip(others, seen) if s]
+    d_max = np.where(ok, dist, 0.0).max(axis=1, keepdims=True)
+    cost = np.where(ok, cos + dist / np.maximum(d_max, 1e-12), np.inf)
+    k = min(params.max_views, cost.shape[1])
+    best = np.argpartition(cost, k - 1, axis=1)[:, :k]
+    picked = np.take_along_axis(cost, best, axis=1) < np.inf
+    votes = np.where(seen, np.bincount(best[picked], minlength=len(others)), -1)
+    keep = np.argsort(-votes, kind="stable")[:params.max_candidates]
+    return [others[i] for i in sorted(keep)]
 
 
 def render_surface(scene, camera: Camera) -> DepthMap:
