@@ -18,15 +18,17 @@ def main(cameras: str, surfaces: str, images: str, stats: str, view: str, params
     N.X/N.Y/N.Z of the mesh in each camera of ``cameras``) and ``images`` (folder of linear ``<view>.exr``,
     R G B, the sizes of ``cameras``) -> ``stats`` EXR: ``min.R/G/B``, ``median.R/G/B``, ``max.R/G/B`` (linear,
     over the pixel and the selected other views), ``N.X/N.Y/N.Z`` (world normals facing the camera), ``Z``,
-    ``valid``, ``count`` (other views used). Only the views that may see the view's surface are read."""
+    ``valid``, ``count`` (other views used). Only the views that may see the view's surface are read, at most
+    ``max_candidates`` of them (:func:`candidate_views`)."""
     cams = load_cameras(cameras)
     ref = find_camera(cams, view, cameras)[1]
     surfaces, images = Path(surfaces), Path(images)
     own = read_depth(surfaces / f"{view}.exr", ref, normals=True)
     candidates = candidate_views(ref, own, cams, params)
-    log.info("%s: %s mesh, %s images in %s, device %s; %d of %d other views may see its %d surface pixels: %s",
-             view, params.mesh_source, params.image_source, images, torch_device(), len(candidates), len(cams) - 1,
-             int(own.valid.sum()), ", ".join(c.name for c in candidates) or "-")
+    log.info("%s: %s mesh, %s images in %s, device %s; %d of %d other views read (those that may see its %d "
+             "surface pixels, at most max_candidates %d): %s", view, params.mesh_source, params.image_source, images,
+             torch_device(), len(candidates), len(cams) - 1, int(own.valid.sum()), params.max_candidates,
+             ", ".join(c.name for c in candidates) or "-")
     # read_rgb / read_depth: a PipelineError naming the file for NaN or Inf, a missing channel or a wrong size
     sources = [SourceView(c, read_depth(surfaces / f"{c.name}.exr", c).z, read_rgb(images / f"{c.name}.exr", c))
                for c in candidates]
