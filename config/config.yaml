@@ -395,6 +395,7 @@ render_novel_view:
   mask_downscale: 2
   near: 0.01
   occlusion_block: 16
+  max_input_views: 64
 render_camera_path:
   frames_between: 8
   fps: 12

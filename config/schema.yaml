@@ -1837,6 +1837,13 @@ properties:
         type: integer
         minimum: 1
         default: 16
+      max_input_views:
+        description: 'a job reads at most this many input views (images, per-view meshes): where its frames would
+          use more, ULR''s candidates and the views with the most PVM faces kept, and the frames use only those
+          (memory bounded whatever the number of views; at or below it the frames are those of every view)'
+        type: integer
+        minimum: 1
+        default: 64
   render_camera_path:
     description: The hybrid's camera path through the held-out views (ibr/{inputs}/path/, MP4 with imageio-ffmpeg).
     type: object

@@ -114,8 +114,8 @@ def test_renderers_match_truth(world):
 @pytest.mark.requires_vectorized
 def test_reading_only_the_views_used_gives_the_same_frames(world):
     """A renderer built without images and meshes finds the views a frame uses from the cameras, the global mesh
-    and the tiles; with only those loaded every method's frame equals the fully loaded renderer's, and a frame that
-    needs a view not loaded is refused naming it."""
+    and the tiles; with only those loaded every method's frame equals the fully loaded renderer's. Capped by
+    max_input_views it names that many (ULR's candidates first) and renders from them; with none loaded it refuses."""
     from hybridscene.ibr.novel_view import METHODS
 
     full = renderer(world, ulr_candidates=3, layers=1)
@@ -123,16 +123,23 @@ def test_reading_only_the_views_used_gives_the_same_frames(world):
     # Close to one side of the cube, a narrow field of view: the views behind the cube see none of it.
     R, t = look_at(np.array([2.0, 0.1, 0.3]), [0.0, -0.1, 0.1])
     cam = Camera("close", W, H, intrinsics_from_fov(W, H, 30.0), R, t)
+    with pytest.raises(ValueError, match="no input view loaded"):
+        light.render(cam)
     used = light.views_used(cam)
     assert 3 <= len(used) < len(world["cams"]), used
     light.load({v: world["images"][v] for v in used}, {v: world["meshes"][v] for v in used})
     ref, out = full.render(cam), light.render(cam)
     for m in METHODS:
         np.testing.assert_array_equal(out[m]["image"], ref[m]["image"], err_msg=m)
-    short = used[1:]
-    light.load({v: world["images"][v] for v in short}, {v: world["meshes"][v] for v in short})
-    with pytest.raises(ValueError, match=used[0]):
-        light.render(cam)
+    capped = renderer(world, ulr_candidates=3, layers=1, max_input_views=3, images={}, meshes={})
+    few = capped.views_used(cam)
+    assert len(few) == 3 and set(few) < set(used), few
+    capped.load({v: world["images"][v] for v in few}, {v: world["meshes"][v] for v in few})
+    out = capped.render(cam)
+    for m in METHODS:
+        assert np.isfinite(out[m]["image"]).all(), m
+    # With the three candidates, ULR is the full renderer's ULR.
+    np.testing.assert_array_equal(out["ulr"]["image"], ref["ulr"]["image"])
 
 
 @pytest.mark.parametrize("stride", [1, 2])

@@ -4,9 +4,9 @@
 depth for ULR visibility, the stacked input images, the per-view meshes as one vertex / face array in tile order,
 the coarse occupancy of the tiles) and renders frames with :meth:`IbrRenderer.render`. Every renderer shares one
 G-buffer of the global mesh per frame (:func:`hybridscene.render.gbuffer.render_gbuffer`). The images and per-view
-meshes of only some views can be loaded (:meth:`IbrRenderer.load`): those a frame uses,
-:meth:`IbrRenderer.views_used` (ULR's candidates and the views of the PVM tiles kept), which needs neither, so a job
-reads the views its frames use, not all of them, with the same result.
+meshes of only some views can be loaded (:meth:`IbrRenderer.load`), and a frame uses only the views loaded: those
+:meth:`IbrRenderer.views_used` names (ULR's candidates and the views of the PVM tiles kept, found without images or
+meshes) give the frame of every view; of more than ``max_input_views``, it names that many.
 
 * TM: the texture of the global mesh at the G-buffer uv.
 * ULR: each pixel's global-mesh point reprojected into the ``ulr_candidates`` input views chosen for the frame,
@@ -85,6 +85,10 @@ class IbrParams:
     near: float = param(0.01, "near plane of the layer rasterizer (metres)", exclusive_minimum=0)
     occlusion_block: int = param(16, "voxel lookup: a coarse voxel is visible unless behind the global mesh's "
                                      "farthest depth in blocks of this many pixels (dilated by one block)", minimum=1)
+    max_input_views: int = param(64, "a job reads at most this many input views (images, per-view meshes): where "
+                                     "its frames would use more, ULR's candidates and the views with the most PVM "
+                                     "faces kept, and the frames use only those (memory bounded whatever the number "
+                                     "of views; at or below it the frames are those of every view)", minimum=1)
 
 
 @dataclass
@@ -184,22 +188,24 @@ class IbrRenderer:
         self.tile_start = T(np.asarray(face_offset, np.int64)[self.tiles.view] + self.tiles.start, torch.int64)
 
     def views_used(self, camera: Camera) -> list[str]:
-        """The input views a frame of ``camera`` uses (any method): ULR's candidates and the views of the PVM tiles
-        kept in the coarse voxels it sees; from the cameras, the global mesh and the tiles alone."""
+        """The input views a frame of ``camera`` uses with every view available (any method): ULR's candidates and
+        the views of the PVM tiles kept in the coarse voxels it sees, from the cameras, the global mesh and the tiles
+        alone; of more than ``max_input_views``, the candidates and the views with the most faces in the kept
+        tiles."""
+        import torch
+
         from ..render.gbuffer import render_gbuffer
 
-        frame = _Frame(self, camera, render_gbuffer(self.scene, camera))
-        used = set(frame.candidates().tolist())
+        frame = _Frame(self, camera, render_gbuffer(self.scene, camera),
+                       torch.ones(len(self.names), dtype=torch.bool, device=self.dev))
+        cand = frame.candidates()
         kept, _ = frame.kept_tiles(None, {})
-        used.update(self.tile_view[kept].unique().tolist())
-        return [self.names[i] for i in sorted(used)]
-
-    def _check_loaded(self, views, what: str) -> None:
-        """``views`` (K,) int64: raise ``ValueError`` naming those not loaded."""
-        missing = views[~self.loaded[views]].unique().tolist()
-        if missing:
-            raise ValueError(f"IbrRenderer: the frame's {what} use views not loaded: "
-                             f"{[self.names[i] for i in missing]} (load them: views_used)")
+        faces = torch.zeros(len(self.names), dtype=torch.int64, device=self.dev)
+        faces.index_add_(0, self.tile_view[kept], self.tile_count[kept])
+        faces[cand] = torch.iinfo(torch.int64).max  # the candidates first
+        order = torch.argsort(-faces, stable=True)
+        used = order[:min(self.p.max_input_views, int((faces > 0).sum()))]
+        return [self.names[i] for i in sorted(used.tolist())]
 
     # ----------------------------------------------------------------------------------------------------------
     def render(self, camera: Camera, methods=METHODS) -> dict:
@@ -215,7 +221,9 @@ class IbrRenderer:
         t0 = time.perf_counter()
         g = render_gbuffer(self.scene, camera)
         t_g = time.perf_counter() - t0
-        frame = _Frame(self, camera, g)
+        if not bool(self.loaded.any()):
+            raise ValueError("IbrRenderer.render: no input view loaded (load those views_used names)")
+        frame = _Frame(self, camera, g, self.loaded)
         out = {"gbuffer": g}
         for m in methods:
             sec = {"gbuffer": t_g}
@@ -235,12 +243,12 @@ class IbrRenderer:
 
 
 class _Frame:
-    """One frame's shared state: camera tensors and the G-buffer."""
+    """One frame's shared state: camera tensors, the G-buffer and ``among`` (V,) bool, the input views it may use."""
 
-    def __init__(self, r: IbrRenderer, camera: Camera, g: dict):
+    def __init__(self, r: IbrRenderer, camera: Camera, g: dict, among):
         import torch
 
-        self.r, self.cam, p = r, camera, r.p
+        self.r, self.cam, p, self.among = r, camera, r.p, among
         self.p = p
         self.w, self.h = camera.width, camera.height
         def T(a):
@@ -269,23 +277,22 @@ class _Frame:
         return (pix, img), torch.ones(len(idx), dtype=torch.bool, device=self.r.dev)
 
     def candidates(self):
-        """Indices of the ``ulr_candidates`` input views of the lowest mean penalty over a sample of the frame's
-        surface points (views that do not see a point count pi there)."""
+        """Indices of the ``ulr_candidates`` input views (of those it may use) of the lowest mean penalty over a
+        sample of the frame's surface points (views that do not see a point count pi there)."""
         import torch
 
         if self._candidates is None:
-            n_views = len(self.r.names)
+            allv = torch.nonzero(self.among).squeeze(1)
             pts_idx = torch.nonzero(self.valid.view(-1)).squeeze(1)
-            if len(pts_idx) == 0 or n_views <= self.p.ulr_candidates:
-                self._candidates = torch.arange(n_views, device=self.r.dev)
+            if len(pts_idx) == 0 or len(allv) <= self.p.ulr_candidates:
+                self._candidates = allv
             else:
                 step = max(1, len(pts_idx) // 2000)
                 pts = self.position[pts_idx[::step]]
-                allv = torch.arange(n_views, device=self.r.dev)
                 vis, _, _ = self._visible(pts, allv)
-                pen = blend.ulr_penalty(pts, self.centre, self.r.centres, self.p.resolution_weight)
+                pen = blend.ulr_penalty(pts, self.centre, self.r.centres[allv], self.p.resolution_weight)
                 pen = torch.where(vis, pen, torch.full_like(pen, math_pi()))
-                self._candidates = torch.argsort(pen.mean(0))[:self.p.ulr_candidates]
+                self._candidates = allv[torch.argsort(pen.mean(0))[:self.p.ulr_candidates]]
         return self._candidates
 
     def _visible(self, pts, views):
@@ -310,7 +317,6 @@ class _Frame:
 
         t0 = time.perf_counter()
         views = self.candidates()
-        self.r._check_loaded(views, "ULR candidates")
         pts = self.position[pix]
         vis, x, y = self._visible(pts, views)
         pen = blend.ulr_penalty(pts, self.centre, self.r.centres[views], self.p.resolution_weight)
@@ -351,6 +357,7 @@ class _Frame:
         lut = torch.zeros(r.grid.coarse ** 3, dtype=torch.bool, device=r.dev)
         lut[r.coarse_ids[seen]] = True
         tiles = torch.nonzero(lut[r.tile_coarse]).squeeze(1)
+        tiles = tiles[self.among[r.tile_view[tiles]]]
         _add(sec, "voxel_lookup", t0)
         t0 = time.perf_counter()
         if region is not None and len(tiles):
@@ -388,7 +395,6 @@ class _Frame:
 
         r, p = self.r, self.p
         kept, kept_rank = self.kept_tiles(region, sec)
-        r._check_loaded(r.tile_view[kept], "PVM tiles")
         t0 = time.perf_counter()
         cnt = r.tile_count[kept]
         face_idx = torch.repeat_interleave(r.tile_start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
