@@ -36,16 +36,17 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
     seconds, pngs = [], []
     with torch.no_grad():
         r = IbrRenderer(inputs, params_from_dict(IbrParams, renderer or {}), torch_device())
-        # The images and meshes of the input views the frames use, read once (the search stops when every view is
-        # used, as on the toy scene from the first frame on); of more than max_input_views, those most frames use.
+        # The images and meshes of the input views the frames use, read once; of more than max_input_views, those
+        # most frames use. With no more views than that, the search stops when every view is used (the toy scene:
+        # at the first frame).
         frames_using: Counter = Counter()
         for cam in path:
             frames_using.update(r.views_used(cam))
-            if len(frames_using) == len(r.names):
+            if len(frames_using) == len(r.names) <= r.p.max_input_views:
                 break
         used = sorted(v for v, _ in frames_using.most_common(r.p.max_input_views))
         r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
-        log.info("%d of %d input views used by the %d frames", len(used), len(r.names), len(path))
+        log.info("%d of %d input views read for the %d frames", len(used), len(r.names), len(path))
         for i, cam in enumerate(path):
             t0 = time.perf_counter()
             res = r.render(cam, ("hybrid",))["hybrid"]
