@@ -412,12 +412,6 @@ def _sight(camera: Camera, points: np.ndarray, normals: np.ndarray, params: Stat
     return ok, cos, dist
 
 
-def may_see(camera: Camera, points: np.ndarray, normals: np.ndarray, params: StatsParams) -> bool:
-    """Whether ``camera`` may see any of the (N, 3) ``points`` with (N, 3) unit ``normals`` (facing the view
-    they come from): in its image and from the front, occlusion not tested."""
-    return len(points) > 0 and bool(_sight(camera, points, normals, params)[0].any())
-
-
 def surface_points(camera: Camera, z: np.ndarray) -> np.ndarray:
     """(H, W, 3) float64 world points at depth ``z`` (H, W) (m, along the camera axis) through the pixel centres
     of ``camera`` (meaningless where z is 0)."""
@@ -428,10 +422,11 @@ def surface_points(camera: Camera, z: np.ndarray) -> np.ndarray:
 
 
 def candidate_views(camera: Camera, surface: DepthMap, cameras: list[Camera], params: StatsParams) -> list[Camera]:
-    """The cameras other than ``camera`` that :func:`may_see` the surface of ``surface`` (its depth map with
-    normals facing it), tested on up to about 20000 of its points; of more than ``max_candidates`` of them, the
-    ``max_candidates`` that are most often among the ``max_views`` of lowest cost (module docstring, step 2) of
-    those points, occlusion not tested (ties: the cameras' order), in the cameras' order."""
+    """The cameras other than ``camera`` that may see the surface of ``surface`` (its depth map with normals facing
+    it: some point in their image and seen from the front, :func:`_sight`), tested on up to about 20000 of its
+    points; of more than ``max_candidates`` of them, the ``max_candidates`` that are most often among the
+    ``max_views`` of lowest cost (module docstring, step 2) of those points, occlusion not tested (ties: the
+    cameras' order), in the cameras' order."""
     P = surface_points(camera, surface.z)[surface.valid]
     n = np.asarray(surface.normals, np.float64)[surface.valid]
     probe = slice(None, None, max(1, len(P) // 20000))
