@@ -129,9 +129,7 @@ class IbrRenderer:
         self.texture, self.vd = inputs.texture, inputs.vd
         self.scene = mesh_scene(inputs.global_mesh, uv=True)
         self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
-        def T(a, dt=torch.float32):
-            return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
-
+        T = self._tensor
         self.centres = T([c.center for c in self.cams])
         self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
         g = self.tiles.grid
@@ -149,9 +147,15 @@ class IbrRenderer:
         self.load(inputs.images, inputs.meshes)
         self.setup_seconds = time.perf_counter() - t0
 
+    def _tensor(self, a, dt=None):
+        """``a`` as a torch tensor on the renderer's device (float32 unless ``dt``)."""
+        import torch
+
+        return torch.as_tensor(np.asarray(a), dtype=dt or torch.float32, device=self.dev)
+
     def load(self, images: dict[str, np.ndarray], meshes: dict[str, Mesh]) -> None:
         """Use the linear RGB ``images`` (H, W, 3) and per-view ``meshes`` of these views (the same keys, tiled
-        views; replaces what was loaded). A frame that uses a view not loaded raises ``ValueError``."""
+        views; replaces what was loaded). Frames use only the views loaded (``loaded``)."""
         import torch
 
         names = set(images)
@@ -159,12 +163,9 @@ class IbrRenderer:
             raise ValueError(f"IbrRenderer.load: images of {sorted(images)} and meshes of {sorted(meshes)}: the same "
                              f"tiled views expected (tiled: {self.names})")
         empty = Mesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32))
-
-        def T(a, dt=torch.float32):
-            return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
-
+        T = self._tensor
         self.loaded = T([n in names for n in self.names], torch.bool)
-        # Views not loaded hold a 1 x 1 placeholder image and no faces: no frame may use them (checked).
+        # Views not loaded hold a 1 x 1 placeholder image and no faces; a frame never uses them (_Frame.among).
         none = np.zeros((1, 1, 3), np.float32)
         self.images = ImageStack.of([np.asarray(images[n], np.float32) if n in names else none for n in self.names],
                                     self.dev)
