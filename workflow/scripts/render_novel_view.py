@@ -31,9 +31,9 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
         r = IbrRenderer(inputs, params, torch_device())
         t0 = time.perf_counter()
         used = r.views_used(cam)
-        plan_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
         r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
-        load_s += time.perf_counter() - t0 - plan_s
+        plan_s, load_s = t1 - t0, load_s + time.perf_counter() - t1
         log.info("%s: %d of %d input views used (found in %.2f s); inputs read in %.1f s", view, len(used),
                  len(r.names), plan_s, load_s)
         r.render(cam)  # warm-up: first calls of torch kernels and Dr.Jit compilation
