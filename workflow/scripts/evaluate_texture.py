@@ -78,14 +78,16 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
             rendered, mask = render_textured(scene, cams[n], tex)
             gt = read_ground_truth(Path(truth) / f"{n}.exr", cams[n])
             img, rendered = read_rgb(Path(images) / f"{n}.exr", cams[n]), rendered[..., :3]
-            per_view[n]["psnr_true"] = psnr(rendered * scene_gain.astype(np.float32), gt.radiance, mask)
-            per_view[n]["psnr_oracle"] = psnr(gt.radiance * oracle_gain, img, mask)
+            oracle = gt.radiance * oracle_gain
             # The pixels a diffuse texture can render: true specular albedo 0.
             diffuse = mask & np.all(gt.specular <= 0, axis=-1)
-            per_view[n].update(psnr_diffuse=psnr(rendered, img, diffuse), psnr_oracle_diffuse=psnr(
-                gt.radiance * oracle_gain, img, diffuse), psnr_gain_diffuse=psnr(
-                rendered * np.float32(per_view[n]["gain"]), img, diffuse), glossy_fraction=float(
-                1.0 - diffuse.sum() / max(mask.sum(), 1)))
+            per_view[n].update(
+                psnr_true=psnr(rendered * scene_gain.astype(np.float32), gt.radiance, mask),
+                psnr_oracle=psnr(oracle, img, mask),
+                psnr_diffuse=psnr(rendered, img, diffuse),
+                psnr_gain_diffuse=psnr(rendered * np.float32(per_view[n]["gain"]), img, diffuse),
+                psnr_oracle_diffuse=psnr(oracle, img, diffuse),
+                glossy_fraction=float(1.0 - diffuse.sum() / max(mask.sum(), 1)))
         log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB; the true radiance "
                  "against the photos (one gain for the scene): %.2f dB", np.round(scene_gain, 3).tolist(),
                  np.mean([v["psnr_true"] for v in per_view.values()]),
