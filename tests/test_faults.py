@@ -90,7 +90,7 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
     files = result_files(tiny_run)
     inputs = checksums(*INPUTS)
     delay = min(KILL_AT * _job_seconds(tiny_run, benchmark), KILL_MAX_S)
-    for attempt in range(KILL_ATTEMPTS):
+    for _ in range(KILL_ATTEMPTS):
         victims = _kill_mid_job(work, family, target, delay)
         # No partial file at a final path: what the killed job had written there is complete (its other
         # outputs, e.g. the first views of a render batch) or absent.
