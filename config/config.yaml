@@ -429,9 +429,12 @@ rerender:
   caustic_spp_factor: 2.0
   enclosed_fraction: 0.75
   denoise_quality: high
+  sampler: multijitter
+  guide_grid: 4
   full_max_depth: 64
   full_rr_depth: 8
   full_spp: 256
+  full_sampler: independent
   reference_spp: 1024
   compare_scale: 0.5
   seed: 0

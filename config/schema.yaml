@@ -2001,6 +2001,20 @@ properties:
         type: string
         enum: [high, balanced, fast]
         default: high
+      sampler:
+        description: 'Mitsuba sampler of the chosen setting''s render (the pilots sample independently); stratified
+          and multijitter round the spp up to a square (measured on the toy''s three edits at 64 spp + OIDN, against
+          the 1024-spp reference: multijitter +0.7 to +1.6 dB over independent)'
+        type: string
+        enum: [independent, stratified, multijitter]
+        default: multijitter
+      guide_grid:
+        description: 'the denoiser''s albedo and normal guides average this many sub-pixel rays per side (measured
+          on camera_path of the estimated asset at 56 spp: 2 -> 41.99 dB, 4 -> 42.56 dB, 8 -> 42.70 dB; at 160x120,
+          4 costs 0.2 CPU s)'
+        type: integer
+        minimum: 1
+        default: 4
       full_max_depth:
         description: path depth of the full setting
         type: integer
@@ -2016,6 +2030,11 @@ properties:
         type: integer
         minimum: 1
         default: 256
+      full_sampler:
+        description: 'Mitsuba sampler of the full setting and the reference (Mitsuba''s default: independent)'
+        type: string
+        enum: [independent, stratified, multijitter]
+        default: independent
       reference_spp:
         description: samples per pixel of the reference (full depth, another seed)
         type: integer

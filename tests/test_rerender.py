@@ -191,6 +191,44 @@ def test_design_card_depth_and_integrator():
     assert noise_spp(0.01, 2, 30.0, 4, 64)[0] == 20
     assert noise_spp(1.0, 2, 30.0, 4, 64)[0] == 64
     assert noise_spp(0.0, 2, 30.0, 4, 64)[0] == 4
+    s = choose_settings(base, p)
+    assert (s.sampler, s.guide_grid) == (p.sampler, p.guide_grid)
+
+
+def test_stratified_samplers_take_a_square_spp_within_max_spp():
+    from hybridscene.render.simulate import square_spp
+
+    assert [square_spp(n, 64) for n in (1, 4, 5, 20, 49, 56, 64, 65, 1000)] == [1, 4, 9, 25, 49, 64, 64, 64, 64]
+    assert square_spp(20, 30) == 25 and square_spp(30, 30) == 25  # at most the largest square <= max_spp
+    assert square_spp(0, 0) == 1
+
+
+def test_guide_offsets_are_a_centred_grid():
+    from hybridscene.render.capture import AUX_OFFSETS, aux_offsets
+
+    assert AUX_OFFSETS == ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))  # the captures' guides
+    g = np.array(aux_offsets(4))
+    assert g.shape == (16, 2) and np.all((g > 0) & (g < 1)) and np.allclose(g.mean(0), 0.5)
+    assert len(set(map(tuple, g))) == 16
+    with pytest.raises(ValueError, match="got 0"):
+        aux_offsets(0)
+
+
+def test_multijitter_chosen_render_is_less_noisy_than_independent(tmp_path, room):
+    """The chosen setting's sampler: at the same spp, multijitter's render is closer to a 1024-spp reference than
+    independent samples (seeded), and the pilot settings round its spp to a square."""
+    from hybridscene.render.simulate import RerenderParams, pilot_settings, render_raw
+
+    params = RerenderParams(pilot_spp=2, min_spp=4, max_spp=30, sampler="multijitter")
+    e, cams, prep, params = prepared(tmp_path, room, params)
+    s = pilot_settings(prep.scene, cams[0], prep.settings, params, prep.facts)
+    assert s.sampler == "multijitter" and s.spp in (4, 9, 16, 25)
+    assert any("multijitter sampler" in r for r in s.reasons)
+    integ = prep.settings.integrator
+    ref = render_raw(prep.scene, cams[0], integ, 1024, 99)
+    err = {smp: float(np.mean([np.mean((render_raw(prep.scene, cams[0], integ, 16, seed, smp) - ref) ** 2)
+                               for seed in range(3)])) for smp in ("independent", "multijitter")}
+    assert err["multijitter"] < 0.8 * err["independent"], err
 
 
 def test_region_edit_changes_only_the_region(tmp_path, room):

@@ -56,14 +56,15 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
         render_view(prep.scene, cam, warm, params.seed + 7, params.denoise_quality)
     setup_chosen = time.perf_counter() - t0
     t0 = time.perf_counter()
-    render_raw(prep.scene, cam, full_integrator(params), 1, params.seed + 7)
+    render_raw(prep.scene, cam, full_integrator(params), 1, params.seed + 7, params.full_sampler)
     setup_full = time.perf_counter() - t0
     chosen = pilot_settings(prep.scene, cam, prep.settings, params, prep.facts, e.exposure_ev)
     img_c, sec_c = render_view(prep.scene, cam, chosen, params.seed, params.denoise_quality)
-    full = Settings(full_integrator(params), params.full_spp, False)
+    full = Settings(full_integrator(params), params.full_spp, False, sampler=params.full_sampler)
     img_f, sec_f = render_view(prep.scene, cam, full, params.seed, params.denoise_quality)
     t0 = time.perf_counter()
-    ref = render_raw(prep.scene, cam, full_integrator(params), params.reference_spp, params.seed + 1_000_003)
+    ref = render_raw(prep.scene, cam, full_integrator(params), params.reference_spp, params.seed + 1_000_003,
+                     params.full_sampler)
     t_ref = time.perf_counter() - t0
     d_ref = display(ref, e.exposure_ev)
     p_c, p_f = psnr(display(img_c, e.exposure_ev), d_ref), psnr(display(img_f, e.exposure_ev), d_ref)
@@ -71,8 +72,10 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
     speed = sec_f["cpu"] / max(sec_c["cpu"], 1e-9)
     row = {"edit": e.path.stem, "view": cam.name, "width": w, "height": h,
            "chosen": {**chosen.summary(), "seconds": sec_c, "psnr_db": p_c},
-           "full": {"integrator": full.integrator, "spp": full.spp, "denoise": False, "seconds": sec_f, "psnr_db": p_f},
-           "reference": {"integrator": full.integrator, "spp": params.reference_spp, "seconds": t_ref},
+           "full": {"integrator": full.integrator, "spp": full.spp, "sampler": full.sampler, "denoise": False,
+                    "seconds": sec_f, "psnr_db": p_f},
+           "reference": {"integrator": full.integrator, "spp": params.reference_spp, "sampler": full.sampler,
+                         "seconds": t_ref},
            "setup_seconds": {"chosen": setup_chosen, "full": setup_full,
                              "note": "once per process (kernel compilation, OIDN start), not in the per-view times"},
            "speedup": speed, "speedup_wall": sec_f["total"] / max(sec_c["total"], 1e-9),

@@ -27,8 +27,8 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, scene: str, description
     settings = pilot_settings(prep.scene, cams[0], prep.settings, params, prep.facts, e.exposure_ev)
     integ = settings.integrator if not settings.black else {"type": "direct"}
     xml = write_scene_xml(scene, m, prep.atlas, params.a_min, e, prep.lights, prep.environment, prep.constant,
-                          cams[0], integ, max(settings.spp, 1))
-    log.info("wrote %s (%s, %d spp)", xml, integ, settings.spp)
+                          cams[0], integ, max(settings.spp, 1), settings.sampler)
+    log.info("wrote %s (%s, %d spp, %s sampler)", xml, integ, settings.spp, settings.sampler)
 
 
 # Snakemake runs scripts as __main__ too, so test for its object first.

@@ -22,7 +22,14 @@ from .variant import use_mitsuba, use_vectorized_mitsuba
 log = logging.getLogger(__name__)
 
 # 2 x 2 stratified sub-pixel offsets: the denoiser's albedo / normal guides are box-filtered like the image.
-AUX_OFFSETS = ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))
+def aux_offsets(n: int) -> tuple[tuple[float, float], ...]:
+    """The n x n sub-pixel offsets (x, y) in [0, 1)^2 at the centres of an n x n grid, rows of x first."""
+    if n < 1:
+        raise ValueError(f"aux_offsets: n must be >= 1, got {n}")
+    return tuple(((i + 0.5) / n, (j + 0.5) / n) for j in range(n) for i in range(n))
+
+
+AUX_OFFSETS = aux_offsets(2)  # the denoiser guides' sub-pixel rays of the captures
 
 
 @dataclass(frozen=True)
@@ -74,9 +81,9 @@ class MeshViewMaps:
     Through the pixel centres: ``depth`` (H, W) z (m), ``valid`` (H, W) bool (the pixel sees the mesh, not an
     emitter or the environment), ``normals`` (H, W, 3) world shading normals, ``diffuse``, ``specular``
     (H, W, 3) and ``roughness`` (H, W) of the mesh's BSDF textures (linear), ``triangle`` (H, W) int32 (-1
-    where not valid); all 0 where not valid. Denoiser guides, box-filtered like the image (mean over
-    :data:`AUX_OFFSETS`): ``guide_albedo`` (H, W, 3) diffuse + specular clipped to [0, 1], 1 on other shapes
-    (emitters: OIDN keeps their colour), 0 where nothing is hit; ``guide_normal`` (H, W, 3).
+    where not valid); all 0 where not valid. Denoiser guides, box-filtered like the image (mean over the
+    sub-pixel rays of :func:`mesh_view_maps`): ``guide_albedo`` (H, W, 3) diffuse + specular clipped to [0, 1],
+    1 on other shapes (emitters: OIDN keeps their colour), 0 where nothing is hit; ``guide_normal`` (H, W, 3).
     """
 
     depth: np.ndarray
@@ -95,11 +102,12 @@ class MeshViewMaps:
                                self.roughness)
 
 
-def mesh_view_maps(scene, camera: Camera, mesh_index: int) -> MeshViewMaps:
+def mesh_view_maps(scene, camera: Camera, mesh_index: int, guide_grid: int = 2) -> MeshViewMaps:
     """:class:`MeshViewMaps` of ``camera`` in the Mitsuba ``scene`` whose shape ``mesh_index`` (in
     ``scene.shapes()``) is the material mesh with the project's ``cook_torrance`` BSDF. One ray cast of the
-    pixel centres and the 2 x 2 sub-pixel offsets together; the material values are the BSDF's own textures
-    evaluated at the hits (Mitsuba's bilinear bitmap lookup, the twin of :func:`sample_atlas`)."""
+    pixel centres and the ``guide_grid`` x ``guide_grid`` sub-pixel offsets of the guides (:func:`aux_offsets`;
+    2: :data:`AUX_OFFSETS`) together; the material values are the BSDF's own textures evaluated at the hits
+    (Mitsuba's bilinear bitmap lookup, the twin of :func:`sample_atlas`)."""
     import drjit as dr
 
     mi = use_vectorized_mitsuba()
@@ -108,7 +116,7 @@ def mesh_view_maps(scene, camera: Camera, mesh_index: int) -> MeshViewMaps:
     if not hasattr(bsdf, "m_diffuse"):
         raise ValueError(f"shape {mesh_index} ({shape.id()}) does not have the project's cook_torrance BSDF")
     w, h = int(camera.width), int(camera.height)
-    offsets = ((0.5, 0.5),) + AUX_OFFSETS
+    offsets = ((0.5, 0.5),) + aux_offsets(guide_grid)
     dirs = np.concatenate([camera.pixel_rays(pixel_grid(w, h, off)) for off in offsets]).astype(np.float32)
     n = len(dirs)
     o = [float(c) for c in camera.center]

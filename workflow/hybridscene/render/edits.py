@@ -346,12 +346,13 @@ def lathe_mesh(profile: np.ndarray, n_seg: int = 64) -> Mesh:
 
 def write_scene_xml(folder: str | Path, mesh: Mesh, atlas: dict[str, np.ndarray], a_min: float, edit: Edit,
                     lights: list[dict], environment: np.ndarray | None, constant: list | None,
-                    camera: Camera, integrator: dict, spp: int) -> Path:
+                    camera: Camera, integrator: dict, spp: int, sampler: str = "independent") -> Path:
     """Write ``<folder>/scene.xml`` (Mitsuba 3, version 3.0.0) with ``mesh.obj`` (+ ``mesh.mtl``, whose map_Kd
     is ``diffuse.png``: Blender opens it), the atlas as ``diffuse.exr``, ``specular.exr``, ``roughness.exr``
     (linear; Blender: Non-Color for specular and roughness) and sRGB ``diffuse.png``, copies of the objects'
     files, ``environment.exr``. The asset's BSDF is the project's ``cook_torrance`` plugin: load the file with
-    :func:`hybridscene.render.scene.load_scene_file`, which registers it. Returns the XML path."""
+    :func:`hybridscene.render.scene.load_scene_file`, which registers it. The sensor has ``spp`` samples of Mitsuba's
+    ``sampler``. Returns the XML path."""
     from ..core.cameras import camera_to_mitsuba
     from ..core.image_io import write_exr, write_preview, write_rgb
     from ..core.mesh_io import write_obj
@@ -384,7 +385,7 @@ def write_scene_xml(folder: str | Path, mesh: Mesh, atlas: dict[str, np.ndarray]
               f'        <float name="principal_point_offset_x" value="{p["principal_point_offset_x"]:.9g}"/>',
               f'        <float name="principal_point_offset_y" value="{p["principal_point_offset_y"]:.9g}"/>',
               f'        <transform name="to_world"><matrix value="{m}"/></transform>',
-              f'        <sampler type="independent"><integer name="sample_count" value="{int(spp)}"/></sampler>',
+              f'        <sampler type="{sampler}"><integer name="sample_count" value="{int(spp)}"/></sampler>',
               f'        <film type="hdrfilm"><integer name="width" value="{camera.width}"/>'
               f'<integer name="height" value="{camera.height}"/><rfilter type="box"/></film>', "    </sensor>"]
     lines += ['    <shape type="obj" id="mesh"><string name="filename" value="mesh.obj"/>',

@@ -18,11 +18,15 @@ The design card (:func:`choose_settings`), from the facts of :func:`inspect_scen
   1/spp), times ``caustic_spp_factor`` where a dielectric or metal object can focus light on diffuse receivers
   (the path tracer finds those paths only through BSDF sampling), then clamped to [``min_spp``, ``max_spp``]
   (``max_spp`` = the measured threshold below which OIDN helps: ``render.denoise_below_spp`` of the toy scene,
-  64). Box filter and OIDN (albedo + normal guides).
+  64). The pilots sample independently (they measure the per-sample variance); the render itself uses
+  ``sampler`` (default ``multijitter``: stratified per pixel, which lowers the noise below the 1/spp of
+  independent samples), its spp rounded to a square for the stratified samplers. Box filter and OIDN, with albedo
+  and normal guides averaged over ``guide_grid`` x ``guide_grid`` sub-pixel rays (anti-aliased edges: where
+  the guides are coarser than the image, OIDN smears the silhouettes and the holes of an open mesh).
 
-The full setting: ``full_max_depth`` with Russian roulette from ``full_rr_depth``, ``full_spp`` samples, no
-denoiser (above the threshold OIDN costs accuracy); the reference is the same at ``reference_spp`` with another
-seed.
+The full setting: ``full_max_depth`` with Russian roulette from ``full_rr_depth``, ``full_spp`` samples of
+``full_sampler`` (default Mitsuba's ``independent``), no denoiser (above the threshold OIDN costs accuracy); the
+reference is the same at ``reference_spp`` with another seed.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ log = logging.getLogger(__name__)
 
 GLOSSY_BSDFS = ("roughconductor", "plastic", "roughplastic", "principled", "blendbsdf", "measured", "hair")
 MIRROR_BSDFS = ("conductor",)
+SAMPLERS = ("independent", "stratified", "multijitter")  # Mitsuba samplers; the last two take a square spp
 
 
 @dataclass
@@ -79,9 +84,18 @@ class RerenderParams:
                                            "coplanar with the floor, ~1/6 of the rays hit the floor)",
                                      exclusive_minimum=0, maximum=1)
     denoise_quality: str = param("high", "OIDN quality", choices=("high", "balanced", "fast"))
+    sampler: str = param(
+        "multijitter", "Mitsuba sampler of the chosen setting's render (the pilots sample independently); "
+        "stratified and multijitter round the spp up to a square (measured on the toy's three edits at 64 spp + "
+        "OIDN, against the 1024-spp reference: multijitter +0.7 to +1.6 dB over independent)", choices=SAMPLERS)
+    guide_grid: int = param(4, "the denoiser's albedo and normal guides average this many sub-pixel rays per "
+                               "side (measured on camera_path of the estimated asset at 56 spp: 2 -> 41.99 dB, "
+                               "4 -> 42.56 dB, 8 -> 42.70 dB; at 160x120, 4 costs 0.2 CPU s)", minimum=1)
     full_max_depth: int = param(64, "path depth of the full setting", minimum=2)
     full_rr_depth: int = param(8, "Russian roulette from this depth in the full setting", minimum=1)
     full_spp: int = param(256, "samples per pixel of the full setting (no denoiser)", minimum=1)
+    full_sampler: str = param("independent", "Mitsuba sampler of the full setting and the reference (Mitsuba's "
+                                             "default: independent)", choices=SAMPLERS)
     reference_spp: int = param(1024, "samples per pixel of the reference (full depth, another seed)", minimum=1)
     compare_scale: float = param(0.5, "resolution factor of the comparison renders relative to the edit's first "
                                       "view (0.5: 160x120 of 320x240)",
@@ -93,7 +107,8 @@ class RerenderParams:
 class Settings:
     """What to simulate: ``integrator`` (Mitsuba dict), ``spp``, ``denoise``, ``black`` (nothing to simulate),
     ``reasons`` (the decision in words), ``dropped`` (keys of emitters left out), ``pilot_seconds`` (wall) and
-    ``pilot_cpu_seconds`` (process CPU, all threads) of the pilot renders."""
+    ``pilot_cpu_seconds`` (process CPU, all threads) of the pilot renders, ``sampler`` (Mitsuba's, of the render)
+    and ``guide_grid`` (sub-pixel rays per side of the denoiser's guides)."""
 
     integrator: dict
     spp: int
@@ -103,9 +118,12 @@ class Settings:
     dropped: list[str] = field(default_factory=list)
     pilot_seconds: float = 0.0
     pilot_cpu_seconds: float = 0.0
+    sampler: str = "independent"
+    guide_grid: int = 2
 
     def summary(self) -> dict:
-        return {"integrator": dict(self.integrator), "spp": self.spp, "denoise": self.denoise, "black": self.black,
+        return {"integrator": dict(self.integrator), "spp": self.spp, "sampler": self.sampler,
+                "denoise": self.denoise, "guide_grid": self.guide_grid, "black": self.black,
                 "reasons": list(self.reasons), "dropped_emitters": list(self.dropped),
                 "pilot_seconds": self.pilot_seconds, "pilot_cpu_seconds": self.pilot_cpu_seconds}
 
@@ -230,7 +248,7 @@ def choose_settings(facts: dict, params: RerenderParams) -> Settings:
     else:
         integ = {"type": "path", "max_depth": depth, "rr_depth": depth}
         reasons.append(f"integrator path, max_depth {depth}, no Russian roulette")
-    return Settings(integ, 0, True, False, reasons, dropped)
+    return Settings(integ, 0, True, False, reasons, dropped, sampler=params.sampler, guide_grid=params.guide_grid)
 
 
 def noise_spp(var_pilot: float, pilot_spp: int, target_db: float, lo: int, hi: int) -> tuple[int, float]:
@@ -242,13 +260,21 @@ def noise_spp(var_pilot: float, pilot_spp: int, target_db: float, lo: int, hi: i
     return spp, pred
 
 
-def render_raw(scene, camera: Camera, integrator: dict, spp: int, seed: int) -> np.ndarray:
-    """(H, W, 3) float32 linear radiance (box filter, not denoised), non-finite values set to 0."""
+def square_spp(spp: int, hi: int) -> int:
+    """``spp`` rounded up to a square (what the stratified samplers take), at most the largest square <= ``hi``
+    (and at least 1)."""
+    root = math.isqrt(max(spp, 1) - 1) + 1
+    return max(1, min(root, math.isqrt(max(hi, 1))) ** 2)
+
+
+def render_raw(scene, camera: Camera, integrator: dict, spp: int, seed: int,
+               sampler: str = "independent") -> np.ndarray:
+    """(H, W, 3) float32 linear radiance (box filter, ``sampler``, not denoised), non-finite values set to 0."""
     from .scene import sensor_dict
     from .variant import use_mitsuba
 
     mi = use_mitsuba()
-    img = np.array(mi.render(scene, sensor=mi.load_dict(sensor_dict(camera, spp, "box")),
+    img = np.array(mi.render(scene, sensor=mi.load_dict(sensor_dict(camera, spp, "box", sampler)),
                              integrator=mi.load_dict(integrator), seed=seed), np.float32)[..., :3]
     return np.nan_to_num(img, nan=0.0, posinf=0.0, neginf=0.0)
 
@@ -275,6 +301,10 @@ def pilot_settings(scene, camera: Camera, settings: Settings, params: RerenderPa
     if focusing:
         settings.reasons.append(f"caustics from {', '.join(focusing)} on diffuse receivers: the target's spp "
                                 f"x{params.caustic_spp_factor:g}, within max_spp")
+    if settings.sampler in ("stratified", "multijitter"):
+        square = square_spp(spp, params.max_spp)
+        settings.reasons.append(f"{settings.sampler} sampler: {square} spp (a square; {spp} asked)")
+        spp = square
     settings.spp = spp
     settings.pilot_seconds = time.perf_counter() - t0
     settings.pilot_cpu_seconds = time.process_time() - c0
@@ -298,10 +328,10 @@ def render_view(scene, camera: Camera, settings: Settings, seed: int, quality: s
         return np.zeros((h, w, 3), np.float32), {"render": 0.0, "denoise": 0.0, "pilot": 0.0, "total": 0.0,
                                                  "cpu": 0.0}
     t0, c0 = time.perf_counter(), time.process_time()
-    img = render_raw(scene, camera, settings.integrator, settings.spp, seed)
+    img = render_raw(scene, camera, settings.integrator, settings.spp, seed, settings.sampler)
     t1 = time.perf_counter()
     if settings.denoise:
-        maps = mesh_view_maps(scene, camera, mesh_shape_index(scene, mesh_name))
+        maps = mesh_view_maps(scene, camera, mesh_shape_index(scene, mesh_name), settings.guide_grid)
         img = denoise(img, maps.guide_albedo, maps.guide_normal, quality)
     t2 = time.perf_counter()
     img = np.maximum(np.nan_to_num(img, nan=0.0, posinf=0.0, neginf=0.0), 0.0).astype(np.float32)
