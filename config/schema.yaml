@@ -1969,7 +1969,8 @@ properties:
         description: 'noise target before denoising (PSNR of the display image against its expectation, dB) that
           sets the spp (measured on the toy''s camera_path edit: true asset, 33 dB gave 32 spp and 1.35 dB below
           the reference after OIDN, 64 spp 0.6 dB; estimated asset, 36 dB gave 22 spp and 3.94 dB below the full
-          setting, 40 dB 56 spp and 2.54 dB)'
+          setting, 40 dB 56 spp and 2.54 dB; all with independent samples and 2 x 2 guide rays; with multijitter
+          and 4 x 4, 40 dB: 64 spp, 0.53 dB)'
         type: number
         exclusiveMinimum: 0
         default: 40.0

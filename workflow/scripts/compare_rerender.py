@@ -47,21 +47,22 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
     K[1] *= h / cam.height
     cam = type(cam)(cam.name, w, h, K, cam.R, cam.t)
     prep = prepare_edit(read_ply(mesh), read_atlas(atlas).as_dict(), e, lights_of(description), cams, params)
-    # Once per process, not per view (a job renders one view, a batch or a path renders many): compile both
-    # integrators' kernels and start OIDN (measured: its first call takes 5 to 16 s on this machine, then 0.5 s).
+    # Once per process, not per view (a job renders one view, a batch or a path renders many): a kernel is compiled
+    # for each sampler, sample count and image size (about 1 CPU s each, measured) and OIDN starts (its first call
+    # took 5 to 16 s on this machine, then 0.5 s). So each setting runs twice, the first time untimed: its set-up
+    # is the first run's time less the second's.
     t0 = time.perf_counter()
-    warm = copy.deepcopy(prep.settings)
-    warm.spp = 1
-    if not warm.black:
-        render_view(prep.scene, cam, warm, params.seed + 7, params.denoise_quality)
-    setup_chosen = time.perf_counter() - t0
+    chosen = pilot_settings(prep.scene, cam, copy.deepcopy(prep.settings), params, prep.facts, e.exposure_ev)
+    render_view(prep.scene, cam, chosen, params.seed + 7, params.denoise_quality)
+    first_chosen = time.perf_counter() - t0
+    full = Settings(full_integrator(params), params.full_spp, False, sampler=params.full_sampler)
     t0 = time.perf_counter()
-    render_raw(prep.scene, cam, full_integrator(params), 1, params.seed + 7, params.full_sampler)
-    setup_full = time.perf_counter() - t0
+    render_view(prep.scene, cam, full, params.seed + 7, params.denoise_quality)
+    first_full = time.perf_counter() - t0
     chosen = pilot_settings(prep.scene, cam, prep.settings, params, prep.facts, e.exposure_ev)
     img_c, sec_c = render_view(prep.scene, cam, chosen, params.seed, params.denoise_quality)
-    full = Settings(full_integrator(params), params.full_spp, False, sampler=params.full_sampler)
     img_f, sec_f = render_view(prep.scene, cam, full, params.seed, params.denoise_quality)
+    setup_chosen, setup_full = max(first_chosen - sec_c["total"], 0.0), max(first_full - sec_f["total"], 0.0)
     t0 = time.perf_counter()
     ref = render_raw(prep.scene, cam, full_integrator(params), params.reference_spp, params.seed + 1_000_003,
                      params.full_sampler)
@@ -77,7 +78,8 @@ def main(mesh: str, atlas: str, cameras: str, edit: str, table: str, images: str
            "reference": {"integrator": full.integrator, "spp": params.reference_spp, "sampler": full.sampler,
                          "seconds": t_ref},
            "setup_seconds": {"chosen": setup_chosen, "full": setup_full,
-                             "note": "once per process (kernel compilation, OIDN start), not in the per-view times"},
+                             "note": "once per process (kernel compilation, OIDN start: each setting's first run "
+                                     "less its second, timed run), not in the per-view times"},
            "speedup": speed, "speedup_wall": sec_f["total"] / max(sec_c["total"], 1e-9),
            "speedup_with_setup": (sec_f["total"] + setup_full) / max(sec_c["total"] + setup_chosen, 1e-9),
            "psnr_loss_db": p_f - p_c,

@@ -19,7 +19,10 @@ def _settings(s: dict) -> str:
     i = s["integrator"]
     depth = f" depth {i['max_depth']}" + (f" rr {i['rr_depth']}" if i.get("rr_depth", i["max_depth"]) != i["max_depth"]
                                           else "") if "max_depth" in i else ""
-    return f"{i['type']}{depth}, {s['spp']} spp{', OIDN' if s.get('denoise') else ''}"
+    sampler = s.get("sampler", "independent")
+    dn = f", OIDN ({s['guide_grid']}x{s['guide_grid']} guides)" if s.get("denoise") and "guide_grid" in s else (
+        ", OIDN" if s.get("denoise") else "")
+    return f"{i['type']}{depth}, {s['spp']} spp{'' if sampler == 'independent' else ' ' + sampler}{dn}"
 
 
 def markdown(summary: dict) -> str:

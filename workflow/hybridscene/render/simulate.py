@@ -73,7 +73,9 @@ class RerenderParams:
                                        "expectation, dB) that sets the spp (measured on the toy's camera_path edit: "
                                        "true asset, 33 dB gave 32 spp and 1.35 dB below the reference after OIDN, "
                                        "64 spp 0.6 dB; estimated asset, 36 dB gave 22 spp and 3.94 dB below the full "
-                                       "setting, 40 dB 56 spp and 2.54 dB)", exclusive_minimum=0)
+                                       "setting, 40 dB 56 spp and 2.54 dB; all with independent samples and 2 x 2 "
+                                       "guide rays; with multijitter and 4 x 4, 40 dB: 64 spp, 0.53 dB)",
+                                 exclusive_minimum=0)
     min_spp: int = param(4, "fewest samples per pixel of the chosen setting", minimum=1)
     max_spp: int = param(64, "most samples per pixel of the chosen setting: the measured threshold below which "
                              "OIDN helps (render.denoise_below_spp)", minimum=1)
