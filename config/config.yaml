@@ -230,6 +230,7 @@ vd_texture:
   max_samples: 16
   border_px: 1.0
   chunk_texels: 1048576
+  luminance_floor: 0.02
 evaluate_harmonization:
   stride: 2
   glossy_max_roughness: 0.5
@@ -389,7 +390,8 @@ render_novel_view:
   heuristic_tolerance: 0.02
   tau_depth: 0.83
   geometry_threshold: 0.03
-  tau_var: 0.82
+  tau_var: 0.06
+  vd_sigma: 4.0
   sigma_blur: 4.0
   min_weight: 0.001
   mask_downscale: 2
@@ -412,7 +414,7 @@ sweep_ibr:
     gamma: [1.0, 3.5, 7.0, 14.0]
     layers: [4, 8, 12, 16]
     tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
-    tau_var: [0.5, 0.7, 0.82, 0.9, 1.0]
+    tau_var: [0.03, 0.045, 0.06, 0.08, 0.12]
     sigma_blur: [0.0, 2.0, 4.0, 8.0]
   views: 3
   inputs: harmonized

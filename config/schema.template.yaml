@@ -114,9 +114,9 @@ properties:
     x-params: hybridscene.appearance.harmonize:BaselineParams
   vd_texture:
     description: >
-      The view-dependent texture (harmonize/vd_texture.exr): per texel the weighted mean of the views' masks; the
-      visibility and weights of texture baking.
-    x-params: hybridscene.geometry.texturing:TextureParams
+      The view-dependent texture (harmonize/vd_texture.exr): per texel the relative spread of the harmonized
+      colours of the views that see it; the visibility and weights of texture baking.
+    x-params: hybridscene.geometry.texturing:VdTextureParams
     x-exclude: [resolution, texels_per_unit, padding, max_chart_cost]
   evaluate_harmonization:
     description: Evaluation of harmonization against the true radiance of a synthetic scene (report/harmonize.*).

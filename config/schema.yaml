@@ -911,8 +911,8 @@ properties:
         exclusiveMinimum: 0.0
         default: 3.0
   vd_texture:
-    description: 'The view-dependent texture (harmonize/vd_texture.exr): per texel the weighted mean of the views''
-      masks; the visibility and weights of texture baking.'
+    description: 'The view-dependent texture (harmonize/vd_texture.exr): per texel the relative spread of the harmonized
+      colours of the views that see it; the visibility and weights of texture baking.'
     type: object
     additionalProperties: false
     default: {}
@@ -956,6 +956,12 @@ properties:
         type: integer
         minimum: 1
         default: 1048576
+      luminance_floor:
+        description: 'the spread is divided by max(mean luminance, this) (linear): the noise of dark surfaces does
+          not count as view dependence'
+        type: number
+        exclusiveMinimum: 0
+        default: 0.02
   evaluate_harmonization:
     description: Evaluation of harmonization against the true radiance of a synthetic scene (report/harmonize.*).
     type: object
@@ -1805,11 +1811,19 @@ properties:
         minimum: 0
         default: 0.03
       tau_var:
-        description: 'hybrid: view-dependent texture value above which a pixel uses ULR'
+        description: 'hybrid: view-dependent texture value (the relative spread of the harmonized colours across
+          the views, stage vd_texture) above which a pixel uses ULR (the method''s 0.82 is on another texture; measured
+          on the toy''s held-out views: 0.03-0.08 within 0.1 dB, see README)'
         type: number
         minimum: 0
         maximum: 1
-        default: 0.82
+        default: 0.06
+      vd_sigma:
+        description: 'hybrid: Gaussian (pixels) over which the view-dependent texture is averaged (over the pixels
+          on the mesh) before the tau_var test: the spread is noisy per texel'
+        type: number
+        minimum: 0
+        default: 4.0
       sigma_blur:
         description: 'hybrid: Gaussian blur (pixels) of the selection before compositing'
         type: number
@@ -1911,7 +1925,7 @@ properties:
           gamma: [1.0, 3.5, 7.0, 14.0]
           layers: [4, 8, 12, 16]
           tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
-          tau_var: [0.5, 0.7, 0.82, 0.9, 1.0]
+          tau_var: [0.03, 0.045, 0.06, 0.08, 0.12]
           sigma_blur: [0.0, 2.0, 4.0, 8.0]
       views:
         description: held-out views rendered per setting (the first of the scene's novel views)

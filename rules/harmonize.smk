@@ -154,7 +154,7 @@ rule harmonize_baseline:
 
 rule vd_texture:
     input:
-        harmonize_masks,
+        harmonized_images,
         textured=rules.texture_mesh.output.textured,
         texture=rules.texture_mesh.output.texture,
         cameras=rules.metric_cameras.output.metric,
@@ -164,7 +164,7 @@ rule vd_texture:
                        caption="../workflow/report/vd_texture.rst"),
     params:
         stage=lambda w: stage_params("vd_texture"),
-        masks=lambda w: f"results/{w.scene}/harmonize/masks",
+        images=harmonized_folder,
     log:
         "results/{scene}/logs/vd_texture.log",
     benchmark:

@@ -65,7 +65,7 @@ def staged(tmp_path_factory):
                 str(root / "baseline" / f"{v}.exr"), str(root / "bpreviews" / f"{v}.png"),
                 str(root / "binfo" / f"{v}.json"), v, hb.Params())
     vd = load_stage_module("vd_texture")
-    vd.main(str(root / "textured.ply"), str(root / "texture.exr"), cams, str(root / "ours_masks"),
+    vd.main(str(root / "textured.ply"), str(root / "texture.exr"), cams, str(root / "ours"),
             str(root / "vd_texture.exr"), str(root / "vd_texture.png"), vd.Params())
     return root, load_cameras(cams)
 
@@ -89,6 +89,23 @@ def test_stages_write_their_outputs(staged):
     assert exr_size(root / "vd_texture.exr") == (ATLAS, ATLAS)
     vd = read_vd(root / "vd_texture.exr")
     assert 0 <= vd.min() and vd.max() <= 1
+
+
+@pytest.mark.requires_vectorized
+def test_vd_texture_is_higher_on_the_true_glossy_texels(staged):
+    """The harmonized colours' spread across the views (vd_texture) against the true atlas of the same uv layout:
+    higher where the surface is glossy (specular >= 0.04, roughness <= 0.5) than where it is diffuse."""
+    from hybridscene.core.image_io import read_atlas, read_vd
+
+    root, _ = staged
+    truth = read_atlas(root / "gt" / "atlas.exr")
+    vd = read_vd(root / "vd_texture.exr")
+    glossy = (truth.specular.mean(-1) >= 0.04) & (truth.roughness <= 0.5)
+    inside = vd > 0  # texels some views saw
+    assert (glossy & inside).sum() > 100 and (~glossy & inside).sum() > 100
+    g, d = float(vd[glossy & inside].mean()), float(vd[~glossy & inside].mean())
+    print(f"vd glossy {g:.4f} diffuse {d:.4f}")
+    assert g > 1.3 * d, (g, d)
 
 
 @pytest.mark.requires_vectorized

@@ -120,10 +120,10 @@ def test_sweep_stage_writes_every_setting_and_its_default_is_a_plain_render(worl
     assert set(rows) == {("sigma", 2.0, "pvm"), ("sigma", 2.0, "hybrid"), ("sigma", 3.0, "pvm"),
                          ("sigma", 3.0, "hybrid"), ("layers", 4, "pvm"), ("layers", 4, "hybrid"),
                          ("layers", 12, "pvm"), ("layers", 12, "hybrid"), ("tau_var", 0.5, "hybrid"),
-                         ("tau_var", 0.82, "hybrid")}
+                         ("tau_var", 0.06, "hybrid")}
     assert [k for k, r in rows.items() if r["default"]] == [("sigma", 3.0, "pvm"), ("sigma", 3.0, "hybrid"),
                                                              ("layers", 12, "pvm"), ("layers", 12, "hybrid"),
-                                                             ("tau_var", 0.82, "hybrid")]
+                                                             ("tau_var", 0.06, "hybrid")]
     for r in rows.values():
         assert r["psnr_gain"] > 15 and 0 <= r["dssim"] < 1 and r["wall_seconds"] > 0 and r["cpu_seconds"] > 0, r
         assert (r["pvm"] is None) == (r["method"] == "pvm") and r["psnr_gain_view_dependent"] is not None

@@ -66,6 +66,15 @@ class TextureParams:
                               "memory)", minimum=1)
 
 
+
+@dataclass
+class VdTextureParams(TextureParams):
+    """Parameters of the ``vd_texture`` stage: texture baking's visibility and weights, and the floor of the
+    relative spread's denominator."""
+
+    luminance_floor: float = param(0.02, "the spread is divided by max(mean luminance, this) (linear): the noise of "
+                                         "dark surfaces does not count as view dependence", exclusive_minimum=0)
+
 @dataclass
 class TexelMap:
     """Rasterized atlas: per texel of an (H, W) atlas.

@@ -75,8 +75,13 @@ class IbrParams:
     tau_depth: float = param(0.83, "hybrid: share of the dominant cluster for a PVM depth vote", minimum=0, maximum=1)
     geometry_threshold: float = param(0.03, "hybrid: |PVM depth - global depth| (metres) above which a pixel is "
                                             "geometrically uncertain (PVM)", minimum=0)
-    tau_var: float = param(0.82, "hybrid: view-dependent texture value above which a pixel uses ULR",
-                           minimum=0, maximum=1)
+    tau_var: float = param(0.06, "hybrid: view-dependent texture value (the relative spread of the harmonized "
+                                  "colours across the views, stage vd_texture) above which a pixel uses ULR (the "
+                                  "method's 0.82 is on another texture; measured on the toy's held-out views: "
+                                  "0.03-0.08 within 0.1 dB, see README)", minimum=0, maximum=1)
+    vd_sigma: float = param(4.0, "hybrid: Gaussian (pixels) over which the view-dependent texture is averaged "
+                                 "(over the pixels on the mesh) before the tau_var test: the spread is noisy per texel",
+                            minimum=0)
     sigma_blur: float = param(4.0, "hybrid: Gaussian blur (pixels) of the selection before compositing", minimum=0)
     min_weight: float = param(1e-3, "hybrid: an algorithm runs where its blurred weight is above this",
                               exclusive_minimum=0, maximum=1)
@@ -532,6 +537,11 @@ class _Frame:
 
             idx = torch.nonzero(valid.view(-1)).squeeze(1).cpu().numpy()
             vd.view(-1)[idx] = torch.as_tensor(sample_atlas(r.vd, self.uv[idx]), device=r.dev)
+            if p.vd_sigma > 0:  # the spread is noisy per texel: its mean over the surface around each pixel
+                on = valid.float().cpu().numpy()
+                num = gaussian_filter(vd.cpu().numpy() * on, p.vd_sigma, mode="nearest")
+                vd = torch.as_tensor(np.where(on > 0, num / np.maximum(gaussian_filter(on, p.vd_sigma, mode="nearest"),
+                                                                       1e-6), 0.0).astype(np.float32), device=r.dev)
         # PVM and ULR regions grow by 2 sigma_blur before the blur, so that they keep their full weight inside.
         use_pvm = _grow(uncertain, 2 * p.sigma_blur)
         use_ulr = _grow(~uncertain & (~in_grid | (vd > p.tau_var)), 2 * p.sigma_blur) & ~use_pvm
