@@ -2018,8 +2018,9 @@ properties:
         default: high
       sampler:
         description: 'Mitsuba sampler of the chosen setting''s render (the pilots sample independently); stratified
-          and multijitter round the spp up to a square (measured on the toy''s three edits at 64 spp + OIDN, against
-          the 1024-spp reference: multijitter +0.7 to +1.6 dB over independent)'
+          and multijitter round the spp up to a square (measured on the toy''s three edits, both assets, at the
+          chosen spp + OIDN against the 1024-spp reference: multijitter with 4 x 4 guide rays +0.65 to +1.6 dB over
+          independent with 2 x 2)'
         type: string
         enum: [independent, stratified, multijitter]
         default: multijitter

@@ -101,11 +101,10 @@ def test_vd_texture_is_higher_on_the_true_glossy_texels(staged):
     truth = read_atlas(root / "gt" / "atlas.exr")
     vd = read_vd(root / "vd_texture.exr")
     glossy = (truth.specular.mean(-1) >= 0.04) & (truth.roughness <= 0.5)
-    inside = vd > 0  # texels some views saw
+    inside = vd > 0  # a spread: seen by 2 or more views (or filled from such a texel)
     assert (glossy & inside).sum() > 100 and (~glossy & inside).sum() > 100
     g, d = float(vd[glossy & inside].mean()), float(vd[~glossy & inside].mean())
-    print(f"vd glossy {g:.4f} diffuse {d:.4f}")
-    assert g > 1.3 * d, (g, d)
+    assert g > 1.3 * d, (g, d)  # measured 0.077 against 0.051
 
 
 @pytest.mark.requires_vectorized

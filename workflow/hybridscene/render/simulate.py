@@ -88,8 +88,9 @@ class RerenderParams:
     denoise_quality: str = param("high", "OIDN quality", choices=("high", "balanced", "fast"))
     sampler: str = param(
         "multijitter", "Mitsuba sampler of the chosen setting's render (the pilots sample independently); "
-        "stratified and multijitter round the spp up to a square (measured on the toy's three edits at 64 spp + "
-        "OIDN, against the 1024-spp reference: multijitter +0.7 to +1.6 dB over independent)", choices=SAMPLERS)
+        "stratified and multijitter round the spp up to a square (measured on the toy's three edits, both assets, "
+        "at the chosen spp + OIDN against the 1024-spp reference: multijitter with 4 x 4 guide rays +0.65 to +1.6 "
+        "dB over independent with 2 x 2)", choices=SAMPLERS)
     guide_grid: int = param(4, "the denoiser's albedo and normal guides average this many sub-pixel rays per "
                                "side (measured on camera_path of the estimated asset at 56 spp: 2 -> 41.99 dB, "
                                "4 -> 42.56 dB, 8 -> 42.70 dB; at 160x120, 4 costs 0.2 CPU s)", minimum=1)
