@@ -20,9 +20,10 @@ def _settings(s: dict) -> str:
     depth = f" depth {i['max_depth']}" + (f" rr {i['rr_depth']}" if i.get("rr_depth", i["max_depth"]) != i["max_depth"]
                                           else "") if "max_depth" in i else ""
     sampler = s.get("sampler", "independent")
-    dn = f", OIDN ({s['guide_grid']}x{s['guide_grid']} guides)" if s.get("denoise") and "guide_grid" in s else (
-        ", OIDN" if s.get("denoise") else "")
-    return f"{i['type']}{depth}, {s['spp']} spp{'' if sampler == 'independent' else ' ' + sampler}{dn}"
+    text = f"{i['type']}{depth}, {s['spp']} spp" + ("" if sampler == "independent" else f" {sampler}")
+    if s.get("denoise"):
+        text += ", OIDN" + (f" ({s['guide_grid']}x{s['guide_grid']} guides)" if "guide_grid" in s else "")
+    return text
 
 
 def markdown(summary: dict) -> str:

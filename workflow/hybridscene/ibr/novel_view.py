@@ -538,10 +538,7 @@ class _Frame:
             idx = torch.nonzero(valid.view(-1)).squeeze(1).cpu().numpy()
             vd.view(-1)[idx] = torch.as_tensor(sample_atlas(r.vd, self.uv[idx]), device=r.dev)
             if p.vd_sigma > 0:  # the spread is noisy per texel: its mean over the surface around each pixel
-                on = valid.float().cpu().numpy()
-                num = gaussian_filter(vd.cpu().numpy() * on, p.vd_sigma, mode="nearest")
-                vd = torch.as_tensor(np.where(on > 0, num / np.maximum(gaussian_filter(on, p.vd_sigma, mode="nearest"),
-                                                                       1e-6), 0.0).astype(np.float32), device=r.dev)
+                vd = torch.as_tensor(_masked_blur(vd.cpu().numpy(), valid.cpu().numpy(), p.vd_sigma), device=r.dev)
         # PVM and ULR regions grow by 2 sigma_blur before the blur, so that they keep their full weight inside.
         use_pvm = _grow(uncertain, 2 * p.sigma_blur)
         use_ulr = _grow(~uncertain & (~in_grid | (vd > p.tau_var)), 2 * p.sigma_blur) & ~use_pvm
@@ -582,6 +579,17 @@ class _Frame:
                         "ulr": float(hard[..., 2].mean()),
                         "computed_pvm": float(len(pvm_pix)) / (w * h), "computed_ulr": float(len(ulr_pix)) / (w * h)}
         return res
+
+
+def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
+    """(H, W) float32 Gaussian mean (``sigma`` pixels) of ``values`` (H, W) over the pixels where ``mask`` (H, W)
+    bool is set, 0 elsewhere."""
+    from scipy.ndimage import gaussian_filter
+
+    on = mask.astype(np.float32)
+    num = gaussian_filter(values * on, sigma, mode="nearest")
+    den = gaussian_filter(on, sigma, mode="nearest")
+    return np.where(mask, num / np.maximum(den, 1e-6), 0.0).astype(np.float32)
 
 
 def _block_range(depth, s: int, h: int, w: int):

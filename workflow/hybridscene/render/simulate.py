@@ -47,7 +47,8 @@ log = logging.getLogger(__name__)
 
 GLOSSY_BSDFS = ("roughconductor", "plastic", "roughplastic", "principled", "blendbsdf", "measured", "hair")
 MIRROR_BSDFS = ("conductor",)
-SAMPLERS = ("independent", "stratified", "multijitter")  # Mitsuba samplers; the last two take a square spp
+SQUARE_SPP_SAMPLERS = ("stratified", "multijitter")  # Mitsuba samplers that take a square sample count
+SAMPLERS = ("independent",) + SQUARE_SPP_SAMPLERS
 
 
 @dataclass
@@ -304,7 +305,7 @@ def pilot_settings(scene, camera: Camera, settings: Settings, params: RerenderPa
     if focusing:
         settings.reasons.append(f"caustics from {', '.join(focusing)} on diffuse receivers: the target's spp "
                                 f"x{params.caustic_spp_factor:g}, within max_spp")
-    if settings.sampler in ("stratified", "multijitter"):
+    if settings.sampler in SQUARE_SPP_SAMPLERS:
         square = square_spp(spp, params.max_spp)
         settings.reasons.append(f"{settings.sampler} sampler: {square} spp (a square; {spp} asked)")
         spp = square
