@@ -370,6 +370,7 @@ pvm_mesh:
   depth_jump: 0.03
   min_island_faces: 100
   stride: 2
+  vote_stride: 4
 pvm_tiles:
   coarse_resolution: 32
   fine_factor: 4
@@ -390,8 +391,11 @@ render_novel_view:
   heuristic_tolerance: 0.02
   tau_depth: 0.83
   geometry_threshold: 0.03
-  tau_var: 0.06
+  tau_var: 0.04
   vd_sigma: 4.0
+  pvm_consistency: 8.0
+  consistency_sigma: 2.0
+  spread_floor: 0.02
   sigma_blur: 4.0
   min_weight: 0.001
   mask_downscale: 2
@@ -414,8 +418,9 @@ sweep_ibr:
     gamma: [1.0, 3.5, 7.0, 14.0]
     layers: [4, 8, 12, 16]
     tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
-    tau_var: [0.03, 0.045, 0.06, 0.08, 0.12]
+    tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
     sigma_blur: [0.0, 2.0, 4.0, 8.0]
+    pvm_consistency: [0.0, 1.5, 3.0, 8.0, 16.0]
   views: 3
   inputs: harmonized
 rerender:

@@ -1702,6 +1702,13 @@ properties:
         type: integer
         minimum: 1
         default: 2
+      vote_stride:
+        description: 'pixel step of the coarser copy of each per-view mesh that the hybrid''s depth vote rasterizes
+          (at 1/render_novel_view.mask_downscale resolution: stride x mask_downscale keeps a triangle per vote pixel;
+          its islands are dropped at the same area, min_island_faces x (stride / vote_stride)^2 triangles)'
+        type: integer
+        minimum: 1
+        default: 4
   pvm_tiles:
     description: The two-level voxel grid slicing the per-view meshes into tiles (ibr/tiles/index.npz).
     type: object
@@ -1817,13 +1824,33 @@ properties:
         type: number
         minimum: 0
         maximum: 1
-        default: 0.06
+        default: 0.04
       vd_sigma:
         description: 'hybrid: Gaussian (pixels) over which the view-dependent texture is averaged (over the pixels
           on the mesh) before the tau_var test: the spread is noisy per texel'
         type: number
         minimum: 0
         default: 4.0
+      pvm_consistency:
+        description: 'hybrid: a geometrically uncertain pixel keeps PVM unless the global mesh''s reprojections
+          are about as photo-consistent: ULR''s colour spread below this x PVM''s (0: PVM always, the method''s
+          rule; PVM''s spread, over the layers of one depth cluster, is the lower by construction; measured on the
+          toy''s held-out views, see README)'
+        type: number
+        minimum: 0
+        default: 8.0
+      consistency_sigma:
+        description: 'hybrid: Gaussian (pixels) over which the colour spreads of the photo-consistency test are
+          averaged'
+        type: number
+        minimum: 0
+        default: 2.0
+      spread_floor:
+        description: 'colour spread: the RMS distance of the blended colours to their mean is divided by max(the
+          mean''s luminance, this) (linear)'
+        type: number
+        exclusiveMinimum: 0
+        default: 0.02
       sigma_blur:
         description: 'hybrid: Gaussian blur (pixels) of the selection before compositing'
         type: number
@@ -1917,7 +1944,8 @@ properties:
     properties:
       values:
         description: values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, tau_var,
-          sigma_blur; each a non-empty list); render_novel_view's value is always rendered too, once for all parameters
+          sigma_blur, pvm_consistency; each a non-empty list); render_novel_view's value is always rendered too,
+          once for all parameters
         type: object
         default:
           sigma: [1.5, 3.0, 4.5, 6.0]
@@ -1925,8 +1953,9 @@ properties:
           gamma: [1.0, 3.5, 7.0, 14.0]
           layers: [4, 8, 12, 16]
           tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
-          tau_var: [0.03, 0.045, 0.06, 0.08, 0.12]
+          tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
           sigma_blur: [0.0, 2.0, 4.0, 8.0]
+          pvm_consistency: [0.0, 1.5, 3.0, 8.0, 16.0]
       views:
         description: held-out views rendered per setting (the first of the scene's novel views)
         type: integer

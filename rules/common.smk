@@ -297,7 +297,9 @@ IBR_METHODS = ("tm", "ulr", "pvm_h", "pvm", "hybrid")
 
 
 def pvm_meshes(w):
-    return expand("results/{scene}/ibr/pvm/{view}.ply", scene=w.scene, view=registered_views(w.scene))
+    """Every registered view's per-view mesh and the depth vote's coarser copy."""
+    return expand("results/{scene}/ibr/pvm/{level}{view}.ply", scene=w.scene, view=registered_views(w.scene),
+                  level=("", "vote/"))
 
 
 def ibr_images_folder(w):

@@ -11,6 +11,7 @@ rule pvm_mesh:
         cameras=rules.metric_cameras.output.metric,
     output:
         mesh="results/{scene}/ibr/pvm/{view}.ply",
+        vote_mesh="results/{scene}/ibr/pvm/vote/{view}.ply",
     params:
         stage=lambda w: stage_params("pvm_mesh"),
         view=lambda w: w.view,

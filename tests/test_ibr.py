@@ -78,20 +78,30 @@ def world():
         depths[c.name] = (g["depth"], g["valid"])
     # Stride 1: at these small images a 2-pixel vertex step would blur the cube's silhouettes into a band of
     # uncertain geometry (at the toy's 640x480, stride 2 keeps the hybrid's shares: README, hybrid IBR).
-    meshes = {c.name: depth_mesh(*depths[c.name], c, PvmMeshParams(stride=1)) for c in cams}
-    tiles = build_tiles(meshes, TileParams(coarse_resolution=8, fine_factor=4))
+    # The vote's meshes at stride 1 too (not 2 = stride x mask_downscale, as at the toy's size: at 96 x 72 it would
+    # blur the silhouettes into uncertain geometry).
+    mesh_params = PvmMeshParams(stride=1, vote_stride=1)
+    meshes = {c.name: depth_mesh(*depths[c.name], c, mesh_params) for c in cams}
+    vote_meshes = {c.name: depth_mesh(*depths[c.name], c, mesh_params.vote()) for c in cams}
+    tiles = build_tiles(meshes, TileParams(coarse_resolution=8, fine_factor=4), vote_meshes)
     textured, bake = bake_texture(mesh, cams, images.__getitem__, TextureParams(resolution=192, padding=2))
     no_cube, bake2 = bake_texture(ground(), cams, images.__getitem__, TextureParams(resolution=128, padding=2))
     return {"mesh": mesh, "scene": scene, "cams": cams, "images": images, "depths": depths, "meshes": meshes,
-            "tiles": tiles, "textured": textured, "texture": bake.rgb, "no_cube": no_cube, "no_cube_texture": bake2.rgb}
+            "vote_meshes": vote_meshes, "tiles": tiles, "textured": textured, "texture": bake.rgb, "no_cube": no_cube,
+            "no_cube_texture": bake2.rgb}
 
 
-def renderer(world, global_mesh="textured", vd=None, images=None, meshes=None, **params):
+def renderer(world, global_mesh="textured", vd=None, images=None, meshes=None, tiles=None, vote_meshes=None,
+             **params):
+    """An IbrRenderer of the world (its images, per-view meshes and tiles unless given; the vote's meshes: the
+    world's of the views of ``meshes`` unless given)."""
     from hybridscene.ibr.novel_view import IbrInputs, IbrParams, IbrRenderer
 
     tex = world["texture"] if global_mesh == "textured" else world["no_cube_texture"]
-    inputs = IbrInputs(world["cams"], world["images"] if images is None else images,
-                       world["meshes"] if meshes is None else meshes, world["tiles"], world[global_mesh], tex, vd)
+    meshes = world["meshes"] if meshes is None else meshes
+    vote_meshes = {v: world["vote_meshes"][v] for v in meshes} if vote_meshes is None else vote_meshes
+    inputs = IbrInputs(world["cams"], world["images"] if images is None else images, meshes,
+                       world["tiles"] if tiles is None else tiles, world[global_mesh], tex, vd, vote_meshes)
     return IbrRenderer(inputs, IbrParams(**params))
 
 
@@ -127,7 +137,10 @@ def test_reading_only_the_views_used_gives_the_same_frames(world):
         light.render(cam)
     used = light.views_used(cam)
     assert 3 <= len(used) < len(world["cams"]), used
-    light.load({v: world["images"][v] for v in used}, {v: world["meshes"][v] for v in used})
+    with pytest.raises(ValueError, match="vote meshes of \\[\\]"):  # the vote's meshes of other views
+        light.load({v: world["images"][v] for v in used}, {v: world["meshes"][v] for v in used}, {})
+    light.load({v: world["images"][v] for v in used}, {v: world["meshes"][v] for v in used},
+               {v: world["vote_meshes"][v] for v in used})
     ref, out = full.render(cam), light.render(cam)
     for m in METHODS:
         np.testing.assert_array_equal(out[m]["image"], ref[m]["image"], err_msg=m)
@@ -182,7 +195,21 @@ def test_tiles_partition_faces_and_round_trip(world, tmp_path):
     assert back.views == t.views and np.array_equal(back.voxel, t.voxel) and np.array_equal(back.start, t.start)
     assert np.allclose(back.grid.origin, t.grid.origin) and back.grid.fine == t.grid.fine
     with np.load(tmp_path / "index.npz", allow_pickle=False) as z:
-        assert "order/view_000" in z.files
+        assert "order/view_000" in z.files and "vote/order/view_000" in z.files
+    # The vote level: coarser meshes (stride 2: a quarter of the triangles) on the same grid, round-tripped.
+    coarse = {c.name: depth_mesh(*world["depths"][c.name], c, PvmMeshParams(stride=1, vote_stride=2).vote())
+              for c in world["cams"]}
+    t2 = build_tiles(world["meshes"], TileParams(coarse_resolution=8, fine_factor=4), coarse)
+    write_tiles(tmp_path / "index.npz", t2)
+    v = read_tiles(tmp_path / "index.npz").vote
+    assert v is not None and np.allclose(v.grid.origin, t.grid.origin) and np.array_equal(v.voxel, t2.vote.voxel)
+    n_vote = sum(len(coarse[n].faces) for n in t.views)
+    assert int(v.count.sum()) == n_vote and 0.15 < n_vote / int(t.count.sum()) < 0.35
+    assert sorted(v.order["view_000"].tolist()) == list(range(len(coarse["view_000"].faces)))
+    write_tiles(tmp_path / "fine.npz", build_tiles(world["meshes"], TileParams(coarse_resolution=8)))
+    assert read_tiles(tmp_path / "fine.npz").vote is None
+    with pytest.raises(ValueError, match="vote meshes"):
+        build_tiles(world["meshes"], TileParams(), {"view_000": world["vote_meshes"]["view_000"]})
 
 
 def test_rasterizer_coverage_and_depth_test():
@@ -245,8 +272,10 @@ def test_two_means_empty_single_and_identical_clusters():
     assert counts[2].tolist() == [2, 2] and abs(centres[2, 0] - 1.005) < 1e-5 and abs(centres[2, 1] - 3.01) < 1e-5
     assert counts[3].tolist() == [0, 0] and torch.all(label[3] == -1)
     col = torch.rand(4, 4, 3)
-    cc = blend.cluster_colours(col, torch.rand(4, 4), label)
+    cc, spread = blend.cluster_colours(col, torch.rand(4, 4), label)
     assert torch.allclose(cc[1, 0], col[1, 0]) and torch.all(cc[0, 1] == 0) and torch.isfinite(cc).all()
+    # A single member or an empty cluster: nothing to compare, spread inf; two or more members: finite.
+    assert torch.isinf(spread[1, 0]) and torch.isinf(spread[0, 1]) and torch.isfinite(spread[0, 0])
     # Spatial support over a 3x3 frame of one pixel each: empty clusters get none; shares finite and sum to 1.
     cm, nm = torch.zeros(9, 2), torch.zeros(9, 2)
     cm[:4], nm[:4] = centres, counts
@@ -274,6 +303,37 @@ def test_hybrid_picks_pvm_where_the_global_mesh_is_wrong(world):
     assert mask[cube_only][:, 0].mean() > 0.9  # red = PVM on the cube
     share = out["hybrid"]["share"]
     assert 0 < share["pvm"] <= share["computed_pvm"] <= 1
+
+
+@pytest.mark.requires_vectorized
+def test_photo_consistency_sends_wrong_per_view_meshes_to_ulr(world):
+    """Per-view meshes of a cube 0.25 m off its true place (the depth maps wrong alike in every view), the global
+    mesh right: the vote marks the cube's edges uncertain; the method's rule (pvm_consistency 0) sends them to PVM,
+    whose layers' colours disagree there; the photo-consistency test keeps the global mesh's ULR there instead."""
+    from hybridscene.render.gbuffer import render_gbuffer
+    from hybridscene.render.scene import mesh_scene
+
+    shifted = cube(3)
+    shifted = Mesh(shifted.vertices + np.float32([0.25, 0.0, 0.0]), shifted.faces)
+    wrong = mesh_scene(merge(shifted, ground()))
+    params = PvmMeshParams(stride=1, vote_stride=1)
+    meshes = {}
+    for c in world["cams"]:
+        g = render_gbuffer(wrong, c)
+        meshes[c.name] = depth_mesh(g["depth"], g["valid"], c, params)
+    tiles = build_tiles(meshes, TileParams(coarse_resolution=8, fine_factor=4), meshes)
+    cam = cameras(1, phase=np.pi / 8, prefix="novel")[0]
+    ref, g = truth(world["scene"], cam)
+    out = {}
+    for k in (0.0, 8.0):
+        out[k] = renderer(world, meshes=meshes, tiles=tiles, vote_meshes=meshes, pvm_consistency=k).render(
+            cam, ("hybrid", "ulr"))
+    edges = (out[0.0]["hybrid"]["mask"][..., 0] > 0.5) & g["valid"]  # where the method's rule picks PVM
+    assert edges.mean() > 0.02, edges.mean()
+    method, ours = (psnr_of(out[k]["hybrid"]["image"][edges], ref[edges]) for k in (0.0, 8.0))
+    ulr = psnr_of(out[8.0]["ulr"]["image"][edges], ref[edges])
+    pvm_weight = out[8.0]["hybrid"]["mask"][edges][:, 0].mean()
+    assert ours > method + 10 and pvm_weight < 0.3, (method, ours, ulr, pvm_weight)  # mostly not PVM any more
 
 
 @pytest.mark.requires_vectorized

@@ -68,12 +68,13 @@ def _write_scene(w, folder, novel):
     from hybridscene.core.mesh_io import write_ply
     from hybridscene.ibr.pvm import write_tiles
 
-    for sub in ("images", "meshes", "gt", "photos"):
+    for sub in ("images", "meshes", "meshes/vote", "gt", "photos"):
         (folder / sub).mkdir(parents=True)
     save_cameras(folder / "cameras.json", w["cams"])
     for c in w["cams"]:
         write_rgb(folder / "images" / f"{c.name}.exr", w["images"][c.name])
         write_ply(folder / "meshes" / f"{c.name}.ply", w["meshes"][c.name])
+        write_ply(folder / "meshes" / "vote" / f"{c.name}.ply", w["vote_meshes"][c.name])
     write_tiles(folder / "tiles.npz", w["tiles"])
     write_ply(folder / "textured.ply", w["textured"])
     write_texture(folder / "texture.exr", Texture(w["texture"]))
@@ -120,10 +121,10 @@ def test_sweep_stage_writes_every_setting_and_its_default_is_a_plain_render(worl
     assert set(rows) == {("sigma", 2.0, "pvm"), ("sigma", 2.0, "hybrid"), ("sigma", 3.0, "pvm"),
                          ("sigma", 3.0, "hybrid"), ("layers", 4, "pvm"), ("layers", 4, "hybrid"),
                          ("layers", 12, "pvm"), ("layers", 12, "hybrid"), ("tau_var", 0.5, "hybrid"),
-                         ("tau_var", 0.06, "hybrid")}
+                         ("tau_var", 0.04, "hybrid")}
     assert [k for k, r in rows.items() if r["default"]] == [("sigma", 3.0, "pvm"), ("sigma", 3.0, "hybrid"),
                                                              ("layers", 12, "pvm"), ("layers", 12, "hybrid"),
-                                                             ("tau_var", 0.06, "hybrid")]
+                                                             ("tau_var", 0.04, "hybrid")]
     for r in rows.values():
         assert r["psnr_gain"] > 15 and 0 <= r["dssim"] < 1 and r["wall_seconds"] > 0 and r["cpu_seconds"] > 0, r
         assert (r["pvm"] is None) == (r["method"] == "pvm") and r["psnr_gain_view_dependent"] is not None

@@ -45,7 +45,8 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
             if len(frames_using) == len(r.names) <= r.p.max_input_views:
                 break
         used = sorted(v for v, _ in frames_using.most_common(r.p.max_input_views))
-        r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
+        r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used,
+                           vote=inputs.tiles.vote is not None))
         log.info("%d of %d input views read for the %d frames", len(used), len(r.names), len(path))
         for i, cam in enumerate(path):
             t0 = time.perf_counter()

@@ -32,7 +32,8 @@ def main(cameras: str, tiles: str, textured: str, texture: str, novel_cameras: s
         t0 = time.perf_counter()
         used = r.views_used(cam)
         t1 = time.perf_counter()
-        r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used))
+        r.load(*load_views({c.name: c for c in inputs.cameras}, images, meshes, used,
+                           vote=inputs.tiles.vote is not None))
         plan_s, load_s = t1 - t0, load_s + time.perf_counter() - t1
         log.info("%s: %d of %d input views used (found in %.2f s); inputs read in %.1f s", view, len(used),
                  len(r.names), plan_s, load_s)

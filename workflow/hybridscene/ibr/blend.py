@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+from ..core.colour import REC709_WEIGHTS as REC709
+
 
 def ulr_penalty(points, novel_centre, view_centres, resolution_weight: float = 0.1):
     """(P, K) ULR penalty of the input views with centres ``view_centres`` ((K, 3) or (P, K, 3)) at surface
@@ -82,16 +84,33 @@ def two_means(depth, valid, iterations: int = 8, merge: float = 0.0):
     return label, centres, counts
 
 
-def cluster_colours(colour, penalty, label, k: int = 4):
-    """(P, 2, 3) ULR-weighted colour of each cluster (``k`` best layers of the cluster by ``penalty`` (P, L)), from
-    layer colours (P, L, 3) and ``label`` (P, L) of :func:`two_means`; 0 for an empty cluster."""
+def cluster_colours(colour, penalty, label, k: int = 4, floor: float = 0.02):
+    """ULR-weighted colour of each cluster (``k`` best layers of the cluster by ``penalty`` (P, L)) from layer
+    colours (P, L, 3) (linear RGB) and ``label`` (P, L) of :func:`two_means`: ((P, 2, 3) colours, 0 for an empty
+    cluster; (P, 2) their :func:`colour_spread`, inf for a cluster of fewer than two layers)."""
     import torch
 
-    out = []
+    out, spread = [], []
     for c in (0, 1):
         w = ulr_weights(penalty, label == c, k)
-        out.append((w[..., None] * colour).sum(1))
-    return torch.stack(out, 1)
+        mean, s = colour_spread(colour, w, floor)
+        out.append(mean)
+        spread.append(s)
+    return torch.stack(out, 1), torch.stack(spread, 1)
+
+
+def colour_spread(colour, weights, floor: float = 0.02):
+    """Weighted mean (P, 3) of the (P, K, 3) linear RGB ``colour`` (``weights`` (P, K), rows summing to 1 or 0) and
+    its photo-consistency: the weighted RMS distance of the colours to the mean (mean over RGB) over the mean's
+    Rec. 709 luminance (at least ``floor``), (P,); inf where fewer than two colours have a weight (nothing to compare).
+    """
+    import torch
+
+    mean = (weights[..., None] * colour).sum(1)
+    var = (weights * ((colour - mean[:, None, :]) ** 2).mean(2)).sum(1)
+    y = mean @ torch.as_tensor(REC709, dtype=mean.dtype, device=mean.device)
+    spread = var.sqrt() / torch.clamp(y, min=floor)
+    return mean, torch.where((weights > 0).sum(1) >= 2, spread, torch.full_like(spread, float("inf")))
 
 
 def spatial_support(centres, counts, query, width: int, height: int, sigma: float, alpha: float, stride: int = 2):

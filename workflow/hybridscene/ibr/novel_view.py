@@ -16,10 +16,15 @@ meshes) give the frame of every view; of more than ``max_input_views``, it names
   (layer = rank), colours from each layer's view; clustered depth filtering (:mod:`blend`). PVM-H: the same layers
   blended by :func:`blend.heuristic_blend`.
 * Hybrid: per pixel outside the grid (or no global surface) -> ULR; geometrically uncertain (the dominant cluster
-  of a PVM depth vote at 1/``mask_downscale`` resolution, share >= ``tau_depth``, differs from the global depth by
+  of a PVM depth vote at 1/``mask_downscale`` resolution, rasterized from the tiles' vote level of coarser per-view
+  meshes (:mod:`pvm`) where there is one, share >= ``tau_depth``, differs from the global depth by
   more than ``geometry_threshold``) -> PVM; else view-dependent texture > ``tau_var`` -> ULR; else TM. The PVM and
-  ULR regions grow by 2 ``sigma_blur`` (so that blurring does not mix TM into them), the one-hot selection is
-  blurred (``sigma_blur`` px) into weights and each algorithm runs only where its weight is above ``min_weight``.
+  ULR regions grow by 2 ``sigma_blur`` (so that blurring does not mix TM into them). Photo-consistency test (not in
+  the method): a PVM pixel goes to ULR where the global mesh's reprojections agree about as well as the PVM layers
+  (:func:`blend.colour_spread` of ULR's views below ``pvm_consistency`` x that of the PVM clusters, at the vote's
+  resolution): on the toy scene the method's rule sent a tenth of the frame to PVM, worse there than ULR by 1.7 dB.
+  The one-hot selection is blurred (``sigma_blur`` px) into weights and each algorithm runs only where its weight
+  is above ``min_weight``.
 
 Pixels no algorithm could colour (no visible input view, no layer) are holes: filled from the nearest coloured
 pixel, marked in the ``hole`` map and counted. Images are linear RGB float32 (H, W, 3).
@@ -75,13 +80,22 @@ class IbrParams:
     tau_depth: float = param(0.83, "hybrid: share of the dominant cluster for a PVM depth vote", minimum=0, maximum=1)
     geometry_threshold: float = param(0.03, "hybrid: |PVM depth - global depth| (metres) above which a pixel is "
                                             "geometrically uncertain (PVM)", minimum=0)
-    tau_var: float = param(0.06, "hybrid: view-dependent texture value (the relative spread of the harmonized "
+    tau_var: float = param(0.04, "hybrid: view-dependent texture value (the relative spread of the harmonized "
                                   "colours across the views, stage vd_texture) above which a pixel uses ULR (the "
                                   "method's 0.82 is on another texture; measured on the toy's held-out views: "
                                   "0.03-0.08 within 0.1 dB, see README)", minimum=0, maximum=1)
     vd_sigma: float = param(4.0, "hybrid: Gaussian (pixels) over which the view-dependent texture is averaged "
                                  "(over the pixels on the mesh) before the tau_var test: the spread is noisy per texel",
                             minimum=0)
+    pvm_consistency: float = param(8.0, "hybrid: a geometrically uncertain pixel keeps PVM unless the global mesh's "
+                                        "reprojections are about as photo-consistent: ULR's colour spread below this "
+                                        "x PVM's (0: PVM always, the method's rule; PVM's spread, over the layers of "
+                                        "one depth cluster, is the lower by construction; measured on the toy's "
+                                        "held-out views, see README)", minimum=0)
+    consistency_sigma: float = param(2.0, "hybrid: Gaussian (pixels) over which the colour spreads of the "
+                                          "photo-consistency test are averaged", minimum=0)
+    spread_floor: float = param(0.02, "colour spread: the RMS distance of the blended colours to their mean is "
+                                      "divided by max(the mean's luminance, this) (linear)", exclusive_minimum=0)
     sigma_blur: float = param(4.0, "hybrid: Gaussian blur (pixels) of the selection before compositing", minimum=0)
     min_weight: float = param(1e-3, "hybrid: an algorithm runs where its blurred weight is above this",
                               exclusive_minimum=0, maximum=1)
@@ -100,7 +114,9 @@ class IbrParams:
 class IbrInputs:
     """What :class:`IbrRenderer` is built from: the input ``cameras`` (metric frame) and their linear ``images``
     (H, W, 3), ``meshes`` {view: per-view mesh}, ``tiles``, ``global_mesh`` (with uv), its linear ``texture``
-    (H_t, W_t, 3) and view-dependent texture ``vd`` (H_t, W_t) in [0, 1] or None (all diffuse)."""
+    (H_t, W_t, 3), view-dependent texture ``vd`` (H_t, W_t) in [0, 1] or None (all diffuse) and ``vote_meshes``
+    {view: the coarser per-view mesh of the tiles' vote level} (None: the hybrid's depth vote rasterizes
+    ``meshes``)."""
 
     cameras: list[Camera]
     images: dict[str, np.ndarray]
@@ -109,6 +125,7 @@ class IbrInputs:
     global_mesh: Mesh
     texture: np.ndarray
     vd: np.ndarray | None = None
+    vote_meshes: dict[str, Mesh] | None = None
 
 
 class IbrRenderer:
@@ -139,17 +156,11 @@ class IbrRenderer:
         self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
         g = self.tiles.grid
         self.grid = g
-        self.tile_count = T(self.tiles.count, torch.int64)
-        self.tile_view = T(self.tiles.view, torch.int64)
-        self.tile_voxel = T(self.tiles.voxel, torch.int64)
-        self.tile_centre = T(g.centres(self.tiles.voxel, g.fine))
-        self.tile_coarse = T(g.fine_to_coarse(self.tiles.voxel), torch.int64)
-        occupied = np.unique(g.fine_to_coarse(self.tiles.voxel))
-        self.coarse_ids = T(occupied, torch.int64)
-        self.coarse_centre = T(g.centres(occupied, g.coarse))
+        self.full = _Level(self.tiles, self.dev)
+        self.vote = None if self.tiles.vote is None else _Level(self.tiles.vote, self.dev)
         self.coarse_radius = float(0.5 * np.linalg.norm(g.extent / g.coarse))
         self.fine_radius = float(0.5 * np.linalg.norm(g.extent / g.fine))
-        self.load(inputs.images, inputs.meshes)
+        self.load(inputs.images, inputs.meshes, inputs.vote_meshes)
         self.setup_seconds = time.perf_counter() - t0
 
     def _tensor(self, a, dt=None):
@@ -158,40 +169,29 @@ class IbrRenderer:
 
         return torch.as_tensor(np.asarray(a), dtype=dt or torch.float32, device=self.dev)
 
-    def load(self, images: dict[str, np.ndarray], meshes: dict[str, Mesh]) -> None:
-        """Use the linear RGB ``images`` (H, W, 3) and per-view ``meshes`` of these views (the same keys, tiled
-        views; replaces what was loaded). Frames use only the views loaded (``loaded``)."""
+    def load(self, images: dict[str, np.ndarray], meshes: dict[str, Mesh],
+             vote_meshes: dict[str, Mesh] | None = None) -> None:
+        """Use the linear RGB ``images`` (H, W, 3), per-view ``meshes`` and the vote's coarser ``vote_meshes`` (or
+        None: the vote rasterizes ``meshes``; ignored without a vote level in the tiles) of these views (the same
+        keys, tiled views; replaces what was loaded). Frames use only the views loaded (``loaded``)."""
         import torch
 
         names = set(images)
-        if names != set(meshes) or not names <= set(self.names):
-            raise ValueError(f"IbrRenderer.load: images of {sorted(images)} and meshes of {sorted(meshes)}: the same "
-                             f"tiled views expected (tiled: {self.names})")
-        empty = Mesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32))
-        T = self._tensor
-        self.loaded = T([n in names for n in self.names], torch.bool)
+        if names != set(meshes) or not names <= set(self.names) or (vote_meshes is not None
+                                                                     and set(vote_meshes) != names):
+            raise ValueError(f"IbrRenderer.load: images of {sorted(images)}, meshes of {sorted(meshes)} and vote "
+                             f"meshes of {None if vote_meshes is None else sorted(vote_meshes)}: the same tiled "
+                             f"views expected (tiled: {self.names})")
+        self.loaded = self._tensor([n in names for n in self.names], torch.bool)
         # Views not loaded hold a 1 x 1 placeholder image and no faces; a frame never uses them (_Frame.among).
         none = np.zeros((1, 1, 3), np.float32)
         self.images = ImageStack.of([np.asarray(images[n], np.float32) if n in names else none for n in self.names],
                                     self.dev)
-        # Per-view meshes as one vertex array (world, own-view pixel coordinates, view) and faces in tile order.
-        verts, pix, vview, faces, face_offset, v_off, f_off = [], [], [], [], [], 0, 0
-        for i, (n, c) in enumerate(zip(self.names, self.cams)):
-            m = meshes.get(n, empty)
-            nf = 0 if m.faces is None else len(m.faces)
-            verts.append(m.vertices)
-            uv = m.uv if m.uv is not None else np.zeros((len(m.vertices), 2), np.float32)
-            pix.append(np.stack([uv[:, 0] * c.width, (1 - uv[:, 1]) * c.height], 1))
-            vview.append(np.full(len(m.vertices), i, np.int64))
-            faces.append(m.faces[self.tiles.order[n]].astype(np.int64) + v_off if nf else np.zeros((0, 3), np.int64))
-            face_offset.append(f_off)
-            v_off += len(m.vertices)
-            f_off += nf
-        self.verts = T(np.concatenate(verts)).view(-1, 3)
-        self.vpix = T(np.concatenate(pix)).view(-1, 2)
-        self.vview = T(np.concatenate(vview), torch.int64)
-        self.faces = T(np.concatenate(faces), torch.int64).view(-1, 3)
-        self.tile_start = T(np.asarray(face_offset, np.int64)[self.tiles.view] + self.tiles.start, torch.int64)
+        self.full.load(meshes, self.names, self.cams, self.tiles)
+        self.vote_level = self.full
+        if self.vote is not None and vote_meshes is not None:
+            self.vote.load(vote_meshes, self.names, self.cams, self.tiles.vote)
+            self.vote_level = self.vote
 
     def views_used(self, camera: Camera) -> list[str]:
         """The input views a frame of ``camera`` uses with every view available (any method): ULR's candidates and
@@ -205,9 +205,9 @@ class IbrRenderer:
         frame = _Frame(self, camera, render_gbuffer(self.scene, camera),
                        torch.ones(len(self.names), dtype=torch.bool, device=self.dev))
         cand = frame.candidates()
-        kept, _ = frame.kept_tiles(None, {})
+        kept, _ = frame.kept_tiles(None, {}, self.full)
         faces = torch.zeros(len(self.names), dtype=torch.int64, device=self.dev)
-        faces.index_add_(0, self.tile_view[kept], self.tile_count[kept])
+        faces.index_add_(0, self.full.view[kept], self.full.count[kept])
         faces[cand] = torch.iinfo(torch.int64).max  # the candidates first
         order = torch.argsort(-faces, stable=True)
         used = order[:min(self.p.max_input_views, int((faces > 0).sum()))]
@@ -240,12 +240,63 @@ class IbrRenderer:
                 img, ok = frame.ulr(torch.nonzero(frame.valid.view(-1)).squeeze(1), sec)
                 out[m] = _finish(img, ok, w, h, sec)
             elif m in ("pvm", "pvm_h"):
-                layers = frame.layers(1, None, sec, colour=True)
+                layers = frame.layers(1, None, sec)
                 img, ok = frame.pvm_colour(layers, heuristic=(m == "pvm_h"), sec=sec)
                 out[m] = _finish(img, ok, w, h, sec)
             else:
                 out[m] = frame.hybrid(sec)
         return out
+
+
+class _Level:
+    """One level of the per-view meshes on the renderer's device: per tile of a :class:`TileIndex` its ``count``,
+    ``view``, fine ``voxel``, the voxel's ``centre`` (T, 3) and ``coarse`` voxel, the occupied coarse voxels
+    (``coarse_ids``, ``coarse_centre``); after :meth:`load`, the loaded meshes as one vertex array ``verts``
+    (N, 3) world, ``vpix`` (N, 2) own-view pixel coordinates, ``vview`` (N,), ``faces`` (F, 3) in tile order and
+    each tile's ``start`` in them."""
+
+    def __init__(self, tiles: TileIndex, device):
+        import torch
+
+        g = tiles.grid
+        def T(a, dt=torch.float32):
+            return torch.as_tensor(np.asarray(a), dtype=dt, device=device)
+
+        self.dev = device
+        self.count, self.view = T(tiles.count, torch.int64), T(tiles.view, torch.int64)
+        self.voxel = T(tiles.voxel, torch.int64)
+        self.centre = T(g.centres(tiles.voxel, g.fine))
+        self.coarse = T(g.fine_to_coarse(tiles.voxel), torch.int64)
+        occupied = np.unique(g.fine_to_coarse(tiles.voxel))
+        self.coarse_ids, self.coarse_centre = T(occupied, torch.int64), T(g.centres(occupied, g.coarse))
+
+    def load(self, meshes: dict[str, Mesh], names: list[str], cams: list[Camera], tiles: TileIndex) -> None:
+        """The ``meshes`` of some of the views ``names`` (seen by ``cams``), faces ordered by ``tiles``; the other
+        views get none."""
+        import torch
+
+        empty = Mesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32))
+        verts, pix, vview, faces, face_offset, v_off, f_off = [], [], [], [], [], 0, 0
+        for i, (n, c) in enumerate(zip(names, cams)):
+            m = meshes.get(n, empty)
+            nf = 0 if m.faces is None else len(m.faces)
+            verts.append(m.vertices)
+            uv = m.uv if m.uv is not None else np.zeros((len(m.vertices), 2), np.float32)
+            pix.append(np.stack([uv[:, 0] * c.width, (1 - uv[:, 1]) * c.height], 1))
+            vview.append(np.full(len(m.vertices), i, np.int64))
+            faces.append(m.faces[tiles.order[n]].astype(np.int64) + v_off if nf else np.zeros((0, 3), np.int64))
+            face_offset.append(f_off)
+            v_off += len(m.vertices)
+            f_off += nf
+
+        def T(a, dt=torch.float32):
+            return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
+
+        self.verts = T(np.concatenate(verts)).view(-1, 3)
+        self.vpix = T(np.concatenate(pix)).view(-1, 2)
+        self.vview = T(np.concatenate(vview), torch.int64)
+        self.faces = T(np.concatenate(faces), torch.int64).view(-1, 3)
+        self.start = T(np.asarray(face_offset, np.int64)[tiles.view] + tiles.start, torch.int64)
 
 
 class _Frame:
@@ -318,36 +369,38 @@ class _Frame:
         vis = inside & (dz > 0) & ((z - dz).abs() <= self.p.visibility_tolerance * z)
         return vis, x, y
 
-    def ulr(self, pix, sec):
-        import torch
-
+    def ulr(self, pix, sec, spread=None):
+        """ULR colours of the frame pixels ``pix`` (P,): ((pix, (P, 3)), ok (P,): some input view sees the point);
+        ``spread`` a dict: its "ulr" entry set to the colours' :func:`blend.colour_spread` (P,)."""
         t0 = time.perf_counter()
         views = self.candidates()
         pts = self.position[pix]
         vis, x, y = self._visible(pts, views)
         pen = blend.ulr_penalty(pts, self.centre, self.r.centres[views], self.p.resolution_weight)
         wgt = blend.ulr_weights(pen, vis, self.p.ulr_blend)
-        img = torch.zeros((len(pix), 3), device=self.r.dev)
-        for k in range(len(views)):
-            use = torch.nonzero(wgt[:, k] > 0).squeeze(1)
-            if len(use):
-                v = views[k].expand(len(use))
-                img[use] += wgt[use, k, None] * self.r.images.bilinear(v, x[use, k], y[use, k])
+        # The ulr_blend views of each pixel that have a weight (ulr_weights gives no more).
+        w, k = wgt.topk(min(self.p.ulr_blend, len(views)), dim=1)
+        col = self.r.images.bilinear(views[k].reshape(-1), x.gather(1, k).reshape(-1),
+                                     y.gather(1, k).reshape(-1)).view(len(pix), k.shape[1], 3)
+        img, s = blend.colour_spread(col, w, self.p.spread_floor)
+        if spread is not None:
+            spread["ulr"] = s
         _add(sec, "ulr_blend", t0)
         return (pix, img), vis.any(1)
 
     # ---- PVM -------------------------------------------------------------------------------------------------
-    def kept_tiles(self, region, sec):
-        """The tiles of the coarse voxels the frame sees, ``layers`` per fine voxel: (tile indices (T,), their rank
-        (T,) = layer); ``region`` (H, W) bool numpy or None: only tiles that may cover it (every tile of a fine
-        voxel has the voxel's centre, so a voxel keeps all or none of them and the ranks do not change)."""
+    def kept_tiles(self, region, sec, level):
+        """The tiles of ``level`` (a :class:`_Level`) in the coarse voxels the frame sees, ``layers`` per fine voxel:
+        (tile indices (T,), their rank (T,) = layer); ``region`` (H, W) bool numpy or None: only tiles that may
+        cover it (every tile of a fine voxel has the voxel's centre, so a voxel keeps all or none of them and the
+        ranks do not change)."""
         import torch
 
-        r, p = self.r, self.p
+        r, p, lv = self.r, self.p, level
         f = float(self.Kn[0, 0])
         t0 = time.perf_counter()
         # Voxel lookup: occupied coarse voxels in the frustum and not behind the global mesh.
-        cc = r.coarse_centre
+        cc = lv.coarse_centre
         cam = cc @ self.Rn.T + self.tn
         z = cam[:, 2]
         zs = torch.clamp(z, min=1e-6)
@@ -361,25 +414,25 @@ class _Frame:
         by = torch.clamp((y / b).long(), 0, far.shape[0] - 1)
         seen = inside & ((z - rad <= far[by, bx]) | (z - rad <= p.near))
         lut = torch.zeros(r.grid.coarse ** 3, dtype=torch.bool, device=r.dev)
-        lut[r.coarse_ids[seen]] = True
-        tiles = torch.nonzero(lut[r.tile_coarse]).squeeze(1)
-        tiles = tiles[self.among[r.tile_view[tiles]]]
+        lut[lv.coarse_ids[seen]] = True
+        tiles = torch.nonzero(lut[lv.coarse]).squeeze(1)
+        tiles = tiles[self.among[lv.view[tiles]]]
         _add(sec, "voxel_lookup", t0)
         t0 = time.perf_counter()
         if region is not None and len(tiles):
             from scipy.ndimage import distance_transform_edt
 
             dist = torch.as_tensor(distance_transform_edt(~region).astype(np.float32), device=r.dev)
-            tc = r.tile_centre[tiles] @ self.Rn.T + self.tn
+            tc = lv.centre[tiles] @ self.Rn.T + self.tn
             tz = torch.clamp(tc[:, 2], min=1e-6)
             tx = (self.Kn[0, 0] * tc[:, 0] / tz + self.Kn[0, 2]).clamp(0, self.w - 1).long()
             ty = (self.Kn[1, 1] * tc[:, 1] / tz + self.Kn[1, 2]).clamp(0, self.h - 1).long()
             near_region = dist[ty, tx] <= f * r.fine_radius / tz + 2.0
             tiles = tiles[near_region | (tc[:, 2] - r.fine_radius <= p.near)]
         # Tile sort: per fine voxel, the `layers` tiles of lowest ULR penalty of their view at the voxel centre.
-        pen = blend.ulr_penalty(r.tile_centre[tiles], self.centre, r.centres[r.tile_view[tiles]][:, None, :],
+        pen = blend.ulr_penalty(lv.centre[tiles], self.centre, r.centres[lv.view[tiles]][:, None, :],
                                 p.resolution_weight)[:, 0] if len(tiles) else torch.zeros(0, device=r.dev)
-        vox = r.tile_voxel[tiles]
+        vox = lv.voxel[tiles]
         o1 = torch.argsort(pen, stable=True)
         o2 = torch.argsort(vox[o1], stable=True)
         order = o1[o2]
@@ -393,21 +446,23 @@ class _Frame:
         _add(sec, "tile_sort", t0)
         return tiles[order[keep]], rank[keep]
 
-    def layers(self, scale: int, region, sec, colour: bool):
-        """PVM depth layers at 1/``scale`` resolution of the tiles :meth:`kept_tiles` keeps for ``region`` (H, W)
-        bool numpy or None. Returns a dict with the per-layer raster, colours and penalties of the covered
-        pixels."""
+    def layers(self, scale: int, region, sec, level=None):
+        """PVM depth layers at 1/``scale`` resolution of the tiles of ``level`` (None: the full-detail meshes)
+        :meth:`kept_tiles` keeps for ``region`` (H, W) bool numpy or None. Returns a dict of the covered pixels:
+        "pix" (P,) flat indices of the 1/``scale`` frame, "width", "height", "scale", "depth" (P, L) metres,
+        "valid" (P, L) and what :meth:`layer_colours` needs."""
         import torch
 
         r, p = self.r, self.p
-        kept, kept_rank = self.kept_tiles(region, sec)
+        lv = level or r.full
+        kept, kept_rank = self.kept_tiles(region, sec, lv)
         t0 = time.perf_counter()
-        cnt = r.tile_count[kept]
-        face_idx = torch.repeat_interleave(r.tile_start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
+        cnt = lv.count[kept]
+        face_idx = torch.repeat_interleave(lv.start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
             torch.arange(int(cnt.sum()), device=r.dev)
         face_layer = torch.repeat_interleave(kept_rank, cnt)
-        tri = r.faces[face_idx]
-        corners = r.verts[tri]  # (F, 3, 3)
+        tri = lv.faces[face_idx]
+        corners = lv.verts[tri]  # (F, 3, 3)
         cam = corners @ self.Rn.T + self.tn
         zc = cam[..., 2]
         zsafe = torch.where(zc.abs() > 1e-9, zc, torch.full_like(zc, 1e-9))
@@ -415,17 +470,29 @@ class _Frame:
                           self.Kn[1, 1] * cam[..., 1] / zsafe + self.Kn[1, 2]], -1) / scale
         ws, hs = -(-self.w // scale), -(-self.h // scale)
         ras = rasterize(xy, zc, face_layer, p.layers, ws, hs, p.near)
-        # Covered pixels (any layer): per layer depth, view, colour, penalty.
+        # Covered pixels (any layer): per layer depth and face.
         fl = ras.face.permute(1, 2, 0).reshape(ws * hs, p.layers)
         valid = fl >= 0
         pix = torch.nonzero(valid.any(1)).squeeze(1)
         fl, valid = fl[pix], valid[pix]
         depth = ras.depth.permute(1, 2, 0).reshape(-1, p.layers)[pix]
-        safe_f = torch.where(valid, fl, torch.zeros_like(fl))
-        vt = tri[safe_f]  # (P, L, 3) vertex ids
-        view = r.vview[vt[..., 0]]
-        # Surface point of each layer from the novel view's ray (scaled pixel centres) and its depth.
-        py, px = pix // ws, pix % ws
+        out = {"pix": pix, "width": ws, "height": hs, "scale": scale, "depth": depth, "valid": valid,
+               "face": fl, "tri": tri, "bary": ras.bary, "level": lv}
+        _add(sec, "view_layers", t0)
+        return out
+
+    def layer_colours(self, L, q, sec):
+        """Colours (Q, L, 3) linear RGB (0 where a layer is empty) and ULR penalties (Q, L) of the layers ``L``
+        (:meth:`layers`) at positions ``q`` (Q,) into ``L["pix"]``: each layer's surface point (on the novel view's
+        ray through the pixel centre, at the layer's depth) looked up in the layer's input view."""
+        import torch
+
+        r, p = self.r, self.p
+        t0 = time.perf_counter()
+        pix, valid, depth, scale = L["pix"][q], L["valid"][q], L["depth"][q], L["scale"]
+        vt = L["tri"][torch.where(valid, L["face"][q], torch.zeros_like(L["face"][q]))]  # (Q, L, 3) vertex ids
+        view = L["level"].vview[vt[..., 0]]
+        py, px = pix // L["width"], pix % L["width"]
         full = (torch.clamp(py * scale + scale // 2, max=self.h - 1) * self.w
                 + torch.clamp(px * scale + scale // 2, max=self.w - 1))
         ray = self.rays[full]
@@ -433,14 +500,12 @@ class _Frame:
         pts = self.centre + ray[:, None, :] * (depth / cosf[:, None])[..., None]
         pen = blend.ulr_penalty(pts.reshape(-1, 3), self.centre, r.centres[view].reshape(-1, 1, 3),
                                 p.resolution_weight).view(depth.shape)
-        out = {"pix": pix, "width": ws, "height": hs, "scale": scale, "depth": depth, "valid": valid, "penalty": pen}
-        if colour:
-            bary = ras.bary.permute(1, 2, 0, 3).reshape(-1, p.layers, 3)[pix]
-            vp = (r.vpix[vt] * bary[..., None]).sum(2)  # (P, L, 2) pixel coordinates in the layer's view
-            col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
-            out["colour"] = col.view(len(pix), p.layers, 3) * valid[..., None]
+        n = L["width"] * L["height"]
+        bary = L["bary"].view(p.layers, n, 3)[:, pix].permute(1, 0, 2)  # (Q, L, 3)
+        vp = (L["level"].vpix[vt] * bary[..., None]).sum(2)  # (Q, L, 2) pixel coordinates in the layer's view
+        col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
         _add(sec, "view_layers", t0)
-        return out
+        return col.view(len(pix), p.layers, 3) * valid[..., None], pen
 
     def _far_blocks(self):
         """(H / b, W / b) farthest global-mesh depth per block of ``occlusion_block`` pixels, dilated by one block;
@@ -458,20 +523,29 @@ class _Frame:
     def cluster(self, L, sec, query=None, colour: bool = True):
         """Clustered depth filtering of layers ``L`` (:meth:`layers`) at the ``query`` positions (indices into
         ``L["pix"]``; None: all). Returns (colour (Q, 3) or None, vote depth (Q,) (0: no dominant cluster),
-        shares (Q, 2), centres (Q, 2))."""
+        shares (Q, 2), centres (Q, 2), colour spread (Q,) or None: the clusters' :func:`blend.colour_spread`
+        weighted by their shares, over the clusters of two or more layers; inf without one). The 2-means of every
+        pixel (the neighbours' support) is kept in ``L``."""
         import torch
 
         p = self.p
+        q = torch.arange(len(L["pix"]), device=self.r.dev) if query is None else query
         t0 = time.perf_counter()
-        label, centres, counts = blend.two_means(L["depth"], L["valid"], p.kmeans_iterations, p.merge_distance)
-        col = blend.cluster_colours(L["colour"], L["penalty"], label, p.ulr_blend) if colour else None
+        if "clusters" not in L:
+            L["clusters"] = blend.two_means(L["depth"], L["valid"], p.kmeans_iterations, p.merge_distance)
+        label, centres, counts = L["clusters"]
         _add(sec, "cluster_blend", t0)
+        col = spread = None
+        if colour:
+            layer_col, pen = self.layer_colours(L, q, sec)
+            t0 = time.perf_counter()
+            col, spread = blend.cluster_colours(layer_col, pen, label[q], p.ulr_blend, p.spread_floor)
+            _add(sec, "cluster_blend", t0)
         t0 = time.perf_counter()
         n = L["width"] * L["height"]
         cmap = torch.zeros((n, 2), device=self.r.dev)
         nmap = torch.zeros((n, 2), device=self.r.dev)
         cmap[L["pix"]], nmap[L["pix"]] = centres, counts
-        q = torch.arange(len(L["pix"]), device=self.r.dev) if query is None else query
         scale = L["scale"]
         support = blend.spatial_support(cmap, nmap, L["pix"][q], L["width"], L["height"], p.sigma / scale, p.alpha,
                                         max(1, p.filter_stride // scale))
@@ -479,30 +553,35 @@ class _Frame:
         best = share.argmax(1)
         vote = torch.where(share.max(1).values >= p.tau_depth, centres[q].gather(1, best[:, None])[:, 0],
                            torch.zeros(len(q), device=self.r.dev))
-        c = (share[..., None] * col[q]).sum(1) if colour else None
+        c = (share[..., None] * col).sum(1) if colour else None
+        sp = None
+        if colour:  # clusters of fewer than two layers (spread inf) left out; inf if no cluster is left
+            known = torch.isfinite(spread) & (share > 0)
+            wk = torch.where(known, share, torch.zeros_like(share))
+            sp = torch.where(known, wk * spread, torch.zeros_like(wk)).sum(1) / torch.clamp(wk.sum(1), min=1e-30)
+            sp = torch.where(known.any(1), sp, torch.full_like(sp, float("inf")))
         _add(sec, "spatial_filter", t0)
-        return c, vote, share, centres[q]
+        return c, vote, share, centres[q], sp
 
     def pvm_colour(self, L, heuristic: bool, sec, region_pix=None):
         """PVM (or PVM-H) colours of the covered pixels of ``L`` at full resolution: ((pixel indices, (P, 3)),
         ok (P,)); ``region_pix``: only those frame pixels."""
         import torch
 
-        q = None
+        q = torch.arange(len(L["pix"]), device=self.r.dev)
         if region_pix is not None:
             want = torch.zeros(self.w * self.h, dtype=torch.bool, device=self.r.dev)
             want[region_pix] = True
             q = torch.nonzero(want[L["pix"]]).squeeze(1)
         if heuristic:
+            col, pen = self.layer_colours(L, q, sec)
             t0 = time.perf_counter()
-            sel = slice(None) if q is None else q
-            img = blend.heuristic_blend(L["depth"][sel], L["valid"][sel], L["colour"][sel], L["penalty"][sel],
-                                        self.p.heuristic_tolerance, self.p.ulr_blend)
+            img = blend.heuristic_blend(L["depth"][q], L["valid"][q], col, pen, self.p.heuristic_tolerance,
+                                        self.p.ulr_blend)
             _add(sec, "cluster_blend", t0)
         else:
-            img, _, _, _ = self.cluster(L, sec, q)
-        pix = L["pix"] if q is None else L["pix"][q]
-        return (pix, img), torch.ones(len(pix), dtype=torch.bool, device=self.r.dev)
+            img, _, _, _, _ = self.cluster(L, sec, q)
+        return (L["pix"][q], img), torch.ones(len(q), dtype=torch.bool, device=self.r.dev)
 
     # ---- Hybrid ----------------------------------------------------------------------------------------------
     def hybrid(self, sec):
@@ -511,9 +590,9 @@ class _Frame:
 
         p, r = self.p, self.r
         w, h, s = self.w, self.h, p.mask_downscale
-        L = self.layers(s, None, sec, colour=False)
+        L = self.layers(s, None, sec, r.vote_level)
         t0 = time.perf_counter()
-        _, vote, _, _ = self.cluster(L, {}, None, colour=False)
+        _, vote, _, _, _ = self.cluster(L, {}, None, colour=False)
         vmap = torch.zeros(L["width"] * L["height"], device=r.dev)
         vmap[L["pix"]] = vote
         vmap = vmap.view(L["height"], L["width"]).repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
@@ -541,7 +620,12 @@ class _Frame:
                 vd = torch.as_tensor(_masked_blur(vd.cpu().numpy(), valid.cpu().numpy(), p.vd_sigma), device=r.dev)
         # PVM and ULR regions grow by 2 sigma_blur before the blur, so that they keep their full weight inside.
         use_pvm = _grow(uncertain, 2 * p.sigma_blur)
-        use_ulr = _grow(~uncertain & (~in_grid | (vd > p.tau_var)), 2 * p.sigma_blur) & ~use_pvm
+        _add(sec, "masking", t0)
+        # ... unless the global mesh is there the more photo-consistent.
+        to_ulr = use_pvm & self._ulr_more_consistent(L, use_pvm, sec)
+        t0 = time.perf_counter()
+        use_pvm &= ~to_ulr
+        use_ulr = (_grow(~uncertain & (~in_grid | (vd > p.tau_var)), 2 * p.sigma_blur) | to_ulr) & ~use_pvm
         use_tm = ~use_pvm & ~use_ulr & valid
         onehot = torch.stack([use_pvm, use_tm, use_ulr], -1).float().cpu().numpy()
         if p.sigma_blur > 0:
@@ -553,7 +637,7 @@ class _Frame:
         pvm_pix = torch.nonzero(need[..., 0].reshape(-1)).squeeze(1)
         if len(pvm_pix):
             region = need[..., 0].cpu().numpy()
-            Lf = self.layers(1, region, sec, colour=True)
+            Lf = self.layers(1, region, sec)
             results.append((0,) + self.pvm_colour(Lf, False, sec, pvm_pix))
         tm_pix = torch.nonzero((need[..., 1] & valid).reshape(-1)).squeeze(1)
         results.append((1,) + self.tm(tm_pix, sec))
@@ -580,6 +664,43 @@ class _Frame:
                         "computed_pvm": float(len(pvm_pix)) / (w * h), "computed_ulr": float(len(ulr_pix)) / (w * h)}
         return res
 
+
+    def _ulr_more_consistent(self, L, region, sec):
+        """(H, W) bool: the blocks of ``L`` (the vote's layers, 1/s resolution) with a ``region`` (H, W) pixel
+        where the global mesh's reprojections are the more photo-consistent: ULR's colour spread at the block's
+        centre pixel below ``pvm_consistency`` x PVM's (:meth:`cluster`), each averaged over ``consistency_sigma`` px
+        of the blocks where it is known (two or more colours); where either is unknown, False (the method's rule).
+        All False with ``pvm_consistency`` 0."""
+        import torch
+
+        p, h, w, s, dev = self.p, self.h, self.w, L["scale"], self.r.dev
+        hs, ws = L["height"], L["width"]
+        pad = torch.nn.functional.pad(region.float()[None, None], (0, ws * s - w, 0, hs * s - h))
+        blocks = torch.nn.functional.max_pool2d(pad, s)[0, 0].bool().view(-1)  # (hs * ws,)
+        if p.pvm_consistency <= 0 or not bool(blocks.any()):
+            return torch.zeros_like(region)
+        q = torch.nonzero(blocks[L["pix"]]).squeeze(1)
+        _, _, _, _, pvm_spread = self.cluster(L, sec, q)
+        t0 = time.perf_counter()
+        py, px = torch.arange(hs, device=dev)[:, None], torch.arange(ws, device=dev)[None]
+        centre = (torch.clamp(py * s + s // 2, max=h - 1) * w + torch.clamp(px * s + s // 2, max=w - 1)).view(-1)
+        on = blocks & self.valid.view(-1)[centre]
+        spread = {}
+        self.ulr(centre[on], {}, spread)
+        maps = []
+        for where, values in ((L["pix"][q], pvm_spread), (torch.nonzero(on).squeeze(1), spread["ulr"])):
+            m = torch.zeros(hs * ws, device=dev)
+            have = torch.zeros(hs * ws, dtype=torch.bool, device=dev)
+            known = torch.isfinite(values)
+            m[where[known]], have[where[known]] = values[known], True
+            m, have = m.view(hs, ws).cpu().numpy(), have.view(hs, ws).cpu().numpy()
+            if p.consistency_sigma > 0:
+                m = _masked_blur(m, have, p.consistency_sigma / s)
+            maps.append((m, have))
+        (ps, p_have), (us, u_have) = maps
+        better = torch.as_tensor(p_have & u_have & (us < p.pvm_consistency * ps), device=dev)
+        _add(sec, "ulr_blend", t0)
+        return better.repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
 
 def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
     """(H, W) float32 Gaussian mean (``sigma`` pixels) of ``values`` (H, W) over the pixels where ``mask`` (H, W)
@@ -675,14 +796,16 @@ def load_inputs(cameras: str, images: str, meshes: str, tiles: str, textured: st
     unknown = sorted(set(views or ()) - set(t.views))
     if unknown:
         raise PipelineError(f"views not in the tile index: {unknown}", tiles)
-    imgs, view_meshes = load_views(cams, images, meshes, t.views if views is None else views)
+    imgs, view_meshes, vote_meshes = load_views(cams, images, meshes, t.views if views is None else views,
+                                                vote=t.vote is not None)
     return IbrInputs([cams[v] for v in t.views], imgs, view_meshes, t, mesh, read_texture(texture).channels()[..., :3],
-                     None if vd is None else read_vd(vd))
+                     None if vd is None else read_vd(vd), vote_meshes)
 
 
-def load_views(cameras: dict[str, Camera], images: str, meshes: str, views: list[str]
-               ) -> tuple[dict[str, np.ndarray], dict[str, Mesh]]:
-    """The linear RGB ``<images>/<view>.exr`` (H, W, 3) and the per-view meshes ``<meshes>/<view>.ply`` of ``views``
+def load_views(cameras: dict[str, Camera], images: str, meshes: str, views: list[str], vote: bool = True
+               ) -> tuple[dict[str, np.ndarray], dict[str, Mesh], dict[str, Mesh] | None]:
+    """The linear RGB ``<images>/<view>.exr`` (H, W, 3), the per-view meshes ``<meshes>/<view>.ply`` and, with
+    ``vote`` (the tile index has a vote level), the vote's ``<meshes>/vote/<view>.ply`` (else None) of ``views``
     ({name: camera} gives the image sizes), for :meth:`IbrRenderer.load`."""
     from pathlib import Path
 
@@ -690,7 +813,8 @@ def load_views(cameras: dict[str, Camera], images: str, meshes: str, views: list
     from ..core.mesh_io import read_ply
 
     return ({v: read_rgb(Path(images) / f"{v}.exr", cameras[v]) for v in views},
-            {v: read_ply(Path(meshes) / f"{v}.ply") for v in views})
+            {v: read_ply(Path(meshes) / f"{v}.ply") for v in views},
+            {v: read_ply(Path(meshes) / "vote" / f"{v}.ply") for v in views} if vote else None)
 
 
 def write_frame(folder: str, method: str, name: str, result: dict) -> None:

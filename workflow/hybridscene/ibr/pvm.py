@@ -10,12 +10,13 @@ Tiles: a coarse grid (``coarse_resolution`` voxels per axis over the bounds of a
 voxels a novel view sees; a fine grid (``fine_factor`` x finer per axis) slices every per-view mesh into tiles,
 one per (view, fine voxel) that holds at least one triangle centroid. :class:`TileIndex` is stored as one NPZ
 (no pickles): the grid, per tile its view, fine voxel and range in the view's tile-ordered faces, and each
-view's face order.
+view's face order. Each view also has a coarser mesh (``vote_stride``), for the hybrid's depth vote at reduced
+resolution, tiled on the same grid (the index's ``vote`` level).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,15 @@ class PvmMeshParams:
     stride: int = param(2, "pixel step of the mesh's vertices (1: every pixel; 2: every other row and column, 4x "
                            "fewer triangles to rasterize per layer; the colours stay the view's full-resolution "
                            "image, looked up at the interpolated pixel position)", minimum=1)
+    vote_stride: int = param(4, "pixel step of the coarser copy of each per-view mesh that the hybrid's depth vote "
+                                "rasterizes (at 1/render_novel_view.mask_downscale resolution: stride x "
+                                "mask_downscale keeps a triangle per vote pixel; its islands are dropped at the "
+                                "same area, min_island_faces x (stride / vote_stride)^2 triangles)", minimum=1)
+
+    def vote(self) -> PvmMeshParams:
+        """The parameters of the vote's coarser mesh."""
+        islands = max(1, round(self.min_island_faces * (self.stride / self.vote_stride) ** 2))
+        return replace(self, stride=self.vote_stride, min_island_faces=islands)
 
 
 @dataclass
@@ -163,13 +173,18 @@ class TileIndex:
     start: np.ndarray
     count: np.ndarray
     order: dict[str, np.ndarray]
+    vote: TileIndex | None = None
 
 
-def build_tiles(meshes: dict[str, Mesh], params: TileParams) -> TileIndex:
+def build_tiles(meshes: dict[str, Mesh], params: TileParams, vote_meshes: dict[str, Mesh] | None = None,
+                grid: Grid | None = None) -> TileIndex:
     """Slice each per-view mesh of ``meshes`` ({view: Mesh}) into tiles by the fine voxel of its triangle
-    centroids (centroids on a voxel boundary go to one voxel; triangles are not clipped)."""
+    centroids (centroids on a voxel boundary go to one voxel; triangles are not clipped), on ``grid`` (None: over
+    the meshes' bounds). ``vote_meshes`` (the same views' coarser meshes): sliced on the same grid as ``vote``."""
     names = sorted(meshes)
-    grid = grid_bounds([meshes[n] for n in names], params)
+    if vote_meshes is not None and sorted(vote_meshes) != names:
+        raise ValueError(f"build_tiles: vote meshes of {sorted(vote_meshes)} for the meshes of {names}")
+    grid = grid or grid_bounds([meshes[n] for n in names], params)
     view, voxel, start, count, order = [], [], [], [], {}
     for i, name in enumerate(names):
         m = meshes[name]
@@ -189,17 +204,21 @@ def build_tiles(meshes: dict[str, Mesh], params: TileParams) -> TileIndex:
     def cat(parts, dtype):
         return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)
 
+    vote = None if vote_meshes is None else build_tiles(vote_meshes, params, grid=grid)
     return TileIndex(grid, names, cat(view, np.int32), cat(voxel, np.int64), cat(start, np.int64),
-                     cat(count, np.int64), order)
+                     cat(count, np.int64), order, vote)
 
 
 def write_tiles(path: str | Path, tiles: TileIndex) -> None:
-    """Write a :class:`TileIndex` as an uncompressed NPZ (arrays only: ``allow_pickle`` is not needed to read it)."""
+    """Write a :class:`TileIndex` as an uncompressed NPZ (arrays only: ``allow_pickle`` is not needed to read it);
+    its vote level's arrays under ``vote/``."""
     g = tiles.grid
     arrays = {"origin": g.origin, "extent": g.extent, "coarse": np.int64(g.coarse), "factor": np.int64(g.factor),
-              "views": np.array(tiles.views, dtype="U"), "view": tiles.view, "voxel": tiles.voxel,
-              "start": tiles.start, "count": tiles.count}
-    arrays.update({f"order/{n}": o for n, o in tiles.order.items()})
+              "views": np.array(tiles.views, dtype="U")}
+    for prefix, level in (("", tiles), ("vote/", tiles.vote)):
+        if level is not None:
+            arrays.update({f"{prefix}{k}": getattr(level, k) for k in ("view", "voxel", "start", "count")})
+            arrays.update({f"{prefix}order/{n}": o for n, o in level.order.items()})
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, **arrays)
 
@@ -213,5 +232,11 @@ def read_tiles(path: str | Path) -> TileIndex:
     with z:
         views = [str(v) for v in z["views"]]
         grid = Grid(z["origin"], z["extent"], int(z["coarse"]), int(z["factor"]))
-        return TileIndex(grid, views, z["view"], z["voxel"], z["start"], z["count"],
-                         {n: z[f"order/{n}"] for n in views})
+
+        def level(prefix):
+            return TileIndex(grid, views, z[f"{prefix}view"], z[f"{prefix}voxel"], z[f"{prefix}start"],
+                             z[f"{prefix}count"], {n: z[f"{prefix}order/{n}"] for n in views})
+
+        out = level("")
+        out.vote = level("vote/") if "vote/view" in z.files else None
+        return out
