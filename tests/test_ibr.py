@@ -272,10 +272,12 @@ def test_two_means_empty_single_and_identical_clusters():
     assert counts[2].tolist() == [2, 2] and abs(centres[2, 0] - 1.005) < 1e-5 and abs(centres[2, 1] - 3.01) < 1e-5
     assert counts[3].tolist() == [0, 0] and torch.all(label[3] == -1)
     col = torch.rand(4, 4, 3)
-    cc, spread = blend.cluster_colours(col, torch.rand(4, 4), label)
+    cc, spread = blend.cluster_colours(col, torch.rand(4, 4), label, spread_floor=0.02)
     assert torch.allclose(cc[1, 0], col[1, 0]) and torch.all(cc[0, 1] == 0) and torch.isfinite(cc).all()
     # A single member or an empty cluster: nothing to compare, spread inf; two or more members: finite.
     assert torch.isinf(spread[1, 0]) and torch.isinf(spread[0, 1]) and torch.isfinite(spread[0, 0])
+    plain, none = blend.cluster_colours(col, torch.rand(4, 4), label)  # no spread asked: the same colours
+    assert none is None and torch.allclose(plain[1, 0], col[1, 0])
     # Spatial support over a 3x3 frame of one pixel each: empty clusters get none; shares finite and sum to 1.
     cm, nm = torch.zeros(9, 2), torch.zeros(9, 2)
     cm[:4], nm[:4] = centres, counts

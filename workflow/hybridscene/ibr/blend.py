@@ -84,19 +84,23 @@ def two_means(depth, valid, iterations: int = 8, merge: float = 0.0):
     return label, centres, counts
 
 
-def cluster_colours(colour, penalty, label, k: int = 4, floor: float = 0.02):
+def cluster_colours(colour, penalty, label, k: int = 4, spread_floor: float | None = None):
     """ULR-weighted colour of each cluster (``k`` best layers of the cluster by ``penalty`` (P, L)) from layer
     colours (P, L, 3) (linear RGB) and ``label`` (P, L) of :func:`two_means`: ((P, 2, 3) colours, 0 for an empty
-    cluster; (P, 2) their :func:`colour_spread`, inf for a cluster of fewer than two layers)."""
+    cluster; with ``spread_floor``, (P, 2) their :func:`colour_spread`, inf for a cluster of fewer than two
+    layers, else None)."""
     import torch
 
     out, spread = [], []
     for c in (0, 1):
         w = ulr_weights(penalty, label == c, k)
-        mean, s = colour_spread(colour, w, floor)
-        out.append(mean)
-        spread.append(s)
-    return torch.stack(out, 1), torch.stack(spread, 1)
+        if spread_floor is None:
+            out.append((w[..., None] * colour).sum(1))
+        else:
+            mean, s = colour_spread(colour, w, spread_floor)
+            out.append(mean)
+            spread.append(s)
+    return torch.stack(out, 1), (torch.stack(spread, 1) if spread else None)
 
 
 def colour_spread(colour, weights, floor: float = 0.02):

@@ -477,20 +477,21 @@ class _Frame:
         fl, valid = fl[pix], valid[pix]
         depth = ras.depth.permute(1, 2, 0).reshape(-1, p.layers)[pix]
         out = {"pix": pix, "width": ws, "height": hs, "scale": scale, "depth": depth, "valid": valid,
-               "face": fl, "tri": tri, "bary": ras.bary, "level": lv}
+               "face": torch.where(valid, fl, torch.zeros_like(fl)), "tri": tri, "bary": ras.bary, "level": lv}
         _add(sec, "view_layers", t0)
         return out
 
     def layer_colours(self, L, q, sec):
         """Colours (Q, L, 3) linear RGB (0 where a layer is empty) and ULR penalties (Q, L) of the layers ``L``
-        (:meth:`layers`) at positions ``q`` (Q,) into ``L["pix"]``: each layer's surface point (on the novel view's
-        ray through the pixel centre, at the layer's depth) looked up in the layer's input view."""
+        (:meth:`layers`) at positions ``q`` (Q,) into ``L["pix"]`` (None: all): each layer's surface point (on the
+        novel view's ray through the pixel centre, at the layer's depth) looked up in the layer's input view."""
         import torch
 
         r, p = self.r, self.p
         t0 = time.perf_counter()
+        q = slice(None) if q is None else q
         pix, valid, depth, scale = L["pix"][q], L["valid"][q], L["depth"][q], L["scale"]
-        vt = L["tri"][torch.where(valid, L["face"][q], torch.zeros_like(L["face"][q]))]  # (Q, L, 3) vertex ids
+        vt = L["tri"][L["face"][q]]  # (Q, L, 3) vertex ids (of face 0 where a layer is empty)
         view = L["level"].vview[vt[..., 0]]
         py, px = pix // L["width"], pix % L["width"]
         full = (torch.clamp(py * scale + scale // 2, max=self.h - 1) * self.w
@@ -501,7 +502,8 @@ class _Frame:
         pen = blend.ulr_penalty(pts.reshape(-1, 3), self.centre, r.centres[view].reshape(-1, 1, 3),
                                 p.resolution_weight).view(depth.shape)
         n = L["width"] * L["height"]
-        bary = L["bary"].view(p.layers, n, 3)[:, pix].permute(1, 0, 2)  # (Q, L, 3)
+        at = torch.arange(p.layers, device=r.dev)[None] * n + pix[:, None]  # (Q, L) into the (L * n) raster
+        bary = L["bary"].view(-1, 3)[at]  # (Q, L, 3)
         vp = (L["level"].vpix[vt] * bary[..., None]).sum(2)  # (Q, L, 2) pixel coordinates in the layer's view
         col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
         _add(sec, "view_layers", t0)
@@ -520,26 +522,25 @@ class _Frame:
         m = torch.nn.functional.max_pool2d(m, 3, stride=1, padding=1)
         return m[0, 0]
 
-    def cluster(self, L, sec, query=None, colour: bool = True):
+    def cluster(self, L, sec, query=None, colour: bool = True, spread: bool = False):
         """Clustered depth filtering of layers ``L`` (:meth:`layers`) at the ``query`` positions (indices into
         ``L["pix"]``; None: all). Returns (colour (Q, 3) or None, vote depth (Q,) (0: no dominant cluster),
-        shares (Q, 2), centres (Q, 2), colour spread (Q,) or None: the clusters' :func:`blend.colour_spread`
-        weighted by their shares, over the clusters of two or more layers; inf without one). The 2-means of every
-        pixel (the neighbours' support) is kept in ``L``."""
+        shares (Q, 2), centres (Q, 2), with ``spread`` the colour spread (Q,) (the clusters'
+        :func:`blend.colour_spread` weighted by their shares, over the clusters of two or more layers; inf without
+        one), else None). The 2-means of every pixel (the neighbours' support) is kept in ``L``."""
         import torch
 
         p = self.p
         q = torch.arange(len(L["pix"]), device=self.r.dev) if query is None else query
         t0 = time.perf_counter()
-        if "clusters" not in L:
-            L["clusters"] = blend.two_means(L["depth"], L["valid"], p.kmeans_iterations, p.merge_distance)
-        label, centres, counts = L["clusters"]
+        label, centres, counts = self.clusters(L)
         _add(sec, "cluster_blend", t0)
-        col = spread = None
-        if colour:
-            layer_col, pen = self.layer_colours(L, q, sec)
+        col = cluster_spread = None
+        if colour or spread:
+            layer_col, pen = self.layer_colours(L, query, sec)
             t0 = time.perf_counter()
-            col, spread = blend.cluster_colours(layer_col, pen, label[q], p.ulr_blend, p.spread_floor)
+            col, cluster_spread = blend.cluster_colours(layer_col, pen, label if query is None else label[q],
+                                                        p.ulr_blend, p.spread_floor if spread else None)
             _add(sec, "cluster_blend", t0)
         t0 = time.perf_counter()
         n = L["width"] * L["height"]
@@ -555,33 +556,43 @@ class _Frame:
                            torch.zeros(len(q), device=self.r.dev))
         c = (share[..., None] * col).sum(1) if colour else None
         sp = None
-        if colour:  # clusters of fewer than two layers (spread inf) left out; inf if no cluster is left
-            known = torch.isfinite(spread) & (share > 0)
+        if spread:  # clusters of fewer than two layers (spread inf) left out; inf if no cluster is left
+            known = torch.isfinite(cluster_spread) & (share > 0)
             wk = torch.where(known, share, torch.zeros_like(share))
-            sp = torch.where(known, wk * spread, torch.zeros_like(wk)).sum(1) / torch.clamp(wk.sum(1), min=1e-30)
+            sp = torch.where(known, wk * cluster_spread, torch.zeros_like(wk)).sum(1) / \
+                torch.clamp(wk.sum(1), min=1e-30)
             sp = torch.where(known.any(1), sp, torch.full_like(sp, float("inf")))
         _add(sec, "spatial_filter", t0)
         return c, vote, share, centres[q], sp
+
+    def clusters(self, L):
+        """:func:`blend.two_means` of every pixel of the layers ``L`` (kept in ``L``): (label (P, L), centres (P, 2),
+        counts (P, 2))."""
+        if "clusters" not in L:
+            L["clusters"] = blend.two_means(L["depth"], L["valid"], self.p.kmeans_iterations, self.p.merge_distance)
+        return L["clusters"]
 
     def pvm_colour(self, L, heuristic: bool, sec, region_pix=None):
         """PVM (or PVM-H) colours of the covered pixels of ``L`` at full resolution: ((pixel indices, (P, 3)),
         ok (P,)); ``region_pix``: only those frame pixels."""
         import torch
 
-        q = torch.arange(len(L["pix"]), device=self.r.dev)
+        q = None
         if region_pix is not None:
             want = torch.zeros(self.w * self.h, dtype=torch.bool, device=self.r.dev)
             want[region_pix] = True
             q = torch.nonzero(want[L["pix"]]).squeeze(1)
+        sel = slice(None) if q is None else q
         if heuristic:
             col, pen = self.layer_colours(L, q, sec)
             t0 = time.perf_counter()
-            img = blend.heuristic_blend(L["depth"][q], L["valid"][q], col, pen, self.p.heuristic_tolerance,
+            img = blend.heuristic_blend(L["depth"][sel], L["valid"][sel], col, pen, self.p.heuristic_tolerance,
                                         self.p.ulr_blend)
             _add(sec, "cluster_blend", t0)
         else:
             img, _, _, _, _ = self.cluster(L, sec, q)
-        return (L["pix"][q], img), torch.ones(len(q), dtype=torch.bool, device=self.r.dev)
+        pix = L["pix"][sel]
+        return (pix, img), torch.ones(len(pix), dtype=torch.bool, device=self.r.dev)
 
     # ---- Hybrid ----------------------------------------------------------------------------------------------
     def hybrid(self, sec):
@@ -592,19 +603,27 @@ class _Frame:
         w, h, s = self.w, self.h, p.mask_downscale
         L = self.layers(s, None, sec, r.vote_level)
         t0 = time.perf_counter()
-        _, vote, _, _, _ = self.cluster(L, {}, None, colour=False)
-        vmap = torch.zeros(L["width"] * L["height"], device=r.dev)
-        vmap[L["pix"]] = vote
-        vmap = vmap.view(L["height"], L["width"]).repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
         valid = self.valid
+        # The vote of a block of s x s pixels is compared with the range of the global depth over the block (NaN:
+        # no surface in the block). It can only make a pixel uncertain where a cluster is off that range or the
+        # block has a pixel without surface: the spatial filter runs there only (the same votes, far fewer pixels).
+        lo, hi = _block_range(torch.where(valid, self.depth, torch.full_like(self.depth, float("nan"))), s)
+        thr = p.geometry_threshold
+        _, centres, counts = self.clusters(L)
+        c_lo, c_hi = lo.reshape(-1)[L["pix"], None], hi.reshape(-1)[L["pix"], None]
+        hole = _block_any(~valid, s).reshape(-1)[L["pix"]]
+        need = ((counts > 0) & ((centres < c_lo - thr) | (centres > c_hi + thr))).any(1) | torch.isnan(c_lo[:, 0])
+        q = torch.nonzero(need | hole).squeeze(1)
+        _, vote, _, _, _ = self.cluster(L, {}, q, colour=False)
+        vmap = torch.zeros(L["width"] * L["height"], device=r.dev)
+        vmap[L["pix"][q]] = vote
+        vmap, lo, hi = (_upsample(x.view(L["height"], L["width"]), s, h, w) for x in (vmap, lo, hi))
         pos = self.position.view(h, w, 3)
         rel = (pos - torch.as_tensor(r.grid.origin, dtype=torch.float32, device=r.dev)) / \
             torch.as_tensor(r.grid.extent, dtype=torch.float32, device=r.dev)
         in_grid = valid & ((rel >= 0) & (rel <= 1)).all(2)
         voted = vmap > 0
-        # The vote of a block of s x s pixels is compared with the range of the global depth over the block.
-        lo, hi = _block_range(torch.where(valid, self.depth, torch.full_like(self.depth, float("nan"))), s, h, w)
-        off = (vmap < lo - p.geometry_threshold) | (vmap > hi + p.geometry_threshold) | torch.isnan(lo)
+        off = (vmap < lo - thr) | (vmap > hi + thr) | torch.isnan(lo)
         uncertain = voted & (~valid | off)
         # Strips thinner than 3 pixels (a silhouette seen one pixel off by the vote) are not uncertain geometry.
         from scipy.ndimage import binary_opening
@@ -675,12 +694,11 @@ class _Frame:
 
         p, h, w, s, dev = self.p, self.h, self.w, L["scale"], self.r.dev
         hs, ws = L["height"], L["width"]
-        pad = torch.nn.functional.pad(region.float()[None, None], (0, ws * s - w, 0, hs * s - h))
-        blocks = torch.nn.functional.max_pool2d(pad, s)[0, 0].bool().view(-1)  # (hs * ws,)
+        blocks = _block_any(region, s).view(-1)  # (hs * ws,)
         if p.pvm_consistency <= 0 or not bool(blocks.any()):
             return torch.zeros_like(region)
         q = torch.nonzero(blocks[L["pix"]]).squeeze(1)
-        _, _, _, _, pvm_spread = self.cluster(L, sec, q)
+        _, _, _, _, pvm_spread = self.cluster(L, sec, q, colour=False, spread=True)
         t0 = time.perf_counter()
         py, px = torch.arange(hs, device=dev)[:, None], torch.arange(ws, device=dev)[None]
         centre = (torch.clamp(py * s + s // 2, max=h - 1) * w + torch.clamp(px * s + s // 2, max=w - 1)).view(-1)
@@ -700,7 +718,7 @@ class _Frame:
         (ps, p_have), (us, u_have) = maps
         better = torch.as_tensor(p_have & u_have & (us < p.pvm_consistency * ps), device=dev)
         _add(sec, "ulr_blend", t0)
-        return better.repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
+        return _upsample(better, s, h, w)
 
 def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
     """(H, W) float32 Gaussian mean (``sigma`` pixels) of ``values`` (H, W) over the pixels where ``mask`` (H, W)
@@ -713,22 +731,33 @@ def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarr
     return np.where(mask, num / np.maximum(den, 1e-6), 0.0).astype(np.float32)
 
 
-def _block_range(depth, s: int, h: int, w: int):
-    """(H, W) min and max of ``depth`` (NaN = no surface, ignored; NaN where a block has none) over the s x s block
-    of each pixel."""
+def _block_range(depth, s: int):
+    """(ceil(H / s), ceil(W / s)) min and max of ``depth`` (H, W) (NaN = no surface, ignored; NaN where a block has
+    none) over each block of s x s pixels."""
     import torch
 
-    if s == 1:
-        return depth, depth
+    h, w = depth.shape
     hp, wp = -(-h // s) * s, -(-w // s) * s
     d = torch.nn.functional.pad(depth[None, None], (0, wp - w, 0, hp - h), value=float("nan"))
     inf = torch.full_like(d, float("inf"))
-    hi = torch.nn.functional.max_pool2d(torch.where(torch.isnan(d), -inf, d), s)
-    lo = -torch.nn.functional.max_pool2d(torch.where(torch.isnan(d), -inf, -d), s)
+    hi = torch.nn.functional.max_pool2d(torch.where(torch.isnan(d), -inf, d), s)[0, 0]
+    lo = -torch.nn.functional.max_pool2d(torch.where(torch.isnan(d), -inf, -d), s)[0, 0]
     nan = torch.isinf(hi)
-    hi, lo = torch.where(nan, float("nan"), hi), torch.where(nan, float("nan"), lo)
-    up = [x[0, 0].repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w] for x in (lo, hi)]
-    return up[0], up[1]
+    return torch.where(nan, float("nan"), lo), torch.where(nan, float("nan"), hi)
+
+
+def _block_any(mask, s: int):
+    """(ceil(H / s), ceil(W / s)) bool: a block of s x s pixels of ``mask`` (H, W) bool has a set pixel."""
+    import torch
+
+    h, w = mask.shape
+    m = torch.nn.functional.pad(mask.float()[None, None], (0, -(-w // s) * s - w, 0, -(-h // s) * s - h))
+    return torch.nn.functional.max_pool2d(m, s)[0, 0] > 0
+
+
+def _upsample(blocks, s: int, h: int, w: int):
+    """(H, W) of the per-block values ``blocks`` (ceil(H / s), ceil(W / s)), each repeated over its s x s pixels."""
+    return blocks.repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
 
 
 def _grow(mask, radius: float):
