@@ -259,10 +259,8 @@ class _Level:
         import torch
 
         g = tiles.grid
-        def T(a, dt=torch.float32):
-            return torch.as_tensor(np.asarray(a), dtype=dt, device=device)
-
         self.dev = device
+        T = self._tensor
         self.count, self.view = T(tiles.count, torch.int64), T(tiles.view, torch.int64)
         self.voxel = T(tiles.voxel, torch.int64)
         self.centre = T(g.centres(tiles.voxel, g.fine))
@@ -289,14 +287,17 @@ class _Level:
             v_off += len(m.vertices)
             f_off += nf
 
-        def T(a, dt=torch.float32):
-            return torch.as_tensor(np.asarray(a), dtype=dt, device=self.dev)
-
+        T = self._tensor
         self.verts = T(np.concatenate(verts)).view(-1, 3)
         self.vpix = T(np.concatenate(pix)).view(-1, 2)
         self.vview = T(np.concatenate(vview), torch.int64)
         self.faces = T(np.concatenate(faces), torch.int64).view(-1, 3)
         self.start = T(np.asarray(face_offset, np.int64)[tiles.view] + tiles.start, torch.int64)
+
+    def _tensor(self, a, dt=None):
+        import torch
+
+        return torch.as_tensor(np.asarray(a), dtype=dt or torch.float32, device=self.dev)
 
 
 class _Frame:
