@@ -393,7 +393,7 @@ render_novel_view:
   geometry_threshold: 0.03
   tau_var: 0.04
   vd_sigma: 4.0
-  pvm_consistency: 8.0
+  pvm_consistency: 5.0
   consistency_sigma: 2.0
   spread_floor: 0.02
   sigma_blur: 4.0
@@ -420,7 +420,7 @@ sweep_ibr:
     tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
     tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
     sigma_blur: [0.0, 2.0, 4.0, 8.0]
-    pvm_consistency: [0.0, 1.5, 3.0, 8.0, 16.0]
+    pvm_consistency: [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]
   views: 3
   inputs: harmonized
 rerender:

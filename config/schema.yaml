@@ -1838,7 +1838,7 @@ properties:
           toy''s held-out views, see README)'
         type: number
         minimum: 0
-        default: 8.0
+        default: 5.0
       consistency_sigma:
         description: 'hybrid: Gaussian (pixels) over which the colour spreads of the photo-consistency test are
           averaged'
@@ -1955,7 +1955,7 @@ properties:
           tau_depth: [0.6, 0.7, 0.83, 0.9, 0.95]
           tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
           sigma_blur: [0.0, 2.0, 4.0, 8.0]
-          pvm_consistency: [0.0, 1.5, 3.0, 8.0, 16.0]
+          pvm_consistency: [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]
       views:
         description: held-out views rendered per setting (the first of the scene's novel views)
         type: integer

@@ -87,7 +87,7 @@ class IbrParams:
     vd_sigma: float = param(4.0, "hybrid: Gaussian (pixels) over which the view-dependent texture is averaged "
                                  "(over the pixels on the mesh) before the tau_var test: the spread is noisy per texel",
                             minimum=0)
-    pvm_consistency: float = param(8.0, "hybrid: a geometrically uncertain pixel keeps PVM unless the global mesh's "
+    pvm_consistency: float = param(5.0, "hybrid: a geometrically uncertain pixel keeps PVM unless the global mesh's "
                                         "reprojections are about as photo-consistent: ULR's colour spread below this "
                                         "x PVM's (0: PVM always, the method's rule; PVM's spread, over the layers of "
                                         "one depth cluster, is the lower by construction; measured on the toy's "

@@ -43,7 +43,7 @@ class SweepIbrParams:
     values: dict = param({"sigma": [1.5, 3.0, 4.5, 6.0], "alpha": [0.0, 3.5, 7.0, 14.0],
                           "gamma": [1.0, 3.5, 7.0, 14.0], "layers": [4, 8, 12, 16],
                           "tau_depth": [0.6, 0.7, 0.83, 0.9, 0.95], "tau_var": [0.03, 0.04, 0.06, 0.08, 0.12],
-                          "sigma_blur": [0.0, 2.0, 4.0, 8.0], "pvm_consistency": [0.0, 1.5, 3.0, 8.0, 16.0]},
+                          "sigma_blur": [0.0, 2.0, 4.0, 8.0], "pvm_consistency": [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]},
                          "values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, "
                          "tau_var, sigma_blur, pvm_consistency; each a non-empty list); render_novel_view's value "
                          "is always rendered too, once for all parameters")
