@@ -288,6 +288,32 @@ def test_two_means_empty_single_and_identical_clusters():
 
 
 @pytest.mark.requires_vectorized
+def test_vote_skips_only_pixels_it_cannot_make_uncertain(world):
+    """The hybrid runs the vote's spatial filter only where a cluster is off the global depth range of its block or
+    the block lacks a surface: the full vote, on every other pixel, is 0 or within the range (never uncertain)."""
+    import torch
+    from hybridscene.ibr.novel_view import _block_any, _block_range, _Frame
+    from hybridscene.render.gbuffer import render_gbuffer
+
+    r = renderer(world, "no_cube")
+    cam = cameras(1, phase=np.pi / 8, prefix="novel")[0]
+    f = _Frame(r, cam, render_gbuffer(r.scene, cam), r.loaded)
+    s, thr = r.p.mask_downscale, r.p.geometry_threshold
+    L = f.layers(s, None, {}, r.vote_level)
+    _, vote, _, _, _ = f.cluster(L, {}, None, colour=False)
+    lo, hi = _block_range(torch.where(f.valid, f.depth, torch.full_like(f.depth, float("nan"))), s)
+    _, centres, counts = f.clusters(L)
+    c_lo, c_hi = lo.reshape(-1)[L["pix"], None], hi.reshape(-1)[L["pix"], None]
+    hole = _block_any(~f.valid, s).reshape(-1)[L["pix"]]
+    need = ((counts > 0) & ((centres < c_lo - thr) | (centres > c_hi + thr))).any(1) | torch.isnan(c_lo[:, 0]) | hole
+    skipped = ~need
+    assert 0.2 < float(skipped.float().mean()) < 1.0  # the filter is skipped on most pixels, not all
+    v = vote[skipped]
+    assert bool(((v == 0) | ((v >= c_lo[skipped, 0] - thr) & (v <= c_hi[skipped, 0] + thr))).all())
+    assert bool((need & (vote > 0)).any())  # where the cube is missing, votes off the global depth are kept
+
+
+@pytest.mark.requires_vectorized
 def test_hybrid_picks_pvm_where_the_global_mesh_is_wrong(world):
     """Global mesh without the cube: TM paints the ground on the cube; the hybrid switches to PVM there."""
     r = renderer(world, "no_cube")
