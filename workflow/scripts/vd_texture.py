@@ -61,9 +61,8 @@ def main(textured: str, texture: str, cameras: str, images: str, vd_texture: str
         spread[a:a + step] = relative_spread(buf.colour[a:a + step], buf.weight[a:a + step], params.luminance_floor)
     seen = samples.to_atlas(buf.seen, False)
     vd = fill_unseen(samples.to_atlas(spread[:, None]), seen)[..., 0]
-    log.info("%dx%d atlas: %d texels seen, median spread %.4f, %.2f%% of the seen texels above 0.06", w, h,
-             int(seen.sum()), float(np.median(vd[seen])) if seen.any() else 0.0,
-             100.0 * float((vd[seen] > 0.06).mean()) if seen.any() else 0.0)
+    quartiles = np.percentile(vd[seen], [25, 50, 75]) if seen.any() else np.zeros(3)
+    log.info("%dx%d atlas: %d texels seen, spread quartiles %.4f / %.4f / %.4f", w, h, int(seen.sum()), *quartiles)
     write_vd(vd_texture, vd)
     write_grey_preview(preview, np.clip(vd / 0.2, 0.0, 1.0))
 

@@ -66,7 +66,6 @@ class TextureParams:
                               "memory)", minimum=1)
 
 
-
 @dataclass
 class VdTextureParams(TextureParams):
     """Parameters of the ``vd_texture`` stage: texture baking's visibility and weights, and the floor of the
@@ -74,6 +73,7 @@ class VdTextureParams(TextureParams):
 
     luminance_floor: float = param(0.02, "the spread is divided by max(mean luminance, this) (linear): the noise of "
                                          "dark surfaces does not count as view dependence", exclusive_minimum=0)
+
 
 @dataclass
 class TexelMap:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import partial
 from itertools import pairwise
 
 import numpy as np
@@ -151,7 +152,7 @@ class IbrRenderer:
         self.texture, self.vd = inputs.texture, inputs.vd
         self.scene = mesh_scene(inputs.global_mesh, uv=True)
         self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
-        T = self._tensor
+        T = partial(_as_tensor, device=self.dev)
         self.centres = T([c.center for c in self.cams])
         self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
         g = self.tiles.grid
@@ -162,12 +163,6 @@ class IbrRenderer:
         self.fine_radius = float(0.5 * np.linalg.norm(g.extent / g.fine))
         self.load(inputs.images, inputs.meshes, inputs.vote_meshes)
         self.setup_seconds = time.perf_counter() - t0
-
-    def _tensor(self, a, dt=None):
-        """``a`` as a torch tensor on the renderer's device (float32 unless ``dt``)."""
-        import torch
-
-        return torch.as_tensor(np.asarray(a), dtype=dt or torch.float32, device=self.dev)
 
     def load(self, images: dict[str, np.ndarray], meshes: dict[str, Mesh],
              vote_meshes: dict[str, Mesh] | None = None) -> None:
@@ -182,7 +177,7 @@ class IbrRenderer:
             raise ValueError(f"IbrRenderer.load: images of {sorted(images)}, meshes of {sorted(meshes)} and vote "
                              f"meshes of {None if vote_meshes is None else sorted(vote_meshes)}: the same tiled "
                              f"views expected (tiled: {self.names})")
-        self.loaded = self._tensor([n in names for n in self.names], torch.bool)
+        self.loaded = _as_tensor([n in names for n in self.names], torch.bool, device=self.dev)
         # Views not loaded hold a 1 x 1 placeholder image and no faces; a frame never uses them (_Frame.among).
         none = np.zeros((1, 1, 3), np.float32)
         self.images = ImageStack.of([np.asarray(images[n], np.float32) if n in names else none for n in self.names],
@@ -260,7 +255,7 @@ class _Level:
 
         g = tiles.grid
         self.dev = device
-        T = self._tensor
+        T = partial(_as_tensor, device=device)
         self.count, self.view = T(tiles.count, torch.int64), T(tiles.view, torch.int64)
         self.voxel = T(tiles.voxel, torch.int64)
         self.centre = T(g.centres(tiles.voxel, g.fine))
@@ -286,19 +281,12 @@ class _Level:
             face_offset.append(f_off)
             v_off += len(m.vertices)
             f_off += nf
-
-        T = self._tensor
+        T = partial(_as_tensor, device=self.dev)
         self.verts = T(np.concatenate(verts)).view(-1, 3)
         self.vpix = T(np.concatenate(pix)).view(-1, 2)
         self.vview = T(np.concatenate(vview), torch.int64)
         self.faces = T(np.concatenate(faces), torch.int64).view(-1, 3)
         self.start = T(np.asarray(face_offset, np.int64)[tiles.view] + tiles.start, torch.int64)
-
-    def _tensor(self, a, dt=None):
-        import torch
-
-        return torch.as_tensor(np.asarray(a), dtype=dt or torch.float32, device=self.dev)
-
 
 class _Frame:
     """One frame's shared state: camera tensors, the G-buffer and ``among`` (V,) bool, the input views it may use."""
@@ -309,9 +297,7 @@ class _Frame:
         self.r, self.cam, p, self.among = r, camera, r.p, among
         self.p = p
         self.w, self.h = camera.width, camera.height
-        def T(a):
-            return torch.as_tensor(np.asarray(a), dtype=torch.float32, device=r.dev)
-
+        T = partial(_as_tensor, device=r.dev)
         self.valid = torch.as_tensor(g["valid"], device=r.dev)
         self.depth = T(g["depth"])
         self.position = T(g["position"]).view(-1, 3)
@@ -494,10 +480,7 @@ class _Frame:
         pix, valid, depth, scale = L["pix"][q], L["valid"][q], L["depth"][q], L["scale"]
         vt = L["tri"][L["face"][q]]  # (Q, L, 3) vertex ids (of face 0 where a layer is empty)
         view = L["level"].vview[vt[..., 0]]
-        py, px = pix // L["width"], pix % L["width"]
-        full = (torch.clamp(py * scale + scale // 2, max=self.h - 1) * self.w
-                + torch.clamp(px * scale + scale // 2, max=self.w - 1))
-        ray = self.rays[full]
+        ray = self.rays[self._block_centres(pix, L["width"], scale)]
         cosf = torch.clamp(ray @ self.Rn[2], min=1e-6)
         pts = self.centre + ray[:, None, :] * (depth / cosf[:, None])[..., None]
         pen = blend.ulr_penalty(pts.reshape(-1, 3), self.centre, r.centres[view].reshape(-1, 1, 3),
@@ -509,6 +492,15 @@ class _Frame:
         col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
         _add(sec, "view_layers", t0)
         return col.view(len(pix), p.layers, 3) * valid[..., None], pen
+
+    def _block_centres(self, pix, width: int, scale: int):
+        """(P,) flat frame pixel indices of the centre pixels of the blocks ``pix`` (P,) (flat indices of a frame
+        ``width`` blocks of ``scale`` x ``scale`` pixels wide), clamped to the frame."""
+        import torch
+
+        py, px = pix // width, pix % width
+        return (torch.clamp(py * scale + scale // 2, max=self.h - 1) * self.w
+                + torch.clamp(px * scale + scale // 2, max=self.w - 1))
 
     def _far_blocks(self):
         """(H / b, W / b) farthest global-mesh depth per block of ``occlusion_block`` pixels, dilated by one block;
@@ -701,8 +693,7 @@ class _Frame:
         q = torch.nonzero(blocks[L["pix"]]).squeeze(1)
         _, _, _, _, pvm_spread = self.cluster(L, sec, q, colour=False, spread=True)
         t0 = time.perf_counter()
-        py, px = torch.arange(hs, device=dev)[:, None], torch.arange(ws, device=dev)[None]
-        centre = (torch.clamp(py * s + s // 2, max=h - 1) * w + torch.clamp(px * s + s // 2, max=w - 1)).view(-1)
+        centre = self._block_centres(torch.arange(hs * ws, device=dev), ws, s)
         on = blocks & self.valid.view(-1)[centre]
         spread = {}
         self.ulr(centre[on], {}, spread)
@@ -720,6 +711,14 @@ class _Frame:
         better = torch.as_tensor(p_have & u_have & (us < p.pvm_consistency * ps), device=dev)
         _add(sec, "ulr_blend", t0)
         return _upsample(better, s, h, w)
+
+
+def _as_tensor(a, dtype=None, *, device):
+    """``a`` as a torch tensor on ``device`` (float32 unless ``dtype``)."""
+    import torch
+
+    return torch.as_tensor(np.asarray(a), dtype=dtype or torch.float32, device=device)
+
 
 def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
     """(H, W) float32 Gaussian mean (``sigma`` pixels) of ``values`` (H, W) over the pixels where ``mask`` (H, W)
