@@ -25,10 +25,18 @@ def ulr_penalty(points, novel_centre, view_centres, resolution_weight: float = 0
     ``points`` (P, 3) seen from ``novel_centre`` (3,) (metres)."""
     import torch
 
-    to_p = points[:, None, :] - view_centres if view_centres.dim() == 3 else points[:, None, :] - view_centres[None]
-    to_n = (points - novel_centre)[:, None, :]
-    d_i, d_n = to_p.norm(dim=2), to_n.norm(dim=2)
-    cos = (to_p * to_n).sum(2) / torch.clamp(d_i * d_n, min=1e-12)
+    to_n = points - novel_centre  # (P, 3)
+    if view_centres.dim() == 3:
+        to_p = points[:, None, :] - view_centres
+        d_i, d_n = to_p.norm(dim=2), to_n.norm(dim=1, keepdim=True)
+        dot = (to_p * to_n[:, None, :]).sum(2)
+    else:  # one matrix product, relative to the novel centre: (p - c) . (p - n) = |p - n|^2 - (p - n) . (c - n)
+        c = view_centres - novel_centre  # (K, 3)
+        d_n2 = (to_n * to_n).sum(1, keepdim=True)
+        pc = to_n @ c.T  # (P, K)
+        d_i = torch.clamp(d_n2 - 2 * pc + (c * c).sum(1), min=0).sqrt()
+        d_n, dot = d_n2.sqrt(), d_n2 - pc
+    cos = dot / torch.clamp(d_i * d_n, min=1e-12)
     angle = torch.acos(cos.clamp(-1.0, 1.0))
     return angle + resolution_weight * torch.clamp((d_i - d_n) / torch.clamp(d_i, min=1e-12), min=1e-4)
 

@@ -155,6 +155,7 @@ class IbrRenderer:
         T = partial(_as_tensor, device=self.dev)
         self.centres = T([c.center for c in self.cams])
         self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
+        self.proj = T([c.K @ np.hstack([c.R, c.t[:, None]]) for c in self.cams])  # (V, 3, 4): (u z, v z, z)
         g = self.tiles.grid
         self.grid = g
         self.full = _Level(self.tiles, self.dev)
@@ -304,6 +305,7 @@ class _Frame:
         self.uv = g["uv"].reshape(-1, 2)
         self.centre = T(camera.center)
         self.Rn, self.tn, self.Kn = T(camera.R), T(camera.t), T(camera.K)
+        self.proj = T(camera.K @ np.hstack([camera.R, camera.t[:, None]]))  # (3, 4): (u z, v z, z)
         self.rays = T(camera.pixel_rays(pixel_grid(self.w, self.h)))
         self._candidates = None
 
@@ -343,16 +345,17 @@ class _Frame:
         """(P, K) visibility of ``pts`` (P, 3) in input ``views`` (K,) and their pixel coordinates (P, K) x, y."""
         import torch
 
-        R, t, K = self.r.R[views], self.r.t[views], self.r.K[views]
-        cam = torch.einsum("kij,pj->pki", R, pts) + t[None]
-        z = cam[..., 2]
-        uvw = torch.einsum("kij,pkj->pki", K, cam)
+        M = self.r.proj[views].reshape(-1, 4)  # (3 K, 4): one matrix product for every view
+        uvw = (pts @ M[:, :3].T + M[:, 3]).view(len(pts), len(views), 3)
+        z = uvw[..., 2]
         zs = torch.where(z.abs() > 1e-9, z, torch.full_like(z, 1e-9))
         x, y = uvw[..., 0] / zs, uvw[..., 1] / zs
-        wv, hv = self.r.view_depth.width[views].float(), self.r.view_depth.height[views].float()
+        vd = self.r.view_depth
+        wv, hv = vd.width[views], vd.height[views]
         inside = (z > 1e-6) & (x >= 0) & (y >= 0) & (x < wv) & (y < hv)
-        vv = views[None].expand_as(z)
-        dz = self.r.view_depth.nearest(vv.reshape(-1), x.reshape(-1), y.reshape(-1)).view(z.shape)
+        # The nearest pixel's global depth (x, y >= 0 inside: truncation is the floor); pixel 0 outside.
+        at = torch.where(inside, vd.offset[views] + y.long() * wv + x.long(), 0)
+        dz = torch.index_select(vd.flat, 0, at.view(-1)).view(z.shape)
         vis = inside & (dz > 0) & ((z - dz).abs() <= self.p.visibility_tolerance * z)
         return vis, x, y
 
@@ -376,11 +379,11 @@ class _Frame:
         return (pix, img), vis.any(1)
 
     # ---- PVM -------------------------------------------------------------------------------------------------
-    def kept_tiles(self, region, sec, level):
+    def kept_tiles(self, region_distance, sec, level):
         """The tiles of ``level`` (a :class:`_Level`) in the coarse voxels the frame sees, ``layers`` per fine voxel:
-        (tile indices (T,), their rank (T,) = layer); ``region`` (H, W) bool numpy or None: only tiles that may
-        cover it (every tile of a fine voxel has the voxel's centre, so a voxel keeps all or none of them and the
-        ranks do not change)."""
+        (tile indices (T,), their rank (T,) = layer); ``region_distance`` (H, W) (:func:`_distance_to`) or None:
+        only tiles that may cover that region (every tile of a fine voxel has the voxel's centre, so a voxel keeps
+        all or none of them and the ranks do not change)."""
         import torch
 
         r, p, lv = self.r, self.p, level
@@ -406,10 +409,8 @@ class _Frame:
         tiles = tiles[self.among[lv.view[tiles]]]
         _add(sec, "voxel_lookup", t0)
         t0 = time.perf_counter()
-        if region is not None and len(tiles):
-            from scipy.ndimage import distance_transform_edt
-
-            dist = torch.as_tensor(distance_transform_edt(~region).astype(np.float32), device=r.dev)
+        if region_distance is not None and len(tiles):
+            dist = region_distance
             tc = lv.centre[tiles] @ self.Rn.T + self.tn
             tz = torch.clamp(tc[:, 2], min=1e-6)
             tx = (self.Kn[0, 0] * tc[:, 0] / tz + self.Kn[0, 2]).clamp(0, self.w - 1).long()
@@ -420,9 +421,9 @@ class _Frame:
         pen = blend.ulr_penalty(lv.centre[tiles], self.centre, r.centres[lv.view[tiles]][:, None, :],
                                 p.resolution_weight)[:, 0] if len(tiles) else torch.zeros(0, device=r.dev)
         vox = lv.voxel[tiles]
-        o1 = torch.argsort(pen, stable=True)
-        o2 = torch.argsort(vox[o1], stable=True)
-        order = o1[o2]
+        # One stable sort by (voxel, penalty): float64 keys (penalties closer than ~1e-9 tie: kept in tile order)
+        key = vox.double() * (float(pen.max()) + 1.0 if len(pen) else 1.0) + pen.double()
+        order = torch.argsort(key, stable=True)
         vs = vox[order]
         first = torch.ones_like(vs, dtype=torch.bool)
         first[1:] = vs[1:] != vs[:-1]
@@ -435,27 +436,35 @@ class _Frame:
 
     def layers(self, scale: int, region, sec, level=None):
         """PVM depth layers at 1/``scale`` resolution of the tiles of ``level`` (None: the full-detail meshes)
-        :meth:`kept_tiles` keeps for ``region`` (H, W) bool numpy or None. Returns a dict of the covered pixels:
+        :meth:`kept_tiles` keeps for ``region`` (H, W) bool numpy or None (at scale 1; then only the faces that
+        may cover it are rasterized). Returns a dict of the covered pixels:
         "pix" (P,) flat indices of the 1/``scale`` frame, "width", "height", "scale", "depth" (P, L) metres,
         "valid" (P, L) and what :meth:`layer_colours` needs."""
         import torch
 
         r, p = self.r, self.p
         lv = level or r.full
-        kept, kept_rank = self.kept_tiles(region, sec, lv)
+        dist = None if region is None else _distance_to(region, r.dev)
+        kept, kept_rank = self.kept_tiles(dist, sec, lv)
         t0 = time.perf_counter()
         cnt = lv.count[kept]
         face_idx = torch.repeat_interleave(lv.start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
             torch.arange(int(cnt.sum()), device=r.dev)
         face_layer = torch.repeat_interleave(kept_rank, cnt)
-        tri = lv.faces[face_idx]
-        corners = lv.verts[tri]  # (F, 3, 3)
-        cam = corners @ self.Rn.T + self.tn
-        zc = cam[..., 2]
+        tri = torch.index_select(lv.faces, 0, face_idx)
+        corners = torch.index_select(lv.verts, 0, tri.view(-1))  # (3 F, 3)
+        uvw = (corners @ self.proj[:, :3].T + self.proj[:, 3]).view(-1, 3, 3)  # (F, 3 corners, (u z, v z, z))
+        zc = uvw[..., 2]
         zsafe = torch.where(zc.abs() > 1e-9, zc, torch.full_like(zc, 1e-9))
-        xy = torch.stack([self.Kn[0, 0] * cam[..., 0] / zsafe + self.Kn[0, 2],
-                          self.Kn[1, 1] * cam[..., 1] / zsafe + self.Kn[1, 2]], -1) / scale
+        xy = uvw[..., :2] / (zsafe[..., None] * scale)
         ws, hs = -(-self.w // scale), -(-self.h // scale)
+        if dist is not None and len(tri):  # faces whose corners are all farther from the region than their size
+            centre = xy.mean(1)
+            size = (xy - centre[:, None]).norm(dim=2).amax(1)
+            cx = centre[:, 0].nan_to_num(0.0).clamp(0, self.w - 1).long()
+            cy = centre[:, 1].nan_to_num(0.0).clamp(0, self.h - 1).long()
+            near = torch.nonzero(~(dist[cy, cx] > size + 1.5)).squeeze(1)  # NaN sizes kept (dropped by rasterize)
+            xy, zc, face_layer, tri = xy[near], zc[near], face_layer[near], tri[near]
         ras = rasterize(xy, zc, face_layer, p.layers, ws, hs, p.near)
         # Covered pixels (any layer): per layer depth and face.
         fl = ras.face.permute(1, 2, 0).reshape(ws * hs, p.layers)
@@ -758,6 +767,14 @@ def _block_any(mask, s: int):
 def _upsample(blocks, s: int, h: int, w: int):
     """(H, W) of the per-block values ``blocks`` (ceil(H / s), ceil(W / s)), each repeated over its s x s pixels."""
     return blocks.repeat_interleave(s, 0).repeat_interleave(s, 1)[:h, :w]
+
+
+def _distance_to(region: np.ndarray, device):
+    """(H, W) float32 torch: each pixel's distance (pixels) to the nearest pixel of ``region`` (H, W) bool numpy."""
+    import torch
+    from scipy.ndimage import distance_transform_edt
+
+    return torch.as_tensor(distance_transform_edt(~region).astype(np.float32), device=device)
 
 
 def _grow(mask, radius: float):

@@ -129,7 +129,8 @@ class ImageStack:
         ``y`` (N,) (pixel centres at +0.5)."""
         import torch
 
-        w, h, o = self.width[view], self.height[view], self.offset[view]
+        pick = torch.index_select  # faster than advanced indexing on the CPU
+        w, h, o = pick(self.width, 0, view), pick(self.height, 0, view), pick(self.offset, 0, view)
         fx, fy = x - 0.5, y - 0.5
         ix, iy = torch.floor(fx), torch.floor(fy)
         ax, ay = (fx - ix)[:, None], (fy - iy)[:, None]
@@ -138,7 +139,7 @@ class ImageStack:
         def at(cx, cy):
             cx = torch.minimum(torch.clamp(cx, min=0), w - 1)
             cy = torch.minimum(torch.clamp(cy, min=0), h - 1)
-            return self.flat[o + cy * w + cx]
+            return pick(self.flat, 0, o + cy * w + cx)
 
         return ((1 - ax) * (1 - ay) * at(ix, iy) + ax * (1 - ay) * at(ix + 1, iy)
                 + (1 - ax) * ay * at(ix, iy + 1) + ax * ay * at(ix + 1, iy + 1))
