@@ -29,10 +29,16 @@ def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
     xa, xb = np.clip(x0, 0, w - 1), np.clip(x0 + 1, 0, w - 1)
     ya, yb = np.clip(y0, 0, h - 1) * w, np.clip(y0 + 1, 0, h - 1) * w
-    flat = np.asarray(image).reshape((h * w,) + image.shape[2:])
+    image = np.asarray(image)
+    if image.flags.c_contiguous:  # rows of the flattened image: np.take is 3-4x faster than image[y, x] (measured)
+        flat = image.reshape((h * w,) + image.shape[2:])
 
-    def at(i):  # rows of the flattened image: np.take is 3-4x faster than image[y, x] (measured)
-        return np.take(flat, i, axis=0)
+        def at(i):
+            return np.take(flat, i, axis=0)
+    else:  # a view (e.g. some channels of a larger array): indexed in place, not copied
+
+        def at(i):
+            return image[i // w, i % w]
 
     gx, gy = 1 - fx, 1 - fy
     return at(ya + xa) * gx * gy + at(ya + xb) * fx * gy + at(yb + xa) * gx * fy + at(yb + xb) * fx * fy

@@ -149,7 +149,8 @@ class IbrRenderer:
         if missing:
             raise ValueError(f"IbrRenderer: tiled views without a camera: {missing}")
         self.cams = [by_name[n] for n in self.names]
-        self.texture, self.vd = inputs.texture, inputs.vd
+        self.texture = np.ascontiguousarray(inputs.texture[..., :3], np.float32)
+        self.vd = None if inputs.vd is None else np.ascontiguousarray(inputs.vd, np.float32)
         self.scene = mesh_scene(inputs.global_mesh, uv=True)
         self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
         T = partial(_as_tensor, device=self.dev)
@@ -318,7 +319,7 @@ class _Frame:
         t0 = time.perf_counter()
         idx = pix.cpu().numpy()
         img = torch.zeros((len(idx), 3), device=self.r.dev)
-        img[:] = torch.as_tensor(sample_atlas(self.r.texture[..., :3], self.uv[idx]), device=self.r.dev)
+        img[:] = torch.as_tensor(sample_atlas(self.r.texture, self.uv[idx]), device=self.r.dev)
         _add(sec, "texture", t0)
         return (pix, img), torch.ones(len(idx), dtype=torch.bool, device=self.r.dev)
 
