@@ -134,6 +134,7 @@ def spatial_support(centres, counts, query, width: int, height: int, sigma: floa
 
     r = max(1, math.ceil(2 * sigma))
     qy, qx = query // width, query % width
+    table = torch.cat([centres, counts], 1)  # (H * W, 4): one row gather per neighbour (index_select: faster)
     d_i = centres[query]  # (Q, 2)
     support = torch.zeros_like(d_i)
     offsets = range(-(r // stride) * stride, r + 1, stride)
@@ -145,7 +146,8 @@ def spatial_support(centres, counts, query, width: int, height: int, sigma: floa
             jy, jx = qy + dy, qx + dx
             inside = (jy >= 0) & (jy < height) & (jx >= 0) & (jx < width)
             j = torch.where(inside, jy * width + jx, query)
-            d_j, n_j = centres[j], counts[j] * inside[:, None]
+            t = torch.index_select(table, 0, j)
+            d_j, n_j = t[:, :2], t[:, 2:] * inside[:, None]
             gap = torch.clamp(d_i[:, :, None] - d_j[:, None, :], min=0.0)
             support += g * (torch.exp(-alpha * gap) * n_j[:, None, :]).sum(2)
     return support * (counts[query] > 0)
