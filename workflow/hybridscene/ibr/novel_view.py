@@ -155,7 +155,6 @@ class IbrRenderer:
         self.view_depth = ImageStack.of([render_depth(self.scene, c)[..., None] for c in self.cams], self.dev)
         T = partial(_as_tensor, device=self.dev)
         self.centres = T([c.center for c in self.cams])
-        self.R, self.t, self.K = T([c.R for c in self.cams]), T([c.t for c in self.cams]), T([c.K for c in self.cams])
         self.proj = T([c.K @ np.hstack([c.R, c.t[:, None]]) for c in self.cams])  # (V, 3, 4): (u z, v z, z)
         g = self.tiles.grid
         self.grid = g
@@ -411,12 +410,11 @@ class _Frame:
         _add(sec, "voxel_lookup", t0)
         t0 = time.perf_counter()
         if region_distance is not None and len(tiles):
-            dist = region_distance
             tc = lv.centre[tiles] @ self.Rn.T + self.tn
             tz = torch.clamp(tc[:, 2], min=1e-6)
             tx = (self.Kn[0, 0] * tc[:, 0] / tz + self.Kn[0, 2]).clamp(0, self.w - 1).long()
             ty = (self.Kn[1, 1] * tc[:, 1] / tz + self.Kn[1, 2]).clamp(0, self.h - 1).long()
-            near_region = dist[ty, tx] <= f * r.fine_radius / tz + 2.0
+            near_region = region_distance[ty, tx] <= f * r.fine_radius / tz + 2.0
             tiles = tiles[near_region | (tc[:, 2] - r.fine_radius <= p.near)]
         # Tile sort: per fine voxel, the `layers` tiles of lowest ULR penalty of their view at the voxel centre.
         pen = blend.ulr_penalty(lv.centre[tiles], self.centre, r.centres[lv.view[tiles]][:, None, :],
@@ -459,7 +457,7 @@ class _Frame:
         zsafe = torch.where(zc.abs() > 1e-9, zc, torch.full_like(zc, 1e-9))
         xy = uvw[..., :2] / (zsafe[..., None] * scale)
         ws, hs = -(-self.w // scale), -(-self.h // scale)
-        if dist is not None and len(tri):  # faces whose corners are all farther from the region than their size
+        if dist is not None and len(tri):  # only faces with a region pixel within their size of their centre
             centre = xy.mean(1)
             size = (xy - centre[:, None]).norm(dim=2).amax(1)
             cx = centre[:, 0].nan_to_num(0.0).clamp(0, self.w - 1).long()

@@ -143,13 +143,3 @@ class ImageStack:
 
         return ((1 - ax) * (1 - ay) * at(ix, iy) + ax * (1 - ay) * at(ix + 1, iy)
                 + (1 - ax) * ay * at(ix, iy + 1) + ax * ay * at(ix + 1, iy + 1))
-
-    def nearest(self, view, x, y):
-        """(N, C) nearest-pixel values of the images of ``view`` at pixel coordinates ``x``, ``y``; the caller checks
-        the coordinates are inside the image."""
-        import torch
-
-        w, h, o = self.width[view], self.height[view], self.offset[view]
-        cx = torch.minimum(torch.clamp(torch.floor(x).long(), min=0), w - 1)
-        cy = torch.minimum(torch.clamp(torch.floor(y).long(), min=0), h - 1)
-        return self.flat[o + cy * w + cx]
