@@ -294,6 +294,29 @@ def test_ply_face_properties_round_trip(tmp_path):
         write_ply(tmp_path / "bad.ply", Mesh(v, faces, face_data={"bsdf_id": np.array([1, 2, 3])}))
 
 
+@pytest.mark.parametrize("text,byte_order,key", [(False, "<", "vertex_indices"), (False, ">", "vertex_index"),
+                                                  (True, "=", "vertex_indices")])
+def test_ply_faces_of_other_writers(tmp_path, text, byte_order, key):
+    """Triangles read by the fast fixed-length path whatever the encoding and list name; a list with a quad among
+    the triangles falls back to the general reader and is refused with the triangle message."""
+    from plyfile import PlyData, PlyElement
+
+    v = np.array([(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0)], [("x", "f4"), ("y", "f4"), ("z", "f4")])
+
+    def write(name, faces):
+        f = np.empty(len(faces), [(key, "O")])
+        f[key] = [np.array(x, np.int32) for x in faces]
+        PlyData([PlyElement.describe(v, "vertex"), PlyElement.describe(f, "face")], text=text,
+                byte_order=byte_order).write(str(tmp_path / name))
+        return tmp_path / name
+
+    back = read_ply(write("tri.ply", [[0, 1, 2], [2, 1, 3]]))
+    np.testing.assert_array_equal(back.faces, [[0, 1, 2], [2, 1, 3]])
+    assert back.faces.dtype == np.int32
+    with pytest.raises(PipelineError, match="triangle"):
+        read_ply(write("mixed.ply", [[0, 1, 2], [0, 1, 3, 2]]))
+
+
 def test_photo_reading_and_bad_photos(tmp_path):
     rng = np.random.default_rng(4)
     img = rng.integers(0, 255, (12, 20, 3), dtype=np.uint8)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from plyfile import PlyData, PlyElement
+from plyfile import PlyData, PlyElement, PlyElementParseError
 
 from .errors import PipelineError
 from .files import atomic_path
@@ -85,12 +85,25 @@ def write_ply(path: str | Path, mesh: Mesh) -> None:
         PlyData(elements, text=False, byte_order="<").write(str(tmp))
 
 
+# Triangle lists read as fixed-length arrays: one numpy read (plyfile's general reader loops over the faces in
+# Python, 0.72 s for a per-view mesh of 109k faces against 0.001 s, measured).
+_TRIANGLES = {"face": {"vertex_indices": 3, "vertex_index": 3}}
+
+
+def _read_plydata(path: Path) -> PlyData:
+    """The PLY at ``path``: triangle faces by the fast fixed-length read, other files by plyfile's general one."""
+    try:
+        return PlyData.read(str(path), known_list_len=_TRIANGLES)
+    except PlyElementParseError:  # e.g. a list of another length (quads): read as it is, then refused below
+        return PlyData.read(str(path))
+
+
 def read_ply(path: str | Path) -> Mesh:
     path = Path(path)
     if not path.is_file():
         raise PipelineError("file not found", path)
     try:
-        ply = PlyData.read(str(path))
+        ply = _read_plydata(path)
         vert = ply["vertex"].data
     except Exception as e:  # plyfile raises several types for malformed files
         raise PipelineError(f"not a readable PLY ({e})", path) from None
@@ -109,7 +122,13 @@ def read_ply(path: str | Path) -> Mesh:
     if "face" in ply:
         fd = ply["face"].data
         key = "vertex_indices" if "vertex_indices" in fd.dtype.names else fd.dtype.names[0]
-        faces = np.stack(fd[key]).astype(np.int32) if len(fd) else np.zeros((0, 3), np.int32)
+        faces = np.asarray(fd[key])
+        if faces.dtype == object:  # the general reader's lists: not all of them triangles, or no face at all
+            sizes = sorted({len(f) for f in faces})
+            if sizes and sizes != [3]:
+                raise PipelineError(f"only triangle faces are supported (faces of {sizes} corners)", path)
+            faces = np.stack(faces) if len(faces) else np.zeros((0, 3))
+        faces = faces.astype(np.int32)
         if faces.ndim != 2 or faces.shape[1] != 3:
             raise PipelineError("only triangle faces are supported", path)
         if faces.size and (faces.min() < 0 or faces.max() >= len(v)):
