@@ -235,6 +235,64 @@ def test_rasterizer_coverage_and_depth_test():
     assert torch.all(empty.face == -1) and torch.all(empty.depth == 0)
 
 
+def _reference_raster(xy, z, layer, n_layers, width, height):
+    """Brute force in float64: per layer and pixel centre the nearest triangle whose closed interior holds it."""
+    depth = np.full((n_layers, height, width), np.inf)
+    face = np.full((n_layers, height, width), -1)
+    for f in range(len(xy)):
+        (x0, y0), (x1, y1), (x2, y2) = xy[f]
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if abs(area) < 1e-12 or z[f].min() <= 1e-3:
+            continue
+        cols = np.arange(max(0, int(np.floor(xy[f, :, 0].min()))), min(width, int(np.ceil(xy[f, :, 0].max())) + 1))
+        rows = np.arange(max(0, int(np.floor(xy[f, :, 1].min()))), min(height, int(np.ceil(xy[f, :, 1].max())) + 1))
+        cy, cx = np.meshgrid(rows + 0.5, cols + 0.5, indexing="ij")
+        w0 = ((x1 - cx) * (y2 - cy) - (x2 - cx) * (y1 - cy)) / area
+        w1 = ((x2 - cx) * (y0 - cy) - (x0 - cx) * (y2 - cy)) / area
+        w = np.stack([w0, w1, 1 - w0 - w1], -1)
+        inside = (w >= -1e-9).all(-1)
+        d = 1.0 / (np.clip(w, 0, None) / z[f]).sum(-1)
+        r, c = np.nonzero(inside)
+        for i, j in zip(r, c):
+            y, x = rows[i], cols[j]
+            if d[i, j] < depth[layer[f], y, x]:
+                depth[layer[f], y, x], face[layer[f], y, x] = d[i, j], f
+    return np.where(np.isfinite(depth), depth, 0.0), face
+
+
+@pytest.mark.parametrize("origin", [0, 3000])
+def test_rasterizer_matches_brute_force(origin):
+    """Random triangles of every bucket size (sub-pixel to most of the image) in 3 layers, also far from the image
+    origin (x near 3000 in float32): the faces of a float64 brute force, depth to float32 precision, weights
+    that reproduce each covered pixel centre, 0 on empty cells."""
+    import torch
+    from hybridscene.ibr.raster import rasterize
+
+    rng = np.random.default_rng(3)
+    w = h = 40
+    big = rng.uniform(-5, 45, (12, 3, 2))
+    small = rng.uniform(0, 40, (300, 1, 2)) + rng.uniform(-1.5, 1.5, (300, 3, 2))
+    local = np.concatenate([big, small])
+    z = rng.uniform(1, 5, (len(local), 3)).astype(np.float32)
+    layer = rng.integers(0, 3, len(local))
+    xy = (local + [origin, 0]).astype(np.float32)  # the same triangles at the right end of a wide frame
+    ref_depth, ref_face = _reference_raster(xy - np.float64([origin, 0]), z.astype(np.float64), layer, 3, w, h)
+    r = rasterize(torch.from_numpy(xy), torch.from_numpy(z), torch.from_numpy(layer), 3, origin + w, h)
+    face, depth = r.face[:, :, origin:].numpy(), r.depth[:, :, origin:].numpy()
+    assert (ref_face >= 0).mean() > 0.3 and np.array_equal(face, ref_face)
+    np.testing.assert_allclose(depth, ref_depth, rtol=1e-5)
+    all_faces = r.face.numpy().ravel()
+    cells = np.flatnonzero(all_faces >= 0)
+    bary = r.bary_at(torch.from_numpy(cells)).numpy()
+    _, y, x = np.unravel_index(cells, r.face.shape)
+    persp = bary * z[all_faces[cells]]
+    screen = persp / persp.sum(1, keepdims=True)  # the affine weights back from the perspective-correct ones
+    np.testing.assert_allclose(bary.sum(1), 1.0, rtol=1e-5)
+    np.testing.assert_allclose((screen[..., None] * xy[all_faces[cells]]).sum(1), np.stack([x + 0.5, y + 0.5], 1),
+                               atol=2e-3)
+    assert np.all(r.bary_at(torch.from_numpy(np.flatnonzero(all_faces < 0)[:50])).numpy() == 0)
+
+
 def test_ulr_weights_fewer_views_and_ties():
     import torch
 

@@ -472,7 +472,7 @@ class _Frame:
         fl, valid = fl[pix], valid[pix]
         depth = ras.depth.permute(1, 2, 0).reshape(-1, p.layers)[pix]
         out = {"pix": pix, "width": ws, "height": hs, "scale": scale, "depth": depth, "valid": valid,
-               "face": torch.where(valid, fl, torch.zeros_like(fl)), "tri": tri, "bary": ras.bary, "level": lv}
+               "face": torch.where(valid, fl, torch.zeros_like(fl)), "tri": tri, "raster": ras, "level": lv}
         _add(sec, "view_layers", t0)
         return out
 
@@ -495,7 +495,7 @@ class _Frame:
                                 p.resolution_weight).view(depth.shape)
         n = L["width"] * L["height"]
         at = torch.arange(p.layers, device=r.dev)[None] * n + pix[:, None]  # (Q, L) into the (L * n) raster
-        bary = L["bary"].view(-1, 3)[at]  # (Q, L, 3)
+        bary = L["raster"].bary_at(at.reshape(-1)).view(*at.shape, 3)  # (Q, L, 3)
         vp = (L["level"].vpix[vt] * bary[..., None]).sum(2)  # (Q, L, 2) pixel coordinates in the layer's view
         col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
         _add(sec, "view_layers", t0)

@@ -18,87 +18,179 @@ _CHUNK = 1 << 22
 @dataclass
 class Raster:
     """Result of :func:`rasterize` for ``L`` layers of ``H x W`` pixels (torch tensors): ``depth`` (L, H, W) float32
-    z (metres, 0 where empty), ``face`` (L, H, W) int64 index into the rasterized triangles (-1 empty), ``bary``
-    (L, H, W, 3) float32 perspective-correct barycentric weights of the face's corners."""
+    z (metres, 0 where empty), ``face`` (L, H, W) int64 index into the rasterized triangles (-1 empty); the
+    perspective-correct barycentric weights of the faces' corners are computed where asked (:meth:`bary_at`)."""
 
     depth: object
     face: object
-    bary: object
+    triangles: _Triangles | None
+
+    def bary_at(self, cells):
+        """(N, 3) float32 barycentric weights at the cells ``cells`` (N,) int64, flat indices into (L, H, W);
+        0 where a cell is empty."""
+        import torch
+
+        n_pix = self.face.shape[1] * self.face.shape[2]
+        f = torch.index_select(self.face.view(-1), 0, cells)
+        out = torch.zeros((len(cells), 3), device=self.face.device)
+        hit = torch.nonzero(f >= 0).squeeze(1)
+        if len(hit):
+            tri = self.triangles
+            t = torch.index_select(tri.local, 0, torch.index_select(f, 0, hit))
+            pix = torch.index_select(cells, 0, hit) % n_pix
+            out.index_copy_(0, hit, tri.bary(t, pix, self.face.shape[2]))
+        return out
+
+    @property
+    def bary(self):
+        """(L, H, W, 3) the weights of every cell (:meth:`bary_at`)."""
+        import torch
+
+        return self.bary_at(torch.arange(self.face.numel(), device=self.face.device)).view(*self.face.shape, 3)
 
 
 def rasterize(xy, z, layer, n_layers: int, width: int, height: int, near: float = 1e-3) -> Raster:
     """Z-buffer the triangles with corner pixel coordinates ``xy`` (F, 3, 2) and depths ``z`` (F, 3) (metres along
-    the camera axis) into layer ``layer`` (F,) int64 in [0, n_layers) of an image of ``width`` x ``height``."""
+    the camera axis) into layer ``layer`` (F,) int64 in [0, n_layers) of an image of ``width`` x ``height``.
+
+    One ``scatter_reduce`` (amin) per chunk into an int64 z-buffer that packs each candidate's depth (its float32
+    bits, which order as the depths do for positive values) above the triangle's index: the nearest triangle of
+    a pixel wins, among equal depths always the same one. The barycentric weights are computed at the end, for
+    the winners where asked (:meth:`Raster.bary_at`)."""
     import torch
 
     dev = xy.device
-    n_pix = width * height
-    zbuf = torch.full((n_layers * n_pix,), float("inf"), device=dev)
-    fbuf = torch.full((n_layers * n_pix,), -1, dtype=torch.int64, device=dev)
-    bbuf = torch.zeros((n_layers * n_pix, 3), device=dev)
-    if len(xy):
-        x, y = xy[..., 0], xy[..., 1]
-        x0 = torch.ceil(x.min(1).values - 0.5).clamp(min=0)
-        x1 = torch.floor(x.max(1).values - 0.5).clamp(max=width - 1)
-        y0 = torch.ceil(y.min(1).values - 0.5).clamp(min=0)
-        y1 = torch.floor(y.max(1).values - 0.5).clamp(max=height - 1)
-        nx, ny = (x1 - x0 + 1), (y1 - y0 + 1)
-        area = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
-        keep = (nx > 0) & (ny > 0) & (z.min(1).values > near) & (area.abs() > 1e-12)
-        keep &= torch.isfinite(xy).all(2).all(1)
-        fid = torch.nonzero(keep).squeeze(1)
-        cand = torch.zeros_like(fbuf)
-        side = torch.maximum(nx[fid], ny[fid]).long()
-        # Buckets of bounding-box side 1, 2, 4, ...: each triangle tests side^2 candidate pixels of its bucket.
-        bucket = torch.ceil(torch.log2(side.float())).long()
-        for b in torch.unique(bucket).tolist():
-            m = 1 << b
-            sel = fid[bucket == b]
+    n_cells = n_layers * width * height
+    best = torch.full((n_cells,), _EMPTY, dtype=torch.int64, device=dev)
+    tri = _Triangles(xy, z, layer, width, height, near) if len(xy) else None
+    if tri is not None:
+        for m, start, stop in tri.buckets():
             per = max(1, _CHUNK // (m * m))
-            for s in range(0, len(sel), per):
-                _raster_chunk(sel[s:s + per], m, xy, z, layer, x0, y0, nx, ny, area, width, n_pix, zbuf, fbuf, bbuf,
-                              cand)
-    empty = ~torch.isfinite(zbuf)
-    zbuf = torch.where(empty, torch.zeros_like(zbuf), zbuf)
-    return Raster(zbuf.view(n_layers, height, width), fbuf.view(n_layers, height, width),
-                  bbuf.view(n_layers, height, width, 3))
+            for s in range(start, stop, per):
+                _raster_chunk(tri, s, min(s + per, stop), m, width, best)
+    covered = torch.nonzero(best != _EMPTY).squeeze(1)
+    won = torch.index_select(best, 0, covered)
+    t = won & 0xFFFFFFFF  # the winners' indices into tri
+    depth = torch.zeros(n_cells, device=dev).index_copy_(0, covered, (won >> 32).to(torch.int32).view(torch.float32))
+    face = torch.full((n_cells,), -1, dtype=torch.int64, device=dev)
+    if len(covered):
+        face.index_copy_(0, covered, torch.index_select(tri.fid, 0, t))
+    return Raster(depth.view(n_layers, height, width), face.view(n_layers, height, width), tri)
 
 
-def _raster_chunk(f, m, xy, z, layer, x0, y0, nx, ny, area, width, n_pix, zbuf, fbuf, bbuf, cand):
+# The empty cell of the packed (depth bits << 32 | triangle) z-buffer: above every packed value.
+_EMPTY = (1 << 63) - 1
+
+
+class _Triangles:
+    """The triangles to rasterize (a pixel centre in their bounding box, in front of the near plane, finite, not
+    degenerate), ordered by bucket (log2 of the bounding box's side, stable), each in the coordinates of its
+    bounding box's first pixel (``x0``, ``y0``) so that the edge functions stay accurate in float32 far from the
+    image origin. Per triangle (F,): ``fid`` (its index in the input; ``local`` the inverse), ``nx``, ``ny`` (the
+    box in pixels), ``base`` (the flat cell of the box's first pixel in its layer), ``edge`` six (F,): the coefficients
+    (a0, b0, c0, a1, b1, c1) of the barycentric weights w_i = a_i + b_i x + c_i y at local pixel coordinates
+    (x, y); ``inv_z`` three (F,): the corners' 1 / z."""
+
+    def __init__(self, xy, z, layer, width: int, height: int, near: float):
+        import torch
+
+        x, y = xy[..., 0], xy[..., 1]
+
+        def lo(v):
+            return torch.minimum(torch.minimum(v[:, 0], v[:, 1]), v[:, 2])
+
+        def hi(v):
+            return torch.maximum(torch.maximum(v[:, 0], v[:, 1]), v[:, 2])
+
+        x0 = torch.ceil(lo(x) - 0.5).clamp(min=0)
+        y0 = torch.ceil(lo(y) - 0.5).clamp(min=0)
+        nx = torch.floor(hi(x) - 0.5).clamp(max=width - 1) - x0 + 1
+        ny = torch.floor(hi(y) - 0.5).clamp(max=height - 1) - y0 + 1
+        area = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+        keep = (nx > 0) & (ny > 0) & (lo(z) > near) & (area.abs() > 1e-12)
+        keep &= torch.isfinite(xy).view(-1, 6).all(1)
+        f = torch.nonzero(keep).squeeze(1)
+        bucket = torch.ceil(torch.log2(torch.maximum(nx, ny)[f])).long()
+        order = torch.argsort(bucket, stable=True)
+        self.fid = f = torch.index_select(f, 0, order)
+        self.local = torch.full((len(xy),), -1, dtype=torch.int64, device=xy.device).index_copy_(
+            0, f, torch.arange(len(f), device=xy.device))  # input index -> index here
+        self.counts = torch.bincount(bucket, minlength=1).tolist()
+        pick = torch.index_select
+        x0, y0, self.nx, self.ny, a = (pick(v, 0, f) for v in (x0, y0, nx, ny, area))
+        X = [pick(x[:, i], 0, f) - x0 for i in range(3)]  # local corner coordinates
+        Y = [pick(y[:, i], 0, f) - y0 for i in range(3)]
+        # w_i (x, y) = ((X_j - x) (Y_k - y) - (X_k - x) (Y_j - y)) / area, (i, j, k) = (0, 1, 2), (1, 2, 0)
+        a = 1.0 / a
+        self.edge = [c for j, k in ((1, 2), (2, 0)) for c in
+                     ((X[j] * Y[k] - X[k] * Y[j]) * a, (Y[j] - Y[k]) * a, (X[k] - X[j]) * a)]
+        self.inv_z = [1.0 / pick(z[:, i], 0, f) for i in range(3)]
+        self.x0, self.y0 = x0, y0
+        self.base = pick(layer, 0, f) * (width * height) + y0.long() * width + x0.long()
+
+    def buckets(self):
+        """(m, start, stop) per non-empty bucket: the triangles start:stop have bounding boxes of side <= m."""
+        start = 0
+        for b, n in enumerate(self.counts):
+            if n:
+                yield 1 << b, start, start + n
+            start += n
+
+    def weights(self, coeffs, px, py):
+        """Barycentric weights w0, w1, w2 from ``coeffs`` (six tensors, :attr:`edge` or a part of it, broadcast
+        with ``px``, ``py``) at local pixel-centre coordinates ``px``, ``py``."""
+        import torch
+
+        a0, b0, c0, a1, b1, c1 = coeffs
+        w0 = torch.addcmul(torch.addcmul(a0, b0, px), c0, py)
+        w1 = torch.addcmul(torch.addcmul(a1, b1, px), c1, py)
+        return w0, w1, (1.0 - w0).sub_(w1)
+
+    def bary(self, t, pix, width: int):
+        """(P, 3) perspective-correct barycentric weights of the triangles ``t`` (P,) at the pixels ``pix`` (P,)
+        (flat indices within a layer)."""
+        import torch
+
+        pick = torch.index_select
+        py = torch.div(pix, width, rounding_mode="floor")
+        px = (pix - py * width).float() - pick(self.x0, 0, t) + 0.5
+        py = py.float() - pick(self.y0, 0, t) + 0.5
+        w = self.weights([pick(c, 0, t) for c in self.edge], px, py)
+        w = torch.stack([wi.clamp_(min=0).mul_(pick(iz, 0, t)) for wi, iz in zip(w, self.inv_z)], 1)
+        return w / w.sum(1, keepdim=True)
+
+
+def _raster_chunk(tri: _Triangles, start: int, stop: int, m: int, width: int, best) -> None:
+    """The triangles ``start:stop`` of ``tri`` (bounding boxes of side <= ``m``) into the packed z-buffer ``best``:
+    one candidate per triangle and pixel of its m x m box, kept where the pixel centre is inside (edges included)."""
     import torch
 
-    dev = xy.device
+    dev = best.device
+    part = slice(start, stop)
     off = torch.arange(m, device=dev)
     oy, ox = torch.meshgrid(off, off, indexing="ij")
-    ox, oy = ox.reshape(1, -1).float(), oy.reshape(1, -1).float()
-    px = x0[f, None] + ox
-    py = y0[f, None] + oy
-    inside = (ox < nx[f, None]) & (oy < ny[f, None])
-    cx, cy = px + 0.5, py + 0.5
-    X, Y = xy[f, :, 0], xy[f, :, 1]
-    a = area[f, None]
-    w0 = ((X[:, 1:2] - cx) * (Y[:, 2:3] - cy) - (X[:, 2:3] - cx) * (Y[:, 1:2] - cy)) / a
-    w1 = ((X[:, 2:3] - cx) * (Y[:, 0:1] - cy) - (X[:, 0:1] - cx) * (Y[:, 2:3] - cy)) / a
-    w2 = 1.0 - w0 - w1
+    ox, oy = ox.reshape(1, -1), oy.reshape(1, -1)
+    w = tri.weights([c[part, None] for c in tri.edge], ox + 0.5, oy + 0.5)  # (T, m^2) each
     eps = -1e-6
-    inside &= (w0 >= eps) & (w1 >= eps) & (w2 >= eps)
-    r, c = torch.nonzero(inside, as_tuple=True)
-    if len(r) == 0:
+    inside = w[0] >= eps
+    inside &= w[1] >= eps
+    inside &= w[2] >= eps
+    if m > 1:
+        inside &= ox < tri.nx[part, None]
+        inside &= oy < tri.ny[part, None]
+    idx = torch.nonzero(inside.view(-1)).squeeze(1)
+    if len(idx) == 0:
         return
-    zf = z[f[r]]
-    w = torch.stack([w0[r, c], w1[r, c], w2[r, c]], 1).clamp(min=0)
-    inv = (w / zf).sum(1)
-    depth = 1.0 / inv
-    bary = (w / zf) / inv[:, None]
-    key = layer[f[r]] * n_pix + py[r, c].long() * width + px[r, c].long()
-    zbuf.scatter_reduce_(0, key, depth, reduce="amin")
-    win = torch.nonzero(depth <= zbuf[key]).squeeze(1)
-    kw = key[win]
-    # One candidate per pixel among equal depths: face and weights are written from the same one.
-    cand[kw] = win
-    pick = cand[kw]
-    fbuf[kw] = f[r[pick]]
-    bbuf[kw] = bary[pick]
+    pick = torch.index_select
+    shift = 2 * (m.bit_length() - 1)  # m * m = 1 << shift
+    r = idx >> shift
+    # 1 / z interpolated with the weights clamped to >= 0 (pixel centres on an edge), as in bary()
+    inv = sum(pick(wi.view(-1), 0, idx).clamp_(min=0).mul_(pick(iz[part], 0, r)) for wi, iz in zip(w, tri.inv_z))
+    packed = ((1.0 / inv).view(torch.int32).to(torch.int64) << 32) | (r + start)
+    key = pick(tri.base[part], 0, r)
+    if m > 1:
+        key += pick((oy * width + ox).view(-1), 0, idx & ((1 << shift) - 1))
+    best.scatter_reduce_(0, key, packed, reduce="amin")
 
 
 @dataclass
