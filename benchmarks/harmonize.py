@@ -1,5 +1,6 @@
-"""Harmonization accuracy against time: the Gaussian size, the graph-cut grid (full or downscaled), lambda, and
-the variance exclusion, on views of a synthetic scene after the pipeline's harmonize stages inputs exist.
+"""Harmonization accuracy against time: the Gaussian size, the graph-cut grid (full or downscaled), lambda, the
+variance exclusion and the brighter-than-texture candidates of the mask, on views of a synthetic scene after the
+pipeline's harmonize stages inputs exist.
 
 Per view, once: the G-buffer of the textured mesh (``mesh/textured.ply``), the rendered textures (the reference
 of ``harmonize.passes`` 2, ``harmonize/normalized/texture.exr``, and of passes 1, ``mesh/texture.exr``), the
@@ -9,7 +10,7 @@ metric camera (:func:`hybridscene.eval.harmonization_metrics.truth_in_view`). Th
 :class:`~hybridscene.eval.harmonization_metrics.HarmonizationErrors` (one global scale per setting over the
 views used). Writes ``results/<scene>/report/benchmark_harmonize.{json,md,png}``.
 
-Usage: ``python benchmarks/harmonize.py [--scene toy] [--views 8] [--quick]``.
+Usage: ``python benchmarks/harmonize.py [--scene toy] [--views 8] [--quick] [--groups bright_ratio ...]``.
 """
 
 import argparse
@@ -99,6 +100,8 @@ def settings(quick: bool) -> list[tuple[str, str, HarmonizeParams, int]]:
         out.append(("cut_downscale", f"cut grid 1/{k}", replace(base, cut_downscale=k)))
     for lam in ((0.0, 8.0) if quick else (0.0, 0.5, 8.0)):
         out.append(("cut_lambda", f"lambda {lam}", replace(base, cut_lambda=lam)))
+    for b in ((1.25,) if quick else (1.1, 1.25, 1.5)):
+        out.append(("bright_ratio", f"bright ratio {b}", replace(base, bright_ratio=b)))
     out.append(("ablation", "no variance exclusion", replace(base, variance_threshold=1e9)))
     out.append(("ablation", "no trim", replace(base, trim_fraction=0.0)))
     out.append(("ablation", "no vd mask", replace(base, vd_mask=False)))
@@ -133,12 +136,15 @@ def main() -> None:
     ap.add_argument("--scene", default="toy")
     ap.add_argument("--views", type=int, default=8)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--groups", nargs="*", help="only the default and these groups of settings (e.g. bright_ratio)")
     args = ap.parse_args()
     set_threads(1)
     scene_dir = REPO / "results" / args.scene
     views = prepare(scene_dir, args.views)
     rows = []
     for group, name, params, passes in settings(args.quick):
+        if args.groups and group not in {"default", *args.groups}:
+            continue
         r = {"group": group, "setting": name, **run_setting(views, params, passes)}
         rows.append(r)
         print(json.dumps(r), flush=True)

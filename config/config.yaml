@@ -211,6 +211,7 @@ harmonize_view:
   pairwise_weight: 1.0
   border_fraction: 0.02
   cut_downscale: 1
+  bright_ratio: 0.0
   grow_px: 2
   min_region_px: 16
 harmonize_baseline:

@@ -862,6 +862,13 @@ properties:
         type: integer
         minimum: 1
         default: 1
+      bright_ratio:
+        description: 'pixels whose luminance after the view''s global gain exceeds this x the rendered texture''s
+          are left out of the convolutions and may be view-dependent (as the saturated, high-spread and brightest
+          ones); 0: off'
+        type: number
+        minimum: 0.0
+        default: 0.0
       grow_px:
         description: the saturated / high-spread region the cut is ANDed with is grown by this many pixels
         type: integer

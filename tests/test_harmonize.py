@@ -122,6 +122,28 @@ def test_mask_finds_a_synthetic_highlight_and_poisson_keeps_it():
     assert np.abs(out[~mask] - truth[~mask]).mean() < 0.02
 
 
+def test_bright_ratio_finds_a_highlight_that_is_neither_saturated_spread_nor_brightest():
+    """A faint highlight (the variance mesh missed it: spread 0; below the view's brightest 2%, which a bright
+    diffuse patch holds) is no candidate of the default mask; with bright_ratio, being brighter than the texture
+    makes it one, and the diffuse rest stays unmarked."""
+    truth = textured_scene()
+    truth[10:40, 10:40] = 0.9  # the brightest pixels of the view: diffuse
+    yy, xx = np.mgrid[0:96, 0:128]
+    blob = np.exp(-((yy - 60) ** 2 + (xx - 80) ** 2) / (2 * 6.0 ** 2)).astype(np.float32)
+    image = truth + 0.35 * blob[..., None]
+    true_vd = blob > 0.5  # at least 1.25x the diffuse radiance (at most 0.7 around it)
+    valid, spread = np.ones(truth.shape[:2], bool), np.zeros(truth.shape[:2], np.float32)
+    _, off, _ = harmonize_image(image, truth, valid, spread, HarmonizeParams())
+    _, on, _ = harmonize_image(image, truth, valid, spread, HarmonizeParams(bright_ratio=1.25))
+    assert (off & true_vd).sum() == 0
+    assert (on & true_vd).sum() / true_vd.sum() > 0.9 and (on & (blob > 0.05)).sum() / on.sum() > 0.9
+    for diffuse in (textured_scene(), np.full((40, 60, 3), 0.5, np.float32)):
+        ones = np.ones(diffuse.shape[:2], bool)
+        _, mask, _ = harmonize_image(diffuse, diffuse, ones, np.zeros(diffuse.shape[:2]),
+                                     HarmonizeParams(bright_ratio=1.1))
+        assert not mask.any()
+
+
 def test_mask_is_empty_on_diffuse_constant_and_random_images():
     rng = np.random.default_rng(1)
     p = HarmonizeParams()

@@ -6,8 +6,9 @@ All images are linear RGB float32 (H, W, 3) of one camera; ``colour_range`` (def
 1. :func:`diffuse_harmonize` - per channel ``I_out = (G * T) / (G * I) * I`` with ``T`` the textured mesh
    rendered into the view and ``G`` a Gaussian of ``sigma_fraction`` of the larger image side. The convolutions
    are normalized convolutions over the *used* pixels: on the mesh, observed by the texture, not saturated, not
-   in the darkest / brightest ``trim_fraction`` of the view's luminance and not of high back-projected colour
-   spread (the vertex standard deviation of the variance mesh above ``variance_threshold`` * range). The ratio
+   in the darkest / brightest ``trim_fraction`` of the view's luminance, not of high back-projected colour
+   spread (the vertex standard deviation of the variance mesh above ``variance_threshold`` * range) and, with
+   ``bright_ratio``, not brighter than that ratio times the texture after the view's global gain. The ratio
    carries a prior towards the view's global gain ``g0`` (``sum T / sum I`` over the used pixels) with weight
    ``prior_weight``: ``gain = (G*(wT) + b g0 m) / (G*(wI) + b m)``, ``m`` the mean used intensity, so pixels far
    from any used pixel (no mesh, a hole, all black) take ``g0`` and nothing divides by zero. Gains are clamped to
@@ -24,8 +25,8 @@ All images are linear RGB float32 (H, W, 3) of one camera; ``colour_range`` (def
    ``exp(c)`` for equal labels and ``exp(1 - c)`` for different ones, ``c = |c_p - c_q|^2 / contrast^2``
    clipped to [0, 1]; only the difference ``max(exp(1 - c) - exp(c), 0)`` (times ``pairwise_weight``) matters
    for a binary cut (the constant of equal labels cancels; the clip keeps the energy submodular). The cut is ANDed
-   with the pixels step 1 left out for being saturated, of high spread or among the brightest ``trim_fraction``
-   (grown by ``grow_px``), and regions
+   with the pixels step 1 left out for being saturated, of high spread, among the brightest ``trim_fraction`` or
+   brighter than the texture (grown by ``grow_px``), and regions
    smaller than ``min_region_px`` are dropped.
 3. :func:`poisson_blend` - inside the mask the original's gradients, on its boundary the diffuse-harmonized
    image: one sparse solve (SciPy SuperLU) for all regions together (the system is block-diagonal, one block
@@ -101,6 +102,9 @@ class HarmonizeParams:
                                    "from the image border", minimum=0.0, maximum=0.5)
     cut_downscale: int = param(1, "graph cut on a grid this many times smaller (block means), upsampled "
                                "(nearest)", minimum=1)
+    bright_ratio: float = param(0.0, "pixels whose luminance after the view's global gain exceeds this x the "
+                                "rendered texture's are left out of the convolutions and may be view-dependent (as the "
+                                "saturated, high-spread and brightest ones); 0: off", minimum=0.0)
     grow_px: int = param(2, "the saturated / high-spread region the cut is ANDed with is grown by this many pixels",
                          minimum=0)
     min_region_px: int = param(16, "view-dependent regions smaller than this many pixels are dropped", minimum=0)
@@ -129,10 +133,13 @@ def gaussian_sigma(shape: tuple[int, int], params: HarmonizeParams) -> float:
     return float(params.sigma_fraction * max(shape))
 
 
-def used_pixels(image: np.ndarray, valid: np.ndarray, spread: np.ndarray, params: HarmonizeParams) -> dict:
+def used_pixels(image: np.ndarray, target: np.ndarray, valid: np.ndarray, spread: np.ndarray,
+                params: HarmonizeParams) -> dict:
     """Which pixels enter the convolutions: (H, W) bool maps ``used``, ``saturated`` (a channel at or above
     ``saturation``), ``high_spread`` (spread above the threshold), ``trimmed`` (darkest / brightest
-    ``trim_fraction`` of the ``valid`` pixels' luminance)."""
+    ``trim_fraction`` of the ``valid`` pixels' luminance), ``brighter`` (with ``bright_ratio``: luminance after
+    the view's global gain above ``bright_ratio`` x that of ``target``, the global gain taken over the other
+    used pixels)."""
     rng = params.colour_range
     saturated = np.any(image >= params.saturation * rng, axis=-1)
     high = spread > params.variance_threshold * rng
@@ -141,8 +148,23 @@ def used_pixels(image: np.ndarray, valid: np.ndarray, spread: np.ndarray, params
     if valid.any() and params.trim_fraction > 0:
         lo, hi = np.quantile(lum[valid], [params.trim_fraction, 1.0 - params.trim_fraction])
         trimmed = (lum < lo) | (lum > hi)
-    return {"used": valid & ~saturated & ~high & ~trimmed, "saturated": saturated, "high_spread": high,
-            "trimmed": trimmed}
+    used = valid & ~saturated & ~high & ~trimmed
+    brighter = np.zeros(valid.shape, bool)
+    if params.bright_ratio > 0 and used.any():
+        g0 = global_gain(image, target, used, params)
+        brighter = valid & (luminance(image * g0.astype(np.float32)) > params.bright_ratio * luminance(target))
+        used &= ~brighter
+    return {"used": used, "saturated": saturated, "high_spread": high, "trimmed": trimmed, "brighter": brighter}
+
+
+def global_gain(image: np.ndarray, target: np.ndarray, used: np.ndarray, params: HarmonizeParams) -> np.ndarray:
+    """(3,) per-channel ``sum T / sum I`` over the ``used`` pixels, clamped to [min_gain, max_gain]; 1 where a
+    channel's image sum is 0."""
+    w = used.astype(np.float32)[..., None]
+    sum_i = (image * w).reshape(-1, 3).sum(0).astype(np.float64)
+    sum_t = (target * w).reshape(-1, 3).sum(0).astype(np.float64)
+    g0 = np.where(sum_i > 1e-12, sum_t / np.maximum(sum_i, 1e-12), 1.0)
+    return np.clip(g0, params.min_gain, params.max_gain)
 
 
 def gain_field(image: np.ndarray, target: np.ndarray, used: np.ndarray, sigma: float, params: HarmonizeParams
@@ -156,9 +178,7 @@ def gain_field(image: np.ndarray, target: np.ndarray, used: np.ndarray, sigma: f
     if n == 0:
         return np.ones_like(image), np.ones(3)
     sum_i = (image * w[..., None]).reshape(-1, 3).sum(0).astype(np.float64)
-    sum_t = (target * w[..., None]).reshape(-1, 3).sum(0).astype(np.float64)
-    g0 = np.where(sum_i > 1e-12, sum_t / np.maximum(sum_i, 1e-12), 1.0)
-    g0 = np.clip(g0, params.min_gain, params.max_gain)
+    g0 = global_gain(image, target, used, params)
     gain = np.empty_like(image)
     for c in range(3):
         m = max(sum_i[c] / n, 1e-6)
@@ -184,7 +204,7 @@ def diffuse_harmonize(image: np.ndarray, target: np.ndarray, valid: np.ndarray, 
         raise ValueError(f"rendered texture has shape {target.shape}, image {image.shape}")
     valid = _check_map(valid, shape, "valid", bool)
     spread = _check_map(spread, shape, "spread", np.float32)
-    masks = used_pixels(image, valid, spread, params)
+    masks = used_pixels(image, target, valid, spread, params)
     sigma = gaussian_sigma(shape, params)
     gain, g0 = gain_field(image, target, masks["used"], sigma, params)
     if params.mode == "global":
@@ -242,7 +262,8 @@ def view_dependent_mask(image: np.ndarray, harmonized: np.ndarray, target: np.nd
     """Step 2. (H, W) bool view-dependent pixels of ``image`` (H, W, 3): ``harmonized`` its diffuse-harmonized
     version, ``target`` the rendered texture (the multi-view diffuse estimate), ``spread`` (H, W) colour std,
     ``valid`` (H, W) bool on the mesh, ``candidates`` (H, W) bool the pixels step 1 left out for being saturated,
-    of high spread or among the brightest (the result is a subset of them, grown by ``grow_px``)."""
+    of high spread, among the brightest or brighter than the texture (the result is a subset of them, grown by
+    ``grow_px``)."""
     from scipy import ndimage
 
     image = _check_rgb(image, "image")
@@ -337,7 +358,7 @@ def harmonize_image(image: np.ndarray, target: np.ndarray, valid: np.ndarray, sp
     mask = np.zeros(diffuse.shape[:2], bool)
     if params.vd_mask:
         bright = info["trimmed"] & (luminance(image) > np.median(luminance(image)[valid]) if valid.any() else False)
-        candidates = info["saturated"] | info["high_spread"] | bright
+        candidates = info["saturated"] | info["high_spread"] | bright | info["brighter"]
         mask = view_dependent_mask(image, diffuse, target, spread, valid, candidates, params)
     t2 = time.perf_counter()
     out = poisson_blend(image, diffuse, mask) if mask.any() else diffuse
