@@ -42,7 +42,6 @@ import numpy as np
 from ..core.cameras import Camera
 from ..core.mesh_io import Mesh
 from ..core.params import param
-from ..core.pixels import pixel_grid
 from . import blend
 from .pvm import TileIndex
 from .raster import ImageStack, rasterize
@@ -306,7 +305,6 @@ class _Frame:
         self.centre = T(camera.center)
         self.Rn, self.tn, self.Kn = T(camera.R), T(camera.t), T(camera.K)
         self.proj = T(camera.K @ np.hstack([camera.R, camera.t[:, None]]))  # (3, 4): (u z, v z, z)
-        self.rays = T(camera.pixel_rays(pixel_grid(self.w, self.h)))
         self._candidates = None
 
     # ---- TM and ULR ------------------------------------------------------------------------------------------
@@ -488,7 +486,7 @@ class _Frame:
         pix, valid, depth, scale = L["pix"][q], L["valid"][q], L["depth"][q], L["scale"]
         vt = L["tri"][L["face"][q]]  # (Q, L, 3) vertex ids (of face 0 where a layer is empty)
         view = L["level"].vview[vt[..., 0]]
-        ray = self.rays[self._block_centres(pix, L["width"], scale)]
+        ray = self._rays(self._block_centres(pix, L["width"], scale))
         cosf = torch.clamp(ray @ self.Rn[2], min=1e-6)
         pts = self.centre + ray[:, None, :] * (depth / cosf[:, None])[..., None]
         pen = blend.ulr_penalty(pts.reshape(-1, 3), self.centre, r.centres[view].reshape(-1, 1, 3),
@@ -500,6 +498,12 @@ class _Frame:
         col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))
         _add(sec, "view_layers", t0)
         return col.view(len(pix), p.layers, 3) * valid[..., None], pen
+
+    def _rays(self, pix):
+        """(P, 3) float32 unit world rays through the centres of the frame pixels ``pix`` (P,) (flat indices)."""
+        i = pix.cpu().numpy()
+        xy = np.stack([i % self.w, i // self.w], 1) + 0.5  # as core.pixels.pixel_grid
+        return _as_tensor(self.cam.pixel_rays(xy), device=self.r.dev)
 
     def _block_centres(self, pix, width: int, scale: int):
         """(P,) flat frame pixel indices of the centre pixels of the blocks ``pix`` (P,) (flat indices of a frame
