@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from ..core.colour import REC709_WEIGHTS as REC709
+from ..core.torch_ops import sort_rows
 
 
 def ulr_penalty(points, novel_centre, view_centres, resolution_weight: float = 0.1):
@@ -50,7 +51,7 @@ def ulr_weights(penalty, valid, k: int = 4):
     p = torch.where(valid, penalty, torch.full_like(penalty, float("inf")))
     n = p.shape[1]
     kk = min(k, n)
-    sv, _ = torch.sort(p, dim=1)
+    sv = sort_rows(p)
     kth = sv[:, kk - 1:kk]
     last_valid = torch.where(torch.isfinite(sv), sv, torch.zeros_like(sv)).max(1, keepdim=True).values
     thresh = sv[:, kk:kk + 1] if n > kk else torch.full_like(kth, float("inf"))
