@@ -672,10 +672,11 @@ class _Frame:
         acc = torch.zeros((h * w, 3), device=r.dev)
         wsum = torch.zeros(h * w, device=r.dev)
         wf = weights.view(-1, 3)
-        for k, (pix, img), ok in results:
+        for k, (pix, img), ok in results:  # each result's pixels are distinct: index_add_ adds as += would
             pix, img = pix[ok], img[ok]
-            acc[pix] += wf[pix, k, None] * img
-            wsum[pix] += wf[pix, k]
+            wk = torch.index_select(wf[:, k], 0, pix)
+            acc.index_add_(0, pix, wk[:, None] * img)
+            wsum.index_add_(0, pix, wk)
         got = wsum > 1e-6
         img = acc / torch.clamp(wsum, min=1e-6)[:, None]
         _add(sec, "masking", t0)
