@@ -22,9 +22,8 @@ views are a loop. The selection of step 2 partitions a padded (pixels, views) co
 k-th smallest cost and keeps the entries at or below it, view by view (:func:`_select`; equal costs at that
 place are resolved as a top-k would, :func:`_break_ties`). On the CPU a few kernels go through NumPy, which is
 several times faster there (nonzero, gathering rows, the sort of short rows, partition, argpartition:
-:func:`_nonzero`, :func:`_take_rows`, :func:`_sort_rows`, :func:`_kth_smallest`, :func:`_smallest_k`); on CUDA
-they are torch's. :func:`view_statistics` adds the ray casting (Mitsuba G-buffer of view i, a depth buffer of each
-other view that may see it) to :func:`reproject_statistics`.
+:mod:`hybridscene.core.torch_ops`); on CUDA they are torch's. :func:`view_statistics` adds the ray casting
+(Mitsuba G-buffer of view i, a depth buffer of each other view that may see it) to :func:`reproject_statistics`.
 """
 
 from __future__ import annotations
@@ -41,6 +40,7 @@ from ..core.errors import PipelineError
 from ..core.image_io import DepthMap, ViewStatistics
 from ..core.mesh_io import Mesh
 from ..core.params import param
+from ..core.torch_ops import kth_smallest, nonzero, smallest_k, sort_rows, take_rows
 
 log = logging.getLogger(__name__)
 
@@ -142,12 +142,12 @@ class _Source:
         ok &= v >= mz
         ok &= u <= z * (self.w - m)
         ok &= v <= z * (self.h - m)
-        idx = _nonzero(torch, ok)
+        idx = nonzero(ok)
         pick = torch.index_select  # much faster than advanced indexing on the CPU (3-4x, measured)
         u, v, z, s, d2 = pick(q, 1, idx).unbind(dim=0)
         dist = d2.clamp_min_(1e-12).sqrt_()
         cos = s.div_(dist)  # in place from here on: the same rounding as the plain expressions in the comments
-        front = _nonzero(torch, cos < -params.min_cos)  # compact before the depth test
+        front = nonzero(cos < -params.min_cos)  # compact before the depth test
         idx, cos, dist, u, v, z = (pick(t, 0, front) for t in (idx, cos, dist, u, v, z))
         # The surface may change depth by z tan(alpha) / f over a pixel; the footprint pixels are up to 1.5 px away.
         c = (-cos).clamp_(min=max(params.min_cos, 1e-3), max=1.0)
@@ -160,7 +160,7 @@ class _Source:
         keep = lo > 0
         keep &= lo >= z - tol
         keep &= hi <= tol.add_(z)
-        keep = _nonzero(torch, keep)
+        keep = nonzero(keep)
         # the footprint (the flat index of its top-left pixel, the weights fx, fy of its right column and bottom
         # row) of the points before the depth test, and which of them the test kept: picked in :meth:`colour`
         # for the selected entries only
@@ -179,9 +179,9 @@ class _Source:
         y1 = torch.where(flat < (self.h - 1) * self.w, self.w, 0)
         gx = 1 - fx
         # ((c00 (1 - fx) + c01 fx) (1 - fy) + (c10 (1 - fx) + c11 fx) fy), in place (the same rounding)
-        top = _take_rows(torch, im, flat).mul_(gx).add_(_take_rows(torch, im, flat + x1).mul_(fx)).mul_(1 - fy)
+        top = take_rows(im, flat).mul_(gx).add_(take_rows(im, flat + x1).mul_(fx)).mul_(1 - fy)
         flat += y1
-        bottom = _take_rows(torch, im, flat).mul_(gx).add_(_take_rows(torch, im, flat.add_(x1)).mul_(fx)).mul_(fy)
+        bottom = take_rows(im, flat).mul_(gx).add_(take_rows(im, flat.add_(x1)).mul_(fx)).mul_(fy)
         return top.add_(bottom)
 
 
@@ -189,45 +189,6 @@ def _features(torch, P, n):
     """(9, N) per point: P (3), 1, n (3), n . P, |P|^2 (what :class:`_Source` maps linearly)."""
     return torch.cat([P, torch.ones_like(P[:, :1]), n, (n * P).sum(dim=1, keepdim=True),
                       (P * P).sum(dim=1, keepdim=True)], dim=1).T.contiguous()
-
-
-def _nonzero(torch, mask):
-    """Indices (V,) of the True entries of a 1-D ``mask``; on the CPU through NumPy (8x faster, measured)."""
-    if mask.device.type == "cpu":
-        return torch.from_numpy(np.flatnonzero(mask.numpy()))
-    return torch.nonzero(mask).squeeze(1)
-
-
-def _take_rows(torch, t, index):
-    """Rows ``index`` (E,) of ``t`` (R, C) -> (E, C); on the CPU through NumPy (2.4x faster than index_select
-    for rows of 3, measured)."""
-    if t.device.type == "cpu":
-        return torch.from_numpy(np.take(t.numpy(), index.numpy(), axis=0))
-    return torch.index_select(t, 0, index)
-
-
-def _sort_rows(torch, t):
-    """``t`` (R, S) or (R, S, C) sorted along S. On the CPU through NumPy: torch's CPU sort of many short rows is
-    about 6x slower (0.46 s against 0.074 s for 921600 rows of 13, measured on 2 cores)."""
-    if t.device.type == "cpu":
-        return torch.from_numpy(np.sort(t.numpy(), axis=1))  # (R, S, C): 1.3x the time of (R, C, S)
-    return t.sort(dim=1).values
-
-
-def _smallest_k(torch, t, k: int):
-    """Column indices (R, k) of the k smallest values of each row of ``t`` (R, M), in no particular order. On
-    the CPU through NumPy's argpartition (torch's CPU topk: 0.34 s against 0.14 s for 307200 rows of 41)."""
-    if t.device.type == "cpu":
-        return torch.from_numpy(np.argpartition(t.numpy(), k - 1, axis=1)[:, :k])
-    return torch.topk(t, k, dim=1, largest=False, sorted=False).indices
-
-
-def _kth_smallest(torch, t, k: int):
-    """The k-th smallest value (R,) of each row of ``t`` (R, M), 1 <= k <= M. On the CPU through NumPy's
-    partition (torch's CPU kthvalue: 0.24 s against 0.026 s for 307200 rows of 30, measured on 2 cores)."""
-    if t.device.type == "cpu":
-        return torch.from_numpy(np.ascontiguousarray(np.partition(t.numpy(), k - 1, axis=1)[:, k - 1]))
-    return torch.kthvalue(t, k, dim=1).values
 
 
 def _select(torch, seen, ranks, costs, n_seen, k: int):
@@ -239,7 +200,7 @@ def _select(torch, seen, ranks, costs, n_seen, k: int):
     A pixel seen by at most k views keeps them all; the others the entries whose cost is at most the pixel's
     k-th smallest (one partition of a padded (N, max views) cost table, not a sort of all entries). Where
     equal costs at that threshold would keep more than k, those pixels take k of them as before: the k smallest
-    of a dense (pixels, views) table (:func:`_smallest_k`)."""
+    of a dense (pixels, views) table (:func:`~hybridscene.core.torch_ops.smallest_k`)."""
     pick, dev = torch.index_select, n_seen.device
     n_pix, width = len(n_seen), int(n_seen.max()) if len(n_seen) else 0
     kept = [torch.arange(len(p), device=dev) for p in seen]
@@ -247,9 +208,9 @@ def _select(torch, seen, ranks, costs, n_seen, k: int):
         table = torch.full((n_pix * width,), float("inf"), device=dev)
         for p, r, c in zip(seen, ranks, costs):
             table.index_copy_(0, p * width + r, c)
-        threshold = _kth_smallest(torch, table.view(n_pix, width), k)  # +inf where fewer than k views
+        threshold = kth_smallest(table.view(n_pix, width), k)  # +inf where fewer than k views
         del table
-        kept = [_nonzero(torch, c <= pick(threshold, 0, p)) for p, c in zip(seen, costs)]
+        kept = [nonzero(c <= pick(threshold, 0, p)) for p, c in zip(seen, costs)]
     for attempt in range(2):
         n_kept = torch.zeros(n_pix, dtype=torch.long, device=dev)
         slots = []
@@ -266,9 +227,9 @@ def _select(torch, seen, ranks, costs, n_seen, k: int):
 
 def _break_ties(torch, seen, costs, kept, over, k: int):
     """``kept`` with the pixels where ``over`` (N,) (more than k kept, equal costs) reduced to the k entries of
-    lowest cost by :func:`_smallest_k` of their (pixels, views) cost table."""
+    lowest cost by :func:`~hybridscene.core.torch_ops.smallest_k` of their (pixels, views) cost table."""
     pick, dev = torch.index_select, over.device
-    many = _nonzero(torch, over)
+    many = nonzero(over)
     n_views = len(seen)
     row = torch.full((len(over),), -1, dtype=torch.long, device=dev)
     row[many] = torch.arange(len(many), device=dev)
@@ -276,10 +237,10 @@ def _break_ties(torch, seen, costs, kept, over, k: int):
     cells = []
     for j, (p, c) in enumerate(zip(seen, costs)):
         r = pick(row, 0, p)
-        e = _nonzero(torch, r >= 0)
+        e = nonzero(r >= 0)
         cells.append((e, pick(r, 0, e) * n_views + j))
         table.index_copy_(0, cells[-1][1], pick(c, 0, e))
-    best = _smallest_k(torch, table.view(len(many), n_views), k)
+    best = smallest_k(table.view(len(many), n_views), k)
     chosen = torch.zeros(len(many) * n_views, dtype=torch.bool, device=dev)
     chosen[(best + n_views * torch.arange(len(many), device=dev)[:, None]).reshape(-1)] = True
     out = []
@@ -287,14 +248,14 @@ def _break_ties(torch, seen, costs, kept, over, k: int):
         keep = torch.zeros(len(p), dtype=torch.bool, device=dev)
         keep[e] = True
         keep[e_over] = pick(chosen, 0, cell)
-        out.append(_nonzero(torch, keep))
+        out.append(nonzero(keep))
     return out
 
 
 def _stats_of(torch, values, n):
     """Per row and channel the min, median (of an even count the mean of the two middle values) and max of the
     first ``n`` (R,) entries (>= 1) of ``values`` (R, S, C) whose other entries are +inf -> three (R, C)."""
-    ordered = _sort_rows(torch, values)
+    ordered = sort_rows(values)
 
     def rank(r):
         return ordered.gather(1, r[:, None, None].expand(-1, 1, ordered.shape[2]))[:, 0]
@@ -365,7 +326,7 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
         kept, slots = _select(torch, [e[0] for e in seen], ranks, costs, n_seen, k)
         del costs
         n_obs = n_seen.clamp(max=k)
-        has = _nonzero(torch, n_obs > 0)  # the pixels with other views; the rest keep the own colour
+        has = nonzero(n_obs > 0)  # the pixels with other views; the rest keep the own colour
         row = torch.full((len(P),), -1, dtype=torch.long, device=dev)
         row[has] = torch.arange(len(has), device=dev)
         # values (pixels, slot, channel), +inf in the unused slots; the own colour in the last slot
