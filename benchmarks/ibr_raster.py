@@ -97,9 +97,13 @@ def main(argv=None) -> None:
                     c, t = time.process_time() - c, time.perf_counter() - t
                     best[name] = (min(best[name][0], c), min(best[name][1], t))
             ref = out["this"]
+
+            def hwl(t):  # (H, W, L): the layout since 2026-12-22 (revisions before: (L, H, W))
+                return t if t.shape[-1] == 12 else t.permute(1, 2, 0)
+
             for name in versions:
-                same = float((out[name].face == ref.face).float().mean())
-                diff = float((out[name].depth - ref.depth).abs().max())
+                same = float((hwl(out[name].face) == ref.face).float().mean())
+                diff = float((hwl(out[name].depth) - ref.depth).abs().max())
                 cpu, wall = best[name]
                 print(f"| {kind} | {name} | {len(xy)} | {cpu:.3f} | {wall:.3f} | {1e6 * cpu / len(xy):.2f} | "
                       f"{same:.6f} | {diff:.2g} |")

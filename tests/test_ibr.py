@@ -222,15 +222,15 @@ def test_rasterizer_coverage_and_depth_test():
     z = torch.tensor([[2.0] * 3, [2.0] * 3, [1.0] * 3, [1.0] * 3, [2.0] * 3, [2.0] * 3])
     layer = torch.tensor([0, 0, 0, 0, 1, 1])
     r = rasterize(xy, z, layer, 2, 8, 6)
-    assert torch.all(r.depth[0] == 1.0) and torch.all(r.depth[1] == 2.0)
-    assert torch.all((r.face[0] == 2) | (r.face[0] == 3))
-    assert torch.allclose(r.bary.sum(-1), torch.ones(2, 6, 8))
+    assert torch.all(r.depth[..., 0] == 1.0) and torch.all(r.depth[..., 1] == 2.0)
+    assert torch.all((r.face[..., 0] == 2) | (r.face[..., 0] == 3))
+    assert torch.allclose(r.bary.sum(-1), torch.ones(6, 8, 2))
     # A small triangle covers exactly the pixel centres inside it; one behind the near plane is dropped.
     tri = torch.tensor([[[1.0, 1.0], [4.2, 1.0], [1.0, 3.2]], [[0, 0], [8, 0], [0, 6]]])
     r = rasterize(tri, torch.tensor([[1.0] * 3, [-1.0] * 3]), torch.tensor([0, 0]), 1, 8, 6)
     gy, gx = np.mgrid[0:6, 0:8] + 0.5
     inside = (gx >= 1) & (gy >= 1) & ((gx - 1) / 3.2 + (gy - 1) / 2.2 <= 1)
-    assert np.array_equal(r.face[0].numpy() >= 0, inside) and inside.sum() == 3
+    assert np.array_equal(r.face[..., 0].numpy() >= 0, inside) and inside.sum() == 3
     empty = rasterize(torch.zeros((0, 3, 2)), torch.zeros((0, 3)), torch.zeros(0, dtype=torch.long), 3, 5, 4)
     assert torch.all(empty.face == -1) and torch.all(empty.depth == 0)
 
@@ -278,13 +278,13 @@ def test_rasterizer_matches_brute_force(origin):
     xy = (local + [origin, 0]).astype(np.float32)  # the same triangles at the right end of a wide frame
     ref_depth, ref_face = _reference_raster(xy - np.float64([origin, 0]), z.astype(np.float64), layer, 3, w, h)
     r = rasterize(torch.from_numpy(xy), torch.from_numpy(z), torch.from_numpy(layer), 3, origin + w, h)
-    face, depth = r.face[:, :, origin:].numpy(), r.depth[:, :, origin:].numpy()
+    face, depth = (a.permute(2, 0, 1)[:, :, origin:].numpy() for a in (r.face, r.depth))  # (L, H, W) as the reference
     assert (ref_face >= 0).mean() > 0.3 and np.array_equal(face, ref_face)
     np.testing.assert_allclose(depth, ref_depth, rtol=1e-5)
     all_faces = r.face.numpy().ravel()
     cells = np.flatnonzero(all_faces >= 0)
     bary = r.bary_at(torch.from_numpy(cells)).numpy()
-    _, y, x = np.unravel_index(cells, r.face.shape)
+    y, x, _ = np.unravel_index(cells, r.face.shape)
     persp = bary * z[all_faces[cells]]
     screen = persp / persp.sum(1, keepdims=True)  # the affine weights back from the perspective-correct ones
     np.testing.assert_allclose(bary.sum(1), 1.0, rtol=1e-5)

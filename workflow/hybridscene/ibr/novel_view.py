@@ -464,11 +464,11 @@ class _Frame:
             xy, zc, face_layer, tri = xy[near], zc[near], face_layer[near], tri[near]
         ras = rasterize(xy, zc, face_layer, p.layers, ws, hs, p.near)
         # Covered pixels (any layer): per layer depth and face.
-        fl = ras.face.permute(1, 2, 0).reshape(ws * hs, p.layers)
+        fl = ras.face.view(ws * hs, p.layers)
         valid = fl >= 0
         pix = torch.nonzero(valid.any(1)).squeeze(1)
         fl, valid = fl[pix], valid[pix]
-        depth = ras.depth.permute(1, 2, 0).reshape(-1, p.layers)[pix]
+        depth = ras.depth.view(-1, p.layers)[pix]
         out = {"pix": pix, "width": ws, "height": hs, "scale": scale, "depth": depth, "valid": valid,
                "face": torch.where(valid, fl, torch.zeros_like(fl)), "tri": tri, "raster": ras, "level": lv}
         _add(sec, "view_layers", t0)
@@ -491,8 +491,7 @@ class _Frame:
         pts = self.centre + ray[:, None, :] * (depth / cosf[:, None])[..., None]
         pen = blend.ulr_penalty(pts.reshape(-1, 3), self.centre, r.centres[view].reshape(-1, 1, 3),
                                 p.resolution_weight).view(depth.shape)
-        n = L["width"] * L["height"]
-        at = torch.arange(p.layers, device=r.dev)[None] * n + pix[:, None]  # (Q, L) into the (L * n) raster
+        at = pix[:, None] * p.layers + torch.arange(p.layers, device=r.dev)[None]  # (Q, L) into the (n, L) raster
         bary = L["raster"].bary_at(at.reshape(-1)).view(*at.shape, 3)  # (Q, L, 3)
         vp = (L["level"].vpix[vt] * bary[..., None]).sum(2)  # (Q, L, 2) pixel coordinates in the layer's view
         col = r.images.bilinear(view.reshape(-1), vp[..., 0].reshape(-1), vp[..., 1].reshape(-1))

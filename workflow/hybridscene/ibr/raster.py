@@ -17,33 +17,33 @@ _CHUNK = 1 << 22
 
 @dataclass
 class Raster:
-    """Result of :func:`rasterize` for ``L`` layers of ``H x W`` pixels (torch tensors): ``depth`` (L, H, W) float32
-    z (metres, 0 where empty), ``face`` (L, H, W) int64 index into the rasterized triangles (-1 empty); the
-    perspective-correct barycentric weights of the faces' corners are computed where asked (:meth:`bary_at`)."""
+    """Result of :func:`rasterize` for ``L`` layers of ``H x W`` pixels (torch tensors, pixel-major: the layers of a
+    pixel are contiguous): ``depth`` (H, W, L) float32 z (metres, 0 where empty), ``face`` (H, W, L) int64 index
+    into the rasterized triangles (-1 empty); the perspective-correct barycentric weights of the faces' corners
+    are computed where asked (:meth:`bary_at`)."""
 
     depth: object
     face: object
     triangles: _Triangles | None
 
     def bary_at(self, cells):
-        """(N, 3) float32 barycentric weights at the cells ``cells`` (N,) int64, flat indices into (L, H, W);
-        0 where a cell is empty."""
+        """(N, 3) float32 barycentric weights at the cells ``cells`` (N,) int64, flat indices into (H, W, L)
+        (pixel * L + layer); 0 where a cell is empty."""
         import torch
 
-        n_pix = self.face.shape[1] * self.face.shape[2]
         f = torch.index_select(self.face.view(-1), 0, cells)
         out = torch.zeros((len(cells), 3), device=self.face.device)
         hit = torch.nonzero(f >= 0).squeeze(1)
         if len(hit):
             tri = self.triangles
             t = torch.index_select(tri.local, 0, torch.index_select(f, 0, hit))
-            pix = torch.index_select(cells, 0, hit) % n_pix
-            out.index_copy_(0, hit, tri.bary(t, pix, self.face.shape[2]))
+            pix = torch.div(torch.index_select(cells, 0, hit), self.face.shape[2], rounding_mode="floor")
+            out.index_copy_(0, hit, tri.bary(t, pix, self.face.shape[1]))
         return out
 
     @property
     def bary(self):
-        """(L, H, W, 3) the weights of every cell (:meth:`bary_at`)."""
+        """(H, W, L, 3) the weights of every cell (:meth:`bary_at`)."""
         import torch
 
         return self.bary_at(torch.arange(self.face.numel(), device=self.face.device)).view(*self.face.shape, 3)
@@ -62,12 +62,12 @@ def rasterize(xy, z, layer, n_layers: int, width: int, height: int, near: float 
     dev = xy.device
     n_cells = n_layers * width * height
     best = torch.full((n_cells,), _EMPTY, dtype=torch.int64, device=dev)
-    tri = _Triangles(xy, z, layer, width, height, near) if len(xy) else None
+    tri = _Triangles(xy, z, layer, n_layers, width, height, near) if len(xy) else None
     if tri is not None:
         for m, start, stop in tri.buckets():
             per = max(1, _CHUNK // (m * m))
             for s in range(start, stop, per):
-                _raster_chunk(tri, s, min(s + per, stop), m, width, best)
+                _raster_chunk(tri, s, min(s + per, stop), m, width * n_layers, n_layers, best)
     covered = torch.nonzero(best != _EMPTY).squeeze(1)
     won = torch.index_select(best, 0, covered)
     t = won & 0xFFFFFFFF  # the winners' indices into tri
@@ -75,7 +75,7 @@ def rasterize(xy, z, layer, n_layers: int, width: int, height: int, near: float 
     face = torch.full((n_cells,), -1, dtype=torch.int64, device=dev)
     if len(covered):
         face.index_copy_(0, covered, torch.index_select(tri.fid, 0, t))
-    return Raster(depth.view(n_layers, height, width), face.view(n_layers, height, width), tri)
+    return Raster(depth.view(height, width, n_layers), face.view(height, width, n_layers), tri)
 
 
 # The empty cell of the packed (depth bits << 32 | triangle) z-buffer: above every packed value.
@@ -87,11 +87,11 @@ class _Triangles:
     degenerate), ordered by bucket (log2 of the bounding box's side, stable), each in the coordinates of its
     bounding box's first pixel (``x0``, ``y0``) so that the edge functions stay accurate in float32 far from the
     image origin. Per triangle (F,): ``fid`` (its index in the input; ``local`` the inverse), ``nx``, ``ny`` (the
-    box in pixels), ``base`` (the flat cell of the box's first pixel in its layer), ``edge`` six (F,): the coefficients
-    (a0, b0, c0, a1, b1, c1) of the barycentric weights w_i = a_i + b_i x + c_i y at local pixel coordinates
-    (x, y); ``inv_z`` three (F,): the corners' 1 / z."""
+    box in pixels), ``base`` (the flat cell of the box's first pixel and the triangle's layer), ``edge`` six (F,):
+    the coefficients (a0, b0, c0, a1, b1, c1) of the barycentric weights w_i = a_i + b_i x + c_i y at local pixel
+    coordinates (x, y); ``inv_z`` three (F,): the corners' 1 / z."""
 
-    def __init__(self, xy, z, layer, width: int, height: int, near: float):
+    def __init__(self, xy, z, layer, n_layers: int, width: int, height: int, near: float):
         import torch
 
         x, y = xy[..., 0], xy[..., 1]
@@ -126,7 +126,7 @@ class _Triangles:
                      ((X[j] * Y[k] - X[k] * Y[j]) * a, (Y[j] - Y[k]) * a, (X[k] - X[j]) * a)]
         self.inv_z = [1.0 / pick(z[:, i], 0, f) for i in range(3)]
         self.x0, self.y0 = x0, y0
-        self.base = pick(layer, 0, f) * (width * height) + y0.long() * width + x0.long()
+        self.base = (y0.long() * width + x0.long()) * n_layers + pick(layer, 0, f)
 
     def buckets(self):
         """(m, start, stop) per non-empty bucket: the triangles start:stop have bounding boxes of side <= m."""
@@ -160,9 +160,10 @@ class _Triangles:
         return w / w.sum(1, keepdim=True)
 
 
-def _raster_chunk(tri: _Triangles, start: int, stop: int, m: int, width: int, best) -> None:
-    """The triangles ``start:stop`` of ``tri`` (bounding boxes of side <= ``m``) into the packed z-buffer ``best``:
-    one candidate per triangle and pixel of its m x m box, kept where the pixel centre is inside (edges included)."""
+def _raster_chunk(tri: _Triangles, start: int, stop: int, m: int, row: int, n_layers: int, best) -> None:
+    """The triangles ``start:stop`` of ``tri`` (bounding boxes of side <= ``m``) into the packed z-buffer ``best``
+    ((H, W, L) flat; ``row`` = W L cells per image row): one candidate per triangle and pixel of its m x m box,
+    kept where the pixel centre is inside (edges included)."""
     import torch
 
     dev = best.device
@@ -189,7 +190,7 @@ def _raster_chunk(tri: _Triangles, start: int, stop: int, m: int, width: int, be
     packed = ((1.0 / inv).view(torch.int32).to(torch.int64) << 32) | (r + start)
     key = pick(tri.base[part], 0, r)
     if m > 1:
-        key += pick((oy * width + ox).view(-1), 0, idx & ((1 << shift) - 1))
+        key += pick((oy * row + ox * n_layers).view(-1), 0, idx & ((1 << shift) - 1))
     best.scatter_reduce_(0, key, packed, reduce="amin")
 
 
