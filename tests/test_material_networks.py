@@ -318,7 +318,8 @@ def test_training_stopped_by_a_signal_checkpoints_and_fails(tiny_dataset, tmp_pa
     assert training.train(tr, va, tmp_path, p, SMALL, LossParams(), device=torch.device("cpu"))["step"] == 12
 
 
-SHIPPED = {m: Path(__file__).resolve().parents[1] / "resources" / "models" / f"materials_{m}.pt" for m in ("ours",)}
+SHIPPED = {m: Path(__file__).resolve().parents[1] / "resources" / "models" / f"materials_{m}.pt"
+           for m in ("ours", "no_rp")}
 
 
 @pytest.mark.requires_vectorized

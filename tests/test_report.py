@@ -177,7 +177,7 @@ def stand_in_results(work: Path) -> dict[str, list[str]]:
                                              ["dataset.png", "dataset_contact.png", "materials.png"] +
                                              [f"materials/{c}_{k}.png" for c in config["evaluate_materials"]
                                               ["configurations"] for k in ("atlas", "views", "rerender")]]
-    # the material evaluation's networks: trained ones (STAND_IN_CONFIG; no_rp has no shipped weights yet)
+    # the material evaluation's networks: trained ones (STAND_IN_CONFIG)
     models = work / "results/models/materials"
     for m in ("ours", "no_rp"):
         (models / m).mkdir(parents=True)
@@ -305,7 +305,7 @@ def test_tiny_report_opens_as_a_page(tiny_report):
     previews = sorted((work / SCENE / "report/texture_previews").glob("*.png"))
     assert len(previews) == 2  # the held-out views of toy_tiny
     expected_images = {f"{SCENE}/report/texture_previews/{p.name}" for p in previews} | {
-        f"{SCENE}/report/studies/materials_ours_curves.png"}
+        f"{SCENE}/report/studies/{p.name}" for p in (REPO / "resources/models").glob("materials_*_curves.png")}
     assert check_page(html, expected_images) == len(expected_images)
     text = html.read_text()
     listed = embedded(text, "results")
