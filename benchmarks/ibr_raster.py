@@ -29,10 +29,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow"))
 RASTER = "workflow/hybridscene/ibr/raster.py"
+WIDTH, HEIGHT, LAYERS = 640, 480, 12  # the frame and layers every workload is rasterized into
 
 
-def workload(kind: str, seed: int = 0, width: int = 640, height: int = 480, spacing: float = 2.0, grids: int = 6,
-             layers: int = 12):
+def workload(kind: str, seed: int = 0, width: int = WIDTH, height: int = HEIGHT, spacing: float = 2.0,
+             grids: int = 6, layers: int = LAYERS):
     """(xy (F, 3, 2) float32 pixels, z (F, 3) float32 m, layer (F,) int64) of the workload ``kind``."""
     import torch
 
@@ -93,13 +94,13 @@ def main(argv=None) -> None:
             for _ in range(args.repeats):
                 for name, mod in versions.items():
                     t, c = time.perf_counter(), time.process_time()
-                    out[name] = mod.rasterize(xy, z, layer, 12, 640, 480)
+                    out[name] = mod.rasterize(xy, z, layer, LAYERS, WIDTH, HEIGHT)
                     c, t = time.process_time() - c, time.perf_counter() - t
                     best[name] = (min(best[name][0], c), min(best[name][1], t))
             ref = out["this"]
 
             def hwl(t):  # (H, W, L): the layout since 2026-12-22 (revisions before: (L, H, W))
-                return t if t.shape[-1] == 12 else t.permute(1, 2, 0)
+                return t if t.shape == (HEIGHT, WIDTH, LAYERS) else t.permute(1, 2, 0)
 
             for name in versions:
                 same = float((hwl(out[name].face) == ref.face).float().mean())
