@@ -113,8 +113,7 @@ class _Triangles:
         bucket = torch.ceil(torch.log2(torch.maximum(nx, ny)[f])).long()
         order = torch.argsort(bucket, stable=True)
         self.fid = f = torch.index_select(f, 0, order)
-        self.local = torch.full((len(xy),), -1, dtype=torch.int64, device=xy.device).index_copy_(
-            0, f, torch.arange(len(f), device=xy.device))  # input index -> index here
+        self.n_input, self._local = len(xy), None
         self.counts = torch.bincount(bucket, minlength=1).tolist()
         pick = torch.index_select
         x0, y0, self.nx, self.ny, a = (pick(v, 0, f) for v in (x0, y0, nx, ny, area))
@@ -127,6 +126,18 @@ class _Triangles:
         self.inv_z = [1.0 / pick(z[:, i], 0, f) for i in range(3)]
         self.x0, self.y0 = x0, y0
         self.base = (y0.long() * width + x0.long()) * n_layers + pick(layer, 0, f)
+
+    @property
+    def local(self):
+        """(F_input,) int64: each input triangle's index here (-1: not rasterized); built on first use (only the
+        barycentric weights need it)."""
+        import torch
+
+        if self._local is None:
+            dev = self.fid.device
+            self._local = torch.full((self.n_input,), -1, dtype=torch.int64, device=dev).index_copy_(
+                0, self.fid, torch.arange(len(self.fid), device=dev))
+        return self._local
 
     def buckets(self):
         """(m, start, stop) per non-empty bucket: the triangles start:stop have bounding boxes of side <= m."""
