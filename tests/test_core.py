@@ -355,3 +355,25 @@ def test_atomic_path_leaves_nothing_on_error(tmp_path):
     with pytest.raises(ValueError, match="non-finite"):
         write_json(final, {"x": float("nan")})
     assert not final.exists()
+
+
+def test_cpu_kernels_agree_with_torch():
+    """The NumPy kernels used on the CPU (core.torch_ops) give what the torch ones (used on CUDA) give,
+    +inf and NaN sorted last."""
+    import torch
+    from hybridscene.core.torch_ops import kth_smallest, nonzero, smallest_k, sort_rows, take_rows
+
+    g = torch.Generator().manual_seed(0)
+    t = torch.rand((500, 13), generator=g)
+    t[t < 0.2] = float("inf")
+    t[t > 0.95] = float("nan")
+    assert torch.equal(sort_rows(t).nan_to_num(-1.0), t.sort(dim=1).values.nan_to_num(-1.0))
+    cost = torch.rand((500, 9), generator=g)
+    for k in (1, 4, 9):
+        got = smallest_k(cost, k).sort(dim=1).values
+        assert torch.equal(got, torch.topk(cost, k, dim=1, largest=False).indices.sort(dim=1).values)
+        assert torch.equal(kth_smallest(cost, k), torch.kthvalue(cost, k, dim=1).values)
+    mask = torch.rand(1000, generator=g) < 0.3
+    assert torch.equal(nonzero(mask), torch.nonzero(mask).squeeze(1))
+    rows = torch.randint(0, 500, (77,), generator=g)
+    assert torch.equal(take_rows(cost, rows), torch.index_select(cost, 0, rows))

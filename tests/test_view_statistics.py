@@ -366,24 +366,6 @@ def test_stages_write_statistics_and_name_a_bad_file(tmp_path, load_stage):
                     render.Params())
 
 
-def test_cpu_kernels_agree_with_torch():
-    """The NumPy kernels used on the CPU (core.torch_ops) give what the torch ones (used on CUDA) give."""
-    import torch
-    from hybridscene.core.torch_ops import kth_smallest, nonzero, smallest_k, sort_rows
-
-    g = torch.Generator().manual_seed(0)
-    t = torch.rand((500, 13), generator=g)
-    t[t < 0.2] = float("inf")
-    assert torch.equal(sort_rows(t), t.sort(dim=1).values)
-    cost = torch.rand((500, 9), generator=g)
-    for k in (1, 4, 9):
-        got = smallest_k(cost, k).sort(dim=1).values
-        assert torch.equal(got, torch.topk(cost, k, dim=1, largest=False).indices.sort(dim=1).values)
-        assert torch.equal(kth_smallest(cost, k), torch.kthvalue(cost, k, dim=1).values)
-    mask = torch.rand(1000, generator=g) < 0.3
-    assert torch.equal(nonzero(mask), torch.nonzero(mask).squeeze(1))
-
-
 def test_stage_command_lines(repo):
     """Both stages run from the command line (no flag of a parameter collides with an input's)."""
     import subprocess
