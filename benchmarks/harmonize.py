@@ -4,8 +4,9 @@ pipeline's harmonize stages inputs exist.
 
 Per view, once: the G-buffer of the textured mesh (``mesh/textured.ply``), the rendered textures (the reference
 of ``harmonize.passes`` 2, ``harmonize/normalized/texture.exr``, and of passes 1, ``mesh/texture.exr``), the
-back-projected spread of ``harmonize/variance.ply`` and the true radiance and materials resampled into the
-metric camera (:func:`hybridscene.eval.harmonization_metrics.truth_in_view`). Then, per setting,
+back-projected spread of ``harmonize/variance.ply``, the true radiance and materials resampled into the
+metric camera (:func:`hybridscene.eval.harmonization_metrics.truth_in_view`) and the true highlights as
+``evaluate_harmonization`` finds them (against the median over the true views). Then, per setting,
 :func:`hybridscene.appearance.harmonize.harmonize_image` on every view (CPU seconds, one thread) and the errors of
 :class:`~hybridscene.eval.harmonization_metrics.HarmonizationErrors` (one global scale per setting over the
 views used). Writes ``results/<scene>/report/benchmark_harmonize.{json,md,png}``.
@@ -32,13 +33,14 @@ from hybridscene.core.image_io import read_ground_truth, read_rgb, read_texture 
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
 from hybridscene.core.threads import set_threads  # noqa: E402
 from hybridscene.eval.harmonization_metrics import (EvaluateHarmonizeParams, HarmonizationErrors,  # noqa: E402
-                                                     truth_in_view)
+                                                     true_highlights, truth_in_view)
 from hybridscene.eval.image_metrics import render_textured  # noqa: E402
 
 
 def prepare(scene_dir: Path, n_views: int):
     """Per view (evenly spread over the registered views): camera, raw image, rendered texture, valid, spread,
     truth."""
+    from hybridscene.appearance.view_statistics import StatsParams, view_statistics
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
 
@@ -52,7 +54,16 @@ def prepare(scene_dir: Path, n_views: int):
     tex2 = read_texture(scene_dir / "harmonize/normalized/texture.exr")
     tex1 = read_texture(scene_dir / "mesh/texture.exr")
     scene = mesh_scene(mesh, uv=True)
-    true_scene = mesh_scene(read_ply(scene_dir / "capture/gt/mesh.ply"), "gt")
+    true_mesh = read_ply(scene_dir / "capture/gt/mesh.ply")
+    true_scene = mesh_scene(true_mesh, "gt")
+    true_views: dict = {}
+
+    def true_view(name):  # every true view, read once (the other views of the highlight statistics too)
+        if name not in true_views:
+            true_views[name] = read_ground_truth(scene_dir / "capture/gt" / f"{name}.exr", true_cams[name])
+        return true_views[name]
+
+    metric_params = EvaluateHarmonizeParams()
     views = []
     for cam in cams:
         g = render_gbuffer(scene, cam)
@@ -62,9 +73,13 @@ def prepare(scene_dir: Path, n_views: int):
             refs[passes] = (rendered[..., :3], covered & (rendered[..., 3] >= 0.5) if tex.seen is not None
                             else covered)
         spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
-        gt = read_ground_truth(scene_dir / "capture/gt" / f"{cam.name}.exr", true_cams[cam.name])
+        gt = true_view(cam.name)
+        # the true highlights as evaluate_harmonization finds them: against the median over the true views
+        stats, _ = view_statistics(true_mesh, list(true_cams.values()), cam.name, lambda n: true_view(n).radiance,
+                                   StatsParams(mesh_source="ground_truth"))
+        highlight = true_highlights(gt.radiance, stats.median, gt.valid & (stats.count > 0), metric_params)
         truth = truth_in_view(true_scene, true_cams[cam.name], cam, gt.radiance, gt.depth, gt.valid, gt.specular,
-                              gt.roughness, 0.01)
+                              gt.roughness, metric_params.depth_tolerance, highlight)
         views.append((cam, read_rgb(scene_dir / "mvs/images" / f"{cam.name}.exr", cam), refs, spread, truth))
         print(f"prepared {cam.name}", flush=True)
     return views
@@ -85,6 +100,8 @@ def run_setting(views, params: HarmonizeParams, passes: int = 2) -> dict:
             "vd_rmse": ours["view_dependent"]["rmse"], "raw_diffuse_rmse": raw["diffuse"]["rmse"],
             "raw_diffuse_log": raw["diffuse"]["median_abs_log_ratio"], "raw_vd_rmse": raw["view_dependent"]["rmse"],
             "precision": s["mask"]["precision"], "recall": s["mask"]["recall"],
+            "highlight_precision": s["mask_highlights"]["precision"],
+            "highlight_recall": s["mask_highlights"]["recall"],
             "cpu_s_per_view": float(np.mean(seconds))}
 
 
@@ -153,7 +170,8 @@ def main() -> None:
     (report / "benchmark_harmonize.json").write_text(json.dumps({"views": [v[0].name for v in views],
                                                                  "rows": rows}, indent=1))
     write_table(report / "benchmark_harmonize.md", rows,
-                ["setting", "diffuse_rmse", "diffuse_log", "vd_rmse", "precision", "recall", "cpu_s_per_view"],
+                ["setting", "diffuse_rmse", "diffuse_log", "vd_rmse", "precision", "recall", "highlight_precision",
+                 "highlight_recall", "cpu_s_per_view"],
                 f"Harmonization settings ({args.scene}, {len(views)} views; raw diffuse RMSE "
                 f"{rows[0]['raw_diffuse_rmse']:.4f}, median |log ratio| {rows[0]['raw_diffuse_log']:.4f}, "
                 f"view-dependent RMSE {rows[0]['raw_vd_rmse']:.4f})")
