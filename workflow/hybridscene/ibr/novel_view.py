@@ -42,6 +42,7 @@ import numpy as np
 from ..core.cameras import Camera
 from ..core.mesh_io import Mesh
 from ..core.params import param
+from ..core.torch_ops import take_rows
 from . import blend
 from .pvm import TileIndex
 from .raster import ImageStack, rasterize
@@ -448,8 +449,8 @@ class _Frame:
         face_idx = torch.repeat_interleave(lv.start[kept] - torch.cumsum(cnt, 0) + cnt, cnt) + \
             torch.arange(int(cnt.sum()), device=r.dev)
         face_layer = torch.repeat_interleave(kept_rank, cnt)
-        tri = torch.index_select(lv.faces, 0, face_idx)
-        corners = torch.index_select(lv.verts, 0, tri.view(-1))  # (3 F, 3)
+        tri = take_rows(lv.faces, face_idx)
+        corners = take_rows(lv.verts, tri.view(-1))  # (3 F, 3)
         uvw = (corners @ self.proj[:, :3].T + self.proj[:, 3]).view(-1, 3, 3)  # (F, 3 corners, (u z, v z, z))
         zc = uvw[..., 2]
         zsafe = torch.where(zc.abs() > 1e-9, zc, torch.full_like(zc, 1e-9))
