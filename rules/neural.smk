@@ -23,7 +23,8 @@ rule train_neural:
         "results/{vscene}/logs/train_neural_{mode}.log",
     benchmark:
         "results/{vscene}/benchmarks/train_neural_{mode}.tsv"
-    # one torch thread (its render worker's Dr.Jit gets 2): the two modes run side by side on 2 cores
+    # one torch thread (its render worker's Dr.Jit gets 2): the two modes can run side by side on 2 cores (the
+    # local profile's single `gpu` slot runs them one after the other)
     threads: 1
     resources:
         mem_mb=6000,
