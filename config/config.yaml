@@ -422,6 +422,7 @@ sweep_ibr:
     tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
     sigma_blur: [0.0, 2.0, 4.0, 8.0]
     pvm_consistency: [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]
+  parameters: []
   views: 3
   inputs: harmonized
 rerender:

@@ -1963,6 +1963,13 @@ properties:
           tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
           sigma_blur: [0.0, 2.0, 4.0, 8.0]
           pvm_consistency: [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]
+      parameters:
+        description: 'the parameters of values swept, in this order; empty: all of them (a --configfile merges into
+          values rather than replacing it: name here the ones to sweep)'
+        type: array
+        items:
+          type: string
+        default: []
       views:
         description: held-out views rendered per setting (the first of the scene's novel views)
         type: integer

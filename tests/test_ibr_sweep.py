@@ -6,6 +6,7 @@ render_novel_view, with two held-out views whose truth is ray cast from the true
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -30,6 +31,21 @@ def test_bad_config_is_a_clear_error(values, message):
     with pytest.raises(PipelineError) as e:
         from_mapping(SweepIbrParams, {"values": values}, "sweep_ibr")
     assert message in str(e.value), str(e.value)
+
+
+def test_parameters_pick_and_order_the_swept_values():
+    """sweep_ibr.parameters sweeps only the named parameters of values, in its order (a --configfile merges into
+    values, so this is how one parameter is swept); a name without values is a clear error."""
+    from hybridscene.ibr.novel_view import IbrParams
+
+    values = {"sigma": [2.0, 3.0], "layers": [4], "tau_var": [0.5]}
+    sweep = from_mapping(SweepIbrParams, {"values": values, "parameters": ["tau_var", "sigma"]}, "sweep_ibr")
+    got = [(s.parameter, s.value) for s in settings(IbrParams(), sweep)]
+    assert got == [(None, None), ("tau_var", 0.5), ("sigma", 2.0)]  # sigma 3.0 is the base value: the base setting
+    assert [s.parameter for s in settings(IbrParams(), from_mapping(SweepIbrParams, {"values": values},
+                                                                    "sweep_ibr"))][1:] == ["sigma", "layers", "tau_var"]
+    with pytest.raises(PipelineError, match=r"sweep_ibr.parameters: \['alpha'\] not in sweep_ibr.values"):
+        from_mapping(SweepIbrParams, {"values": values, "parameters": ["alpha"]}, "sweep_ibr")
 
 
 def test_bad_config_stops_the_planning(tmp_path):
@@ -131,6 +147,16 @@ def test_sweep_stage_writes_every_setting_and_its_default_is_a_plain_render(worl
     table = (out / "ibr_sweep.md").read_text()
     assert table.count("\n| ") == 2 + len(rows) and "| sigma | **3** | pvm |" in table
     assert (out / "ibr_sweep.png").stat().st_size > 10_000
+    # sweep_ibr.parameters: only those parameters' settings, rows and values in the report.
+    only = from_mapping(SweepIbrParams, {**dataclasses.asdict(sweep), "parameters": ["tau_var"], "views": 1},
+                        "sweep_ibr")
+    load_stage("sweep_ibr").main(**files, true_cameras=str(d / "gt" / "cameras.json"), views_json=str(d / "views.json"),
+                                 report=str(out / "only.json"), table=str(out / "only.md"),
+                                 plot=str(out / "only.png"), photos=str(d / "photos"), truth=str(d / "gt"),
+                                 renderer={}, evaluation={}, params=only)
+    rep_only = json.loads((out / "only.json").read_text())
+    assert [s["parameter"] for s in rep_only["settings"]] == [None, "tau_var"] and list(rep_only["values"]) == [
+        "tau_var"] and {r["parameter"] for r in rep_only["rows"]} == {"tau_var"}
     # The default setting's scores are those of a plain render (render_novel_view's frames).
     rnv = load_stage("render_novel_view")
     folder = tmp_path / "plain"

@@ -13,7 +13,7 @@ from hybridscene.data.scenes import read_views
 from hybridscene.eval.ibr_metrics import EvaluateIbrParams, frame_scores, heldout_regions, sweep_plot, sweep_rows
 from hybridscene.eval.ibr_metrics import sweep_table
 from hybridscene.ibr.novel_view import IbrParams, IbrRenderer, load_inputs
-from hybridscene.ibr.sweep import AFFECTS, run_sweep
+from hybridscene.ibr.sweep import AFFECTS, run_sweep, swept_parameters
 from hybridscene.ibr.sweep import SweepIbrParams as Params
 
 log = logging.getLogger(__name__)
@@ -58,7 +58,8 @@ def main(cameras: str, tiles: str, textured: str, texture: str, true_cameras: st
         mask, reg = heldout_regions(read_ground_truth(Path(truth) / f"{v}.exr", cams[v]),
                                     render_depth(r.scene, cams[v]), ev)
         scored[v] = (read_rgb(Path(photos) / f"{v}.exr", cams[v]), mask, reg)
-    log.info("sweep over %s at views %s, inputs %s, setup %.1f s", list(params.values), names, params.inputs,
+    swept = swept_parameters(params)
+    log.info("sweep over %s at views %s, inputs %s, setup %.1f s", swept, names, params.inputs,
              r.setup_seconds)
 
     def score(view, frame):
@@ -66,11 +67,11 @@ def main(cameras: str, tiles: str, textured: str, texture: str, true_cameras: st
         return frame_scores(frame, photo, mask, reg)
 
     records = run_sweep(r, [cams[v] for v in names], base, params, score)
-    defaults = {k: getattr(base, k) for k in params.values}
-    affects = {k: list(AFFECTS[k]) for k in params.values}
+    defaults = {k: getattr(base, k) for k in swept}
+    affects = {k: list(AFFECTS[k]) for k in swept}
     rows = sweep_rows(records, defaults, affects)
     write_json(report, {"inputs": params.inputs, "views": names, "defaults": defaults, "affects": affects,
-                        "values": params.values, "settings": records, "rows": rows,
+                        "values": {k: params.values[k] for k in swept}, "settings": records, "rows": rows,
                         "device": str(r.dev), "setup_seconds": r.setup_seconds})
     with atomic_path(table) as tmp:
         tmp.write_text(sweep_table(rows, params.inputs, names))

@@ -47,6 +47,8 @@ class SweepIbrParams:
                          "values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, "
                          "tau_var, sigma_blur, pvm_consistency; each a non-empty list); render_novel_view's value "
                          "is always rendered too, once for all parameters")
+    parameters: list[str] = param([], "the parameters of values swept, in this order; empty: all of them (a "
+                             "--configfile merges into values rather than replacing it: name here the ones to sweep)")
     views: int = param(3, "held-out views rendered per setting (the first of the scene's novel views)", minimum=1)
     inputs: str = param("harmonized", "input set of the renderers (as render_novel_view's {inputs}; read by the rules)",
                         choices=("raw", "harmonized"))
@@ -68,19 +70,32 @@ class Setting:
         return ("pvm", "hybrid") if self.parameter is None else AFFECTS[self.parameter]
 
 
+def swept_parameters(sweep: SweepIbrParams) -> list[str]:
+    """The names swept, in order: ``sweep.parameters``, or every key of ``sweep.values`` when it is empty."""
+    return list(sweep.parameters) or list(sweep.values)
+
+
 def settings(base: IbrParams, sweep: SweepIbrParams) -> list[Setting]:
-    """The base setting, then each parameter's values in config order (the base value left out: it is the base
-    setting). Errors name the key: an unknown parameter, a value list that is empty or not a list, a value of the
-    wrong type or outside the bounds render_novel_view declares for it."""
+    """The base setting, then each parameter's values in config order (``sweep.parameters``, or every key of
+    ``sweep.values``; the base value left out: it is the base setting). Errors name the key: an unknown parameter,
+    a name of ``parameters`` without values, a value list that is empty or not a list, a value of the wrong type or
+    outside the bounds render_novel_view declares for it."""
     if not isinstance(sweep.values, dict) or not sweep.values:
         raise PipelineError(f"sweep_ibr.values must be a non-empty mapping of parameter to values, got "
                             f"{sweep.values!r}; known parameters: {', '.join(AFFECTS)}")
     unknown = [k for k in sweep.values if k not in AFFECTS]
     if unknown:
         raise PipelineError(f"sweep_ibr.values: unknown parameter(s) {unknown}; known: {', '.join(AFFECTS)}")
+    if not isinstance(sweep.parameters, (list, tuple)):
+        raise PipelineError(f"sweep_ibr.parameters must be a list of names of sweep_ibr.values, got "
+                            f"{sweep.parameters!r}")
+    missing = [k for k in sweep.parameters if k not in sweep.values]
+    if missing:
+        raise PipelineError(f"sweep_ibr.parameters: {missing} not in sweep_ibr.values ({', '.join(sweep.values)})")
     types = typing.get_type_hints(IbrParams)
     out = [Setting(None, None, base)]
-    for name, values in sweep.values.items():
+    for name in swept_parameters(sweep):
+        values = sweep.values[name]
         where = f"sweep_ibr.values.{name}"
         if not isinstance(values, (list, tuple)) or not values:
             raise PipelineError(f"{where} must be a non-empty list of values, got {values!r}")
