@@ -86,9 +86,6 @@ def settings(base: IbrParams, sweep: SweepIbrParams) -> list[Setting]:
     unknown = [k for k in sweep.values if k not in AFFECTS]
     if unknown:
         raise PipelineError(f"sweep_ibr.values: unknown parameter(s) {unknown}; known: {', '.join(AFFECTS)}")
-    if not isinstance(sweep.parameters, (list, tuple)):
-        raise PipelineError(f"sweep_ibr.parameters must be a list of names of sweep_ibr.values, got "
-                            f"{sweep.parameters!r}")
     missing = [k for k in sweep.parameters if k not in sweep.values]
     if missing:
         raise PipelineError(f"sweep_ibr.parameters: {missing} not in sweep_ibr.values ({', '.join(sweep.values)})")
