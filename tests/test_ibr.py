@@ -345,6 +345,39 @@ def test_two_means_empty_single_and_identical_clusters():
     assert s[2, 0] > 0.83
 
 
+@pytest.mark.parametrize("iterations,merge", [(8, 0.0), (8, 0.05), (2, 0.0), (0, 0.0)])
+def test_two_means_stopping_converged_pixels_changes_nothing(iterations, merge):
+    """Pixels leave the iterations once their assignment is stable: labels, centres and counts equal bit for bit
+    those of every pixel running all ``iterations`` (the plain loop here), on seeded layers of up to 12 depths
+    (two surfaces, noise, ties, empty and full pixels)."""
+    import torch
+
+    g = torch.Generator().manual_seed(3)
+    d = 1.0 + torch.rand(4000, 12, generator=g) * 0.05 + (torch.rand(4000, 12, generator=g) > 0.6) * \
+        torch.rand(4000, 1, generator=g) * 2.0
+    d[:300] = 1.5  # identical depths
+    v = torch.rand(4000, 12, generator=g) > 0.25
+    v[300:400] = False
+    inf = torch.full_like(d, float("inf"))
+    c0 = torch.where(v, d, inf).min(1).values.nan_to_num(0.0, posinf=0.0, neginf=0.0)
+    c1 = torch.where(v, d, -inf).max(1).values.nan_to_num(0.0, posinf=0.0, neginf=0.0)
+    for _ in range(iterations):
+        far = v & ((d - c1[:, None]).abs() < (d - c0[:, None]).abs())
+        near = v & ~far
+        n0, n1 = near.sum(1), far.sum(1)
+        c0 = torch.where(n0 > 0, torch.where(near, d, 0).sum(1) / n0.clamp(min=1), c0)
+        c1 = torch.where(n1 > 0, torch.where(far, d, 0).sum(1) / n1.clamp(min=1), c1)
+    far = v & ((d - c1[:, None]).abs() < (d - c0[:, None]).abs()) & ((c1 - c0).abs() >= merge)[:, None]
+    if merge > 0:
+        n0 = (v & ~far).sum(1)
+        c0 = torch.where(n0 > 0, torch.where(v & ~far, d, 0).sum(1) / n0.clamp(min=1), c0)
+    label = torch.where(v, far.long(), -1)
+    counts = torch.stack([(label == 0).sum(1), (label == 1).sum(1)], 1).float()
+    got = blend.two_means(d, v, iterations, merge)
+    assert torch.equal(got[0], label) and torch.equal(got[2], counts)
+    assert torch.equal(got[1], torch.stack([c0, c1], 1) * (counts > 0))
+
+
 @pytest.mark.requires_vectorized
 def test_vote_skips_only_pixels_it_cannot_make_uncertain(world):
     """The hybrid runs the vote's spatial filter only where a cluster is off the global depth range of its block or

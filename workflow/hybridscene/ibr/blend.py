@@ -67,8 +67,10 @@ def ulr_weights(penalty, valid, k: int = 4):
 def two_means(depth, valid, iterations: int = 8, merge: float = 0.0):
     """2-means of the (P, L) layer depths per pixel (``valid`` (P, L)): returns (label (P, L) int64, 0 the nearer
     cluster, -1 invalid; centres (P, 2) metres, 0 for an empty cluster; counts (P, 2) float32). Starts from the
-    nearest and farthest depth; identical depths, or centres closer than ``merge`` metres, give one cluster (the
-    other empty), a pixel with one layer one single-member cluster."""
+    nearest and farthest depth, at most ``iterations`` updates of the centres; identical depths, or centres closer
+    than ``merge`` metres, give one cluster (the other empty), a pixel with one layer one single-member cluster.
+    A pixel whose assignment no longer changes is at its fixed point (the same centres ever after) and leaves the
+    iterations: the result is that of every pixel running all of them."""
     import torch
 
     inf = torch.full_like(depth, float("inf"))
@@ -76,13 +78,22 @@ def two_means(depth, valid, iterations: int = 8, merge: float = 0.0):
     c1 = torch.where(valid, depth, -inf).max(1).values
     c0 = torch.where(torch.isfinite(c0), c0, torch.zeros_like(c0))
     c1 = torch.where(torch.isfinite(c1), c1, torch.zeros_like(c1))
-    for _ in range(iterations):
-        far = valid & ((depth - c1[:, None]).abs() < (depth - c0[:, None]).abs())
-        near = valid & ~far
-        n0, n1 = near.sum(1), far.sum(1)
-        c0 = torch.where(n0 > 0, torch.where(near, depth, 0).sum(1) / n0.clamp(min=1), c0)
-        c1 = torch.where(n1 > 0, torch.where(far, depth, 0).sum(1) / n1.clamp(min=1), c1)
     far = valid & ((depth - c1[:, None]).abs() < (depth - c0[:, None]).abs())
+    active = torch.arange(len(depth), device=depth.device)  # the pixels still changing
+    d, v, f, a0, a1 = depth, valid, far, c0, c1
+    for _ in range(iterations):
+        near = v & ~f
+        n0, n1 = near.sum(1), f.sum(1)
+        a0 = torch.where(n0 > 0, torch.where(near, d, 0).sum(1) / n0.clamp(min=1), a0)
+        a1 = torch.where(n1 > 0, torch.where(f, d, 0).sum(1) / n1.clamp(min=1), a1)
+        c0[active], c1[active] = a0, a1
+        f_new = v & ((d - a1[:, None]).abs() < (d - a0[:, None]).abs())
+        moved = torch.nonzero((f_new != f).any(1)).squeeze(1)
+        far[active] = f_new
+        if len(moved) == 0:
+            break
+        active = active[moved]
+        d, v, f, a0, a1 = d[moved], v[moved], f_new[moved], a0[moved], a1[moved]
     far &= ((c1 - c0).abs() >= merge)[:, None]
     if merge > 0:
         n0 = (valid & ~far).sum(1)
