@@ -36,7 +36,7 @@ KILLED = [
     ("capture", f"{SCENE}/capture/images/view_008.png", "render_toy_views/view_008-view_015.tsv"),
 ]
 KILL_AT, KILL_MAX_S = 0.5, 20.0  # at half of the job's time, at most 20 s after it started
-KILL_ATTEMPTS = 3  # a job that finished before the kill is started and killed again, at half the delay
+KILL_ATTEMPTS = 4  # a job that finished before the kill is started and killed again, at half the delay
 # What the tiny toy runs read of the repository: the scene descriptions and the configuration.
 INPUTS = (REPO / "resources/scenes", REPO / "config/config.yaml")
 
@@ -99,8 +99,8 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
         assert not partial, partial
         if any((work / ".snakemake/incomplete").iterdir()):
             break
-        # The job had finished before the kill (faster than in the uninterrupted run, e.g. with Dr.Jit's kernels
-        # cached since): the kill tested nothing, so again, earlier.
+        # The job (or the whole run) had finished before the kill: faster than in the uninterrupted run, where it
+        # shared the cores with other jobs and compiled Dr.Jit's kernels. The kill tested nothing, so again, earlier.
         snakemake(work, "--unlock", target)
         delay /= 2
     else:
@@ -121,14 +121,16 @@ def test_job_killed_mid_run_then_rerun_equals_uninterrupted(tiny_run, work, fami
 
 def _kill_mid_job(work: Path, family: str, target: str, delay: float) -> list[int]:
     """Remove ``target``, start the command that makes it and SIGKILL Snakemake and every process below it
-    ``delay`` seconds after the job's script started; -> the pids killed."""
+    ``delay`` seconds after the job's script started; -> the pids killed ([] when the run had ended)."""
     (work / target).unlink(missing_ok=True)
     proc = subprocess.Popen(_command(work, target), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     started = _wait_for_job(proc, work, family)
     time.sleep(max(0.0, started + delay - time.monotonic()))
     victims = [proc.pid] + _descendants(proc.pid)
-    assert proc.poll() is None, f"the {family} job ended before it could be killed (after {delay:.1f} s)"
+    if proc.poll() is not None:  # the run ended before the kill (its job done): nothing killed
+        assert proc.returncode == 0, f"snakemake failed (exit {proc.returncode}) before the kill at {delay:.1f} s"
+        return []
     for pid in victims:
         try:
             os.kill(pid, signal.SIGKILL)
