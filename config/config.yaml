@@ -398,7 +398,7 @@ render_novel_view:
   consistency_sigma: 2.0
   spread_floor: 0.02
   sigma_blur: 4.0
-  min_weight: 0.001
+  min_weight: 0.01
   mask_downscale: 2
   near: 0.01
   occlusion_block: 16
@@ -422,6 +422,7 @@ sweep_ibr:
     tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
     sigma_blur: [0.0, 2.0, 4.0, 8.0]
     pvm_consistency: [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]
+    min_weight: [0.001, 0.003, 0.01, 0.03, 0.1]
   parameters: []
   views: 3
   inputs: harmonized

@@ -1864,11 +1864,12 @@ properties:
         minimum: 0
         default: 4.0
       min_weight:
-        description: 'hybrid: an algorithm runs where its blurred weight is above this'
+        description: 'hybrid: an algorithm runs where its blurred weight is above this (below it, the others'' weights
+          are renormalized)'
         type: number
         maximum: 1
         exclusiveMinimum: 0
-        default: 0.001
+        default: 0.01
       mask_downscale:
         description: 'hybrid: the PVM depth vote of the selection runs at 1/this resolution'
         type: integer
@@ -1951,8 +1952,8 @@ properties:
     properties:
       values:
         description: values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, tau_var,
-          sigma_blur, pvm_consistency; each a non-empty list); render_novel_view's value is always rendered too,
-          once for all parameters
+          sigma_blur, pvm_consistency, min_weight; each a non-empty list); render_novel_view's value is always rendered
+          too, once for all parameters
         type: object
         default:
           sigma: [1.5, 3.0, 4.5, 6.0]
@@ -1963,6 +1964,7 @@ properties:
           tau_var: [0.03, 0.04, 0.06, 0.08, 0.12]
           sigma_blur: [0.0, 2.0, 4.0, 8.0]
           pvm_consistency: [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]
+          min_weight: [0.001, 0.003, 0.01, 0.03, 0.1]
       parameters:
         description: 'the parameters of values swept, in this order; empty: all of them (a --configfile merges into
           values rather than replacing it: name here the ones to sweep)'

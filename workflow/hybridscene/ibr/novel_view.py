@@ -98,7 +98,8 @@ class IbrParams:
     spread_floor: float = param(0.02, "colour spread: the RMS distance of the blended colours to their mean is "
                                       "divided by max(the mean's luminance, this) (linear)", exclusive_minimum=0)
     sigma_blur: float = param(4.0, "hybrid: Gaussian blur (pixels) of the selection before compositing", minimum=0)
-    min_weight: float = param(1e-3, "hybrid: an algorithm runs where its blurred weight is above this",
+    min_weight: float = param(0.01, "hybrid: an algorithm runs where its blurred weight is above this (below it, "
+                              "the others' weights are renormalized)",
                               exclusive_minimum=0, maximum=1)
     mask_downscale: int = param(2, "hybrid: the PVM depth vote of the selection runs at 1/this resolution",
                                 minimum=1)

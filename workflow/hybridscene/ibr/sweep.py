@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 # but the sweep reports the method's PVM and the hybrid).
 AFFECTS = {"sigma": ("pvm", "hybrid"), "alpha": ("pvm", "hybrid"), "gamma": ("pvm", "hybrid"),
            "layers": ("pvm", "hybrid"), "tau_depth": ("hybrid",), "tau_var": ("hybrid",), "sigma_blur": ("hybrid",),
-           "pvm_consistency": ("hybrid",)}
+           "pvm_consistency": ("hybrid",), "min_weight": ("hybrid",)}
 
 
 @dataclass
@@ -43,9 +43,10 @@ class SweepIbrParams:
     values: dict = param({"sigma": [1.5, 3.0, 4.5, 6.0], "alpha": [0.0, 3.5, 7.0, 14.0],
                           "gamma": [1.0, 3.5, 7.0, 14.0], "layers": [4, 8, 12, 16],
                           "tau_depth": [0.6, 0.7, 0.83, 0.9, 0.95], "tau_var": [0.03, 0.04, 0.06, 0.08, 0.12],
-                          "sigma_blur": [0.0, 2.0, 4.0, 8.0], "pvm_consistency": [0.0, 1.5, 3.0, 5.0, 8.0, 16.0]},
+                          "sigma_blur": [0.0, 2.0, 4.0, 8.0], "pvm_consistency": [0.0, 1.5, 3.0, 5.0, 8.0, 16.0],
+                          "min_weight": [0.001, 0.003, 0.01, 0.03, 0.1]},
                          "values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, "
-                         "tau_var, sigma_blur, pvm_consistency; each a non-empty list); render_novel_view's value "
+                         "tau_var, sigma_blur, pvm_consistency, min_weight; each a non-empty list); render_novel_view's value "
                          "is always rendered too, once for all parameters")
     parameters: list[str] = param([], "the parameters of values swept, in this order; empty: all of them (a "
                              "--configfile merges into values rather than replacing it: name here the ones to sweep)")
