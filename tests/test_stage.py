@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 from hybridscene.core import stage, threads
+from hybridscene.core.params import param
 
 
 @dataclass
@@ -128,3 +129,62 @@ def test_peak_memory_is_the_jobs_own_not_its_parents(repo):
     assert res.returncode == 0, res.stderr[-2000:]
     assert 5 < float(res.stdout) < 300, res.stdout
     del parent
+
+
+@dataclass
+class WithClash:
+    cameras: str = param("", "read by the rules only; 100% of them")
+    scale: float = param(1.0, "a ratio, in %")
+
+
+def test_a_parameter_named_like_an_input_is_left_to_the_params_file_and_help_may_contain_percent(tmp_path):
+    """render_novel_view has an input ``cameras`` and a parameter ``cameras``: the flag is the input's, the
+    parameter comes from --params (or its default), never from the input's path; a ``%`` in a description is
+    printed as written."""
+    import contextlib
+    import io
+
+    got = {}
+
+    def main(cameras: str, params: WithClash) -> None:
+        got["cameras"], got["params"] = cameras, params
+
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump({"cameras": "novel.json"}))
+    stage.run_cli(main, WithClash, inputs=("cameras",), outputs=(), argv=["--cameras", "in.json", "--scale", "2"])
+    assert got["cameras"] == "in.json" and got["params"] == WithClash("", 2.0)
+    stage.run_cli(main, WithClash, inputs=("cameras",), outputs=(),
+                  argv=["--cameras", "in.json", "--params", str(tmp_path / "p.yaml")])
+    assert got["cameras"] == "in.json" and got["params"].cameras == "novel.json"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit) as stop:
+        stage.run_cli(main, WithClash, inputs=("cameras",), outputs=(), argv=["--help"])
+    assert stop.value.code == 0 and "in %" in buf.getvalue() and "100% of them" not in buf.getvalue()
+
+
+def test_every_stage_script_answers_help():
+    """``<script> --help`` exits 0 with a usage line for every stage script (each run as __main__ in one
+    subprocess): the standalone entry points parse their own arguments."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    code = ("import contextlib, io, runpy, sys\n"
+            "bad = []\n"
+            "for path in sys.argv[1:]:\n"
+            "    sys.argv, buf = [path, '--help'], io.StringIO()\n"
+            "    try:\n"
+            "        with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):\n"
+            "            runpy.run_path(path, run_name='__main__')\n"
+            "        bad.append(f'{path}: no exit')\n"
+            "    except SystemExit as e:\n"
+            "        if e.code not in (0, None) or 'usage:' not in buf.getvalue():\n"
+            "            bad.append(f'{path}: exit {e.code}: {buf.getvalue()[-300:]}')\n"
+            "    except Exception as e:\n"
+            "        bad.append(f'{path}: {type(e).__name__}: {e}')\n"
+            "print('\\n'.join(bad))\n")
+    scripts = sorted(str(p) for p in (repo / "workflow/scripts").glob("*.py"))
+    res = subprocess.run([sys.executable, "-c", code, *scripts], capture_output=True, text=True, timeout=600,
+                         cwd=repo, env={**__import__("os").environ, "PYTHONPATH": str(repo / "workflow")})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert len(scripts) > 40 and not res.stdout.strip(), res.stdout

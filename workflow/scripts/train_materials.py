@@ -42,20 +42,14 @@ def main(weights: str, report: str, curves: str, dataset: str, train_configs: li
 if "snakemake" in globals():
     stage.run_snakemake(main, Params, snakemake)  # noqa: F821
 elif __name__ == "__main__":
-    import argparse
-
-    import yaml
+    from hybridscene.core.files import read_yaml
 
     # The lists and sections come from a YAML file: --setup FILE with dataset, train_configs, eval_configs,
     # network, loss, model; the rest as any stage.
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--setup", required=True)
-    known, rest = pre.parse_known_args()
-    setup = yaml.safe_load(Path(known.setup).read_text())
-
-    def with_setup(weights, report, curves, params):
-        main(weights, report, curves, setup["dataset"], setup["train_configs"], setup["eval_configs"],
-             setup.get("network", {}), setup.get("loss", {}), setup.get("model", "materials"), params)
+    def with_setup(weights, report, curves, setup, params):
+        s = read_yaml(setup)
+        main(weights, report, curves, s["dataset"], s["train_configs"], s["eval_configs"], s.get("network", {}),
+             s.get("loss", {}), s.get("model", "materials"), params)
 
     with_setup.__doc__ = main.__doc__
-    stage.run_cli(with_setup, Params, inputs=(), outputs=("weights", "report", "curves"), argv=rest)
+    stage.run_cli(with_setup, Params, inputs=(), outputs=("weights", "report", "curves"), extra=("setup",))

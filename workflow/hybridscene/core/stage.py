@@ -111,15 +111,19 @@ def run_snakemake(main: Callable, params_cls, smk) -> None:
     _guard(lambda: main(**kwargs, params=params), main.__module__)
 
 
-def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls) -> None:
+def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls, taken: set[str]) -> None:
     # default=SUPPRESS: only the flags given on the command line appear in the parsed namespace, so an
-    # explicit value overrides the --params file even when it equals the dataclass default.
+    # explicit value overrides the --params file even when it equals the dataclass default. A field whose flag
+    # is one of the ``taken`` (an input or output of the same name) is left to the --params file.
     hints = typing.get_type_hints(params_cls)
     for f in dataclasses.fields(params_cls):
         tp = hints[f.name]
         flag = "--" + f.name.replace("_", "-")
+        if flag in taken:
+            continue
         default = default_of(f)
-        help_text = (f.metadata.get("help", "") + f" (default: {default})").strip()
+        # argparse %-formats help strings: a literal % is written %%
+        help_text = (f.metadata.get("help", "") + f" (default: {default})").strip().replace("%", "%%")
         origin = typing.get_origin(tp)
         if tp is bool:
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
@@ -140,7 +144,8 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
     """Command-line entry: ``--<input> PATH`` and ``--<output> PATH`` per name, plus one flag per
     parameter field (booleans as ``--flag/--no-flag``), ``--params FILE.yaml`` for a config section,
     ``--threads N`` (default 1) and ``--log FILE``. Precedence: a flag given on the command line, else the
-    ``--params`` file, else the dataclass default."""
+    ``--params`` file, else the dataclass default. A parameter named like an input or output (e.g.
+    render_novel_view's ``cameras``, which only the rules read) has no flag: set it in the ``--params`` file."""
     parser = argparse.ArgumentParser(description=description or (main.__doc__ or "").strip().split("\n")[0])
     for name in inputs + outputs + extra:
         parser.add_argument("--" + name.replace("_", "-"), dest=name, required=True)
@@ -148,7 +153,7 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
     parser.add_argument("--log", dest="_log", help="also log to this file")
     parser.add_argument("--threads", dest="_threads", type=int, default=1,
                         help="threads of this job (torch, Dr.Jit, pycolmap, pymeshlab, OpenMP) (default: 1)")
-    _add_dataclass_args(parser, params_cls)
+    _add_dataclass_args(parser, params_cls, {"--" + n.replace("_", "-") for n in inputs + outputs + extra})
     args = vars(parser.parse_args(argv))
     setup_logging(args.pop("_log"))
     params_file = args.pop("_params_file")
@@ -161,7 +166,8 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
             if not isinstance(values, dict):
                 raise PipelineError("a parameter file must map parameter names to values", params_file)
         # Flags given on the command line (the only fields in ``args``) override the file.
-        values.update({f.name: args[f.name] for f in dataclasses.fields(params_cls) if f.name in args})
+        values.update({f.name: args[f.name] for f in dataclasses.fields(params_cls)
+                       if f.name in args and f.name not in inputs + outputs + extra})
         params = params_from_dict(params_cls, values)
         kwargs = {k: args[k] for k in inputs + outputs + extra}
         if "threads" in typing.get_type_hints(main):

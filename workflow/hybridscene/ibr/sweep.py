@@ -46,8 +46,8 @@ class SweepIbrParams:
                           "sigma_blur": [0.0, 2.0, 4.0, 8.0], "pvm_consistency": [0.0, 1.5, 3.0, 5.0, 8.0, 16.0],
                           "min_weight": [0.001, 0.003, 0.01, 0.03, 0.1]},
                          "values per swept parameter of render_novel_view (sigma, alpha, gamma, layers, tau_depth, "
-                         "tau_var, sigma_blur, pvm_consistency, min_weight; each a non-empty list); render_novel_view's value "
-                         "is always rendered too, once for all parameters")
+                         "tau_var, sigma_blur, pvm_consistency, min_weight; each a non-empty list); "
+                         "render_novel_view's value is always rendered too, once for all parameters")
     parameters: list[str] = param([], "the parameters of values swept, in this order; empty: all of them (a "
                              "--configfile merges into values rather than replacing it: name here the ones to sweep)")
     views: int = param(3, "held-out views rendered per setting (the first of the scene's novel views)", minimum=1)
