@@ -111,16 +111,16 @@ def run_snakemake(main: Callable, params_cls, smk) -> None:
     _guard(lambda: main(**kwargs, params=params), main.__module__)
 
 
-def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls, taken: set[str]) -> None:
+def _add_dataclass_args(parser: argparse.ArgumentParser, params_cls, taken: tuple[str, ...]) -> None:
     # default=SUPPRESS: only the flags given on the command line appear in the parsed namespace, so an
-    # explicit value overrides the --params file even when it equals the dataclass default. A field whose flag
-    # is one of the ``taken`` (an input or output of the same name) is left to the --params file.
+    # explicit value overrides the --params file even when it equals the dataclass default. A field named like
+    # one of the ``taken`` (an input or output, whose flag it would be) is left to the --params file.
     hints = typing.get_type_hints(params_cls)
     for f in dataclasses.fields(params_cls):
         tp = hints[f.name]
-        flag = "--" + f.name.replace("_", "-")
-        if flag in taken:
+        if f.name in taken:
             continue
+        flag = "--" + f.name.replace("_", "-")
         default = default_of(f)
         # argparse %-formats help strings: a literal % is written %%
         help_text = (f.metadata.get("help", "") + f" (default: {default})").strip().replace("%", "%%")
@@ -147,13 +147,14 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
     ``--params`` file, else the dataclass default. A parameter named like an input or output (e.g.
     render_novel_view's ``cameras``, which only the rules read) has no flag: set it in the ``--params`` file."""
     parser = argparse.ArgumentParser(description=description or (main.__doc__ or "").strip().split("\n")[0])
-    for name in inputs + outputs + extra:
+    files = inputs + outputs + extra
+    for name in files:
         parser.add_argument("--" + name.replace("_", "-"), dest=name, required=True)
     parser.add_argument("--params", dest="_params_file", help="YAML file with parameter values")
     parser.add_argument("--log", dest="_log", help="also log to this file")
     parser.add_argument("--threads", dest="_threads", type=int, default=1,
                         help="threads of this job (torch, Dr.Jit, pycolmap, pymeshlab, OpenMP) (default: 1)")
-    _add_dataclass_args(parser, params_cls, {"--" + n.replace("_", "-") for n in inputs + outputs + extra})
+    _add_dataclass_args(parser, params_cls, files)
     args = vars(parser.parse_args(argv))
     setup_logging(args.pop("_log"))
     params_file = args.pop("_params_file")
@@ -167,9 +168,9 @@ def run_cli(main: Callable, params_cls, inputs: tuple[str, ...], outputs: tuple[
                 raise PipelineError("a parameter file must map parameter names to values", params_file)
         # Flags given on the command line (the only fields in ``args``) override the file.
         values.update({f.name: args[f.name] for f in dataclasses.fields(params_cls)
-                       if f.name in args and f.name not in inputs + outputs + extra})
+                       if f.name in args and f.name not in files})
         params = params_from_dict(params_cls, values)
-        kwargs = {k: args[k] for k in inputs + outputs + extra}
+        kwargs = {k: args[k] for k in files}
         if "threads" in typing.get_type_hints(main):
             kwargs["threads"] = n_threads
         set_threads(n_threads)
