@@ -164,6 +164,7 @@ def test_a_parameter_named_like_an_input_is_left_to_the_params_file_and_help_may
 def test_every_stage_script_answers_help():
     """``<script> --help`` exits 0 with a usage line for every stage script (each run as __main__ in one
     subprocess): the standalone entry points parse their own arguments."""
+    import os
     import subprocess
     import sys
     from pathlib import Path
@@ -185,6 +186,6 @@ def test_every_stage_script_answers_help():
             "print('\\n'.join(bad))\n")
     scripts = sorted(str(p) for p in (repo / "workflow/scripts").glob("*.py"))
     res = subprocess.run([sys.executable, "-c", code, *scripts], capture_output=True, text=True, timeout=600,
-                         cwd=repo, env={**__import__("os").environ, "PYTHONPATH": str(repo / "workflow")})
+                         cwd=repo, env={**os.environ, "PYTHONPATH": str(repo / "workflow")})
     assert res.returncode == 0, res.stderr[-2000:]
     assert len(scripts) > 40 and not res.stdout.strip(), res.stdout
