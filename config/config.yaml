@@ -333,10 +333,12 @@ train_materials:
   crop: 128
   diffuse_steps: 2000
   specular_steps: 2000
+  diffuse_refine_steps: 2000
   joint_steps: 1000
   learning_rate: 0.0005
   final_lr_fraction: 0.05
   joint_lr_fraction: 0.1
+  refine_lr_fraction: 0.5
   validate_every: 250
   checkpoint_every: 100
   log_every: 20

@@ -1512,6 +1512,12 @@ properties:
         type: integer
         minimum: 0
         default: 2000
+      diffuse_refine_steps:
+        description: steps of a second diffuse stage after the specular one (the diffuse validation error was still
+          falling at the end of the first)
+        type: integer
+        minimum: 0
+        default: 2000
       joint_steps:
         description: steps of the joint fine-tuning
         type: integer
@@ -1535,6 +1541,12 @@ properties:
         maximum: 1.0
         exclusiveMinimum: 0.0
         default: 0.1
+      refine_lr_fraction:
+        description: the diffuse_refine stage starts at this fraction of learning_rate
+        type: number
+        maximum: 1.0
+        exclusiveMinimum: 0.0
+        default: 0.5
       validate_every:
         description: steps between validations
         type: integer

@@ -184,8 +184,9 @@ def tiny_weights(tiny_dataset, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("weights")
     tr, va = dataset_views(tiny_dataset / "train_000"), dataset_views(tiny_dataset / "eval_000")
-    p = TrainParams(batch=2, crop=32, diffuse_steps=1, specular_steps=1, joint_steps=1, validate_every=3,
-                    checkpoint_every=3, log_every=1, validation_views=1, compile_loss=False, cache_mb=20)
+    p = TrainParams(batch=2, crop=32, diffuse_steps=1, specular_steps=1, diffuse_refine_steps=0, joint_steps=1,
+                    validate_every=3, checkpoint_every=3, log_every=1, validation_views=1, compile_loss=False,
+                    cache_mb=20)
     for model, inputs in (("ours", "stats"), ("no_rp", "image")):
         net = NetworkParams(width=8, levels=3, dropout=0.0, bilateral=False, inputs=inputs)
         train(tr, va, out / model, p, net, LossParams(), device=torch.device("cpu"), name=model)

@@ -147,7 +147,8 @@ def test_ms_ssim_identity_and_order():
 def _train_params(**kw):
     from hybridscene.materials.training import TrainParams
 
-    base = dict(batch=4, crop=32, diffuse_steps=6, specular_steps=4, joint_steps=2, learning_rate=2e-3,
+    base = dict(batch=4, crop=32, diffuse_steps=6, specular_steps=4, diffuse_refine_steps=0, joint_steps=2,
+                learning_rate=2e-3,
                 validate_every=4, checkpoint_every=2, log_every=2, compile_loss=False, cache_mb=100)
     base.update(kw)
     return TrainParams(**base)
@@ -176,17 +177,42 @@ def test_dataset_statistics_and_views(tiny_dataset):
 def test_learning_rate_schedule_and_settings_added_later():
     """Cosine decay per stage; the joint stage starts at joint_lr_fraction of the rate; a checkpoint written
     before a setting existed compares equal when the setting is at its default, not otherwise."""
-    from hybridscene.materials.training import TrainParams, _comparable, learning_rate
+    from hybridscene.materials.training import TrainParams, _comparable, learning_rate, total_steps
 
     p = TrainParams(learning_rate=1e-3, final_lr_fraction=0.05, joint_lr_fraction=0.1)
     assert learning_rate(0, 100, p, "specular") == pytest.approx(1e-3)
     assert learning_rate(100, 100, p, "specular") == pytest.approx(5e-5)
     assert learning_rate(0, 100, p, "joint") == pytest.approx(1e-4)
     assert learning_rate(100, 100, p, "joint") == pytest.approx(5e-6)
+    assert learning_rate(0, 100, p, "diffuse_refine") == pytest.approx(1e-3 * p.refine_lr_fraction)
     now = {"train": vars(TrainParams()), "network": {}, "loss": {}}
     old = {**now, "train": {k: v for k, v in now["train"].items() if k != "joint_lr_fraction"}}
-    assert _comparable(old) == _comparable(now)
-    assert _comparable(old) != _comparable({**now, "train": {**now["train"], "joint_lr_fraction": 1.0}})
+    end = total_steps(TrainParams()) - 1  # in the joint stage
+    assert _comparable(old, end) == _comparable(now, end)
+    assert _comparable(old, end) != _comparable({**now, "train": {**now["train"], "joint_lr_fraction": 1.0}}, end)
+
+
+def test_a_run_extends_after_its_step_only():
+    """Weights at the end of the specular stage continue under a schedule with a diffuse_refine stage added (and the
+    joint stage changed), not under one whose first stages differ; stage_at follows STAGES."""
+    from hybridscene.materials.training import STAGES, TrainParams, _comparable, stage_at, total_steps
+
+    def settings(**kw):
+        return {"train": vars(TrainParams(**kw)), "network": {"width": 32}, "loss": {}}
+
+    shipped = settings(diffuse_steps=20, specular_steps=20, diffuse_refine_steps=0, joint_steps=10)
+    longer = settings(diffuse_steps=20, specular_steps=20, diffuse_refine_steps=15, joint_steps=0,
+                      refine_lr_fraction=0.3, joint_lr_fraction=1.0)
+    assert _comparable(shipped, 40) == _comparable(longer, 40)
+    assert _comparable(shipped, 39) == _comparable(longer, 39)
+    assert _comparable(shipped, 41) != _comparable(longer, 41)  # step 40 was joint, now diffuse_refine
+    other = settings(diffuse_steps=20, specular_steps=25, diffuse_refine_steps=0, joint_steps=10)
+    assert _comparable(shipped, 40) != _comparable(other, 40)
+    assert _comparable(shipped, 40) != _comparable({**longer, "network": {"width": 64}}, 40)
+    p = TrainParams(diffuse_steps=2, specular_steps=3, diffuse_refine_steps=2, joint_steps=1)
+    assert [stage_at(i, p)[0] for i in range(total_steps(p) + 1)] == \
+        ["diffuse"] * 2 + ["specular"] * 3 + ["diffuse_refine"] * 2 + ["joint", "done"]
+    assert STAGES.index("diffuse_refine") == 2 and stage_at(5, p) == ("diffuse_refine", 0, 2)
 
 
 @pytest.mark.requires_vectorized
@@ -217,6 +243,12 @@ def test_training_lowers_the_loss_and_resumes_exactly(tiny_dataset, tmp_path):
     assert all(torch.allclose(wa[k], wb[k]) for k in wa)
     with pytest.raises(PipelineError, match="other settings"):
         train(tr, va, tmp_path / "b", replace(p, learning_rate=1e-3), net, lp, device=torch.device("cpu"))
+    # a finished run extended by a stage after its last step continues from its checkpoint
+    short = replace(p, joint_steps=0)
+    assert train(tr, va, tmp_path / "e", short, net, lp, device=torch.device("cpu"))["step"] == 10
+    rep_e = train(tr, va, tmp_path / "e", replace(short, diffuse_refine_steps=2), net, lp, device=torch.device("cpu"))
+    assert rep_e["finished"] and rep_e["step"] == 12
+    assert rep_e["history"]["stage_starts"][-1] == {"step": 10, "stage": "diffuse_refine"}
 
     # warm start from the exported step-5 weights (no checkpoint): continues at step 5 with a fresh optimizer
     warm = replace(p, warm_start=True)

@@ -8,9 +8,12 @@ step, a new draw every step: fresh data rather than epochs over fixed crops); ev
 never trained on) give the validation views, whole images.
 
 Schedule (:data:`STAGES`): ``diffuse`` (the diffuse track; the true specular and roughness enter the renderings of
-the loss), ``specular`` (the specular track; the true diffuse), ``joint`` (both tracks, all maps predicted). Adam,
+the loss), ``specular`` (the specular track; the true diffuse), ``diffuse_refine`` (the diffuse track again, a
+second cosine cycle from ``refine_lr_fraction`` of the rate), ``joint`` (both tracks, all maps predicted). Adam,
 cosine learning-rate decay within each stage to ``final_lr_fraction``. Everything random is drawn from
-``(seed, step)``, so a killed run resumed from its checkpoint continues exactly as it would have.
+``(seed, step)``, so a killed run resumed from its checkpoint continues exactly as it would have. A checkpoint or
+warm start continues under settings that differ only in the stages after its step (lengthened, added, dropped):
+a run can be extended without starting over.
 
 Progress: a log line every ``log_every`` steps (stage, step, loss terms, seconds per step, ETA), validation
 every ``validate_every`` steps (MSE per map on the validation views), the curves as a PNG rewritten at each
@@ -39,9 +42,11 @@ from .networks import (PRECISIONS, TRACKS, NetworkParams, autocast, build_networ
 
 log = logging.getLogger(__name__)
 
-STAGES = ("diffuse", "specular", "joint")
-TRACK_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular",), "joint": ("diffuse", "specular", "confidence")}
-MAPS_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular", "roughness"), "joint": MAPS}
+STAGES = ("diffuse", "specular", "diffuse_refine", "joint")
+TRACK_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular",), "diffuse_refine": ("diffuse",),
+                  "joint": ("diffuse", "specular", "confidence")}
+MAPS_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular", "roughness"), "diffuse_refine": ("diffuse",),
+                 "joint": MAPS}
 # Channels of a loaded view, (C, H, W) float16: inputs then ground truth.
 LAYOUT = {"image": (0, 3), "min": (3, 6), "median": (6, 9), "max": (9, 12), "depth": (12, 13),
           "normal_cam": (13, 16), "valid": (16, 17), "diffuse": (17, 20), "specular": (20, 23),
@@ -61,6 +66,8 @@ class TrainParams:
     crop: int = param(128, "crop side, pixels (a multiple of 2**levels)", minimum=16)
     diffuse_steps: int = param(2000, "steps of the diffuse stage", minimum=0)
     specular_steps: int = param(2000, "steps of the specular stage", minimum=0)
+    diffuse_refine_steps: int = param(2000, "steps of a second diffuse stage after the specular one (the diffuse "
+                                      "validation error was still falling at the end of the first)", minimum=0)
     joint_steps: int = param(1000, "steps of the joint fine-tuning", minimum=0)
     learning_rate: float = param(5e-4, "Adam learning rate at the start of each stage", exclusive_minimum=0.0)
     final_lr_fraction: float = param(0.05, "the cosine decay ends each stage at this fraction of the rate",
@@ -69,6 +76,8 @@ class TrainParams:
         0.1, "the joint fine-tuning starts at this fraction of learning_rate (measured: at the full rate the joint "
         "stage raised the validation MSE of the diffuse map from 0.023 to 0.034 within 500 steps)",
         exclusive_minimum=0.0, maximum=1.0)
+    refine_lr_fraction: float = param(0.5, "the diffuse_refine stage starts at this fraction of learning_rate",
+                                      exclusive_minimum=0.0, maximum=1.0)
     validate_every: int = param(250, "steps between validations", minimum=1)
     checkpoint_every: int = param(100, "steps between checkpoints", minimum=1)
     log_every: int = param(20, "steps between progress lines", minimum=1)
@@ -211,10 +220,11 @@ def total_steps(params: TrainParams) -> int:
 
 def learning_rate(step_in_stage: int, length: int, params: TrainParams, stage: str = "diffuse") -> float:
     """Cosine decay from the stage's starting rate (``learning_rate``; times ``joint_lr_fraction`` in the joint
-    stage) to ``final_lr_fraction`` of it over the stage."""
+    stage, ``refine_lr_fraction`` in diffuse_refine) to ``final_lr_fraction`` of it over the stage."""
     f = params.final_lr_fraction + (1 - params.final_lr_fraction) * 0.5 * (1 + math.cos(math.pi * step_in_stage
                                                                                         / max(length, 1)))
-    return params.learning_rate * (params.joint_lr_fraction if stage == "joint" else 1.0) * f
+    start = {"joint": params.joint_lr_fraction, "diffuse_refine": params.refine_lr_fraction}.get(stage, 1.0)
+    return params.learning_rate * start * f
 
 
 def _optimizer(nets, stage: str, params: TrainParams):
@@ -311,13 +321,25 @@ def load_weights(path: str | Path, device=None):
     return nets, net_params, blob.get("info", {})
 
 
-def _comparable(settings: dict) -> dict:
-    """``settings`` as JSON keeps them (tuples as lists) without the keys that do not change what is trained
-    (where the run started from)."""
+def _comparable(settings: dict, step: int) -> dict:
+    """``settings`` as JSON keeps them (tuples as lists) without what does not change the first ``step`` steps:
+    ``warm_start`` (where the run started from), the lengths of the stages that start at or after ``step`` and the
+    starting rates of those stages."""
     plain = json.loads(json.dumps(settings))
     # A setting added after the run started is taken at its default (the run used what the default does).
     train = {**json.loads(json.dumps(asdict(TrainParams()))), **plain["train"]}
-    return {**plain, "train": {k: v for k, v in train.items() if k != "warm_start"}}
+    schedule, start = [], 0
+    for s in STAGES:
+        length = train.pop(f"{s}_steps")
+        if length and start < step:
+            schedule.append([s, length])
+        start += length
+    stages = {s for s, _ in schedule}
+    for s, key in (("joint", "joint_lr_fraction"), ("diffuse_refine", "refine_lr_fraction")):
+        if s not in stages:
+            train.pop(key)
+    train.pop("warm_start")
+    return {**plain, "train": {**train, "schedule": schedule}}
 
 
 def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str | Path, params: TrainParams,
@@ -353,7 +375,7 @@ def train(train_views: list[ViewFiles], val_views: list[ViewFiles], out_dir: str
     settings = {"train": asdict(params), "network": asdict(net_params), "loss": asdict(loss_params)}
     if ckpt_path.exists():
         ck = torch.load(ckpt_path, map_location=device, weights_only=False)
-        if _comparable(ck["settings"]) != _comparable(settings):
+        if _comparable(ck["settings"], ck["step"]) != _comparable(settings, ck["step"]):
             raise PipelineError(f"{ckpt_path}: was written with other settings; delete it to start over "
                                 f"(it has {ck['settings']}, now {settings})")
         nets.load_state_dict(ck["nets"])
@@ -458,7 +480,7 @@ def _warm_start(weights: Path, nets, settings: dict, name: str) -> tuple[int, fl
     rep = json.loads(report_path.read_text())
     if rep.get("name") != name:
         raise PipelineError(f"{weights}: weights of model {rep.get('name')!r}, not {name!r}")
-    if _comparable(rep["settings"]) != _comparable(settings):
+    if _comparable(rep["settings"], rep["step"]) != _comparable(settings, rep["step"]):
         raise PipelineError(f"{weights}: trained with other settings than train_materials, material_network and "
                             f"material_loss now have (they have {rep['settings']}); turn warm_start off")
     shipped, _, _ = load_weights(weights)
