@@ -7,11 +7,14 @@ every renderer is compared with the true image. A global mesh without the cube m
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from hybridscene.core.cameras import Camera, intrinsics_from_fov, look_at
 from hybridscene.core.mesh_io import Mesh
 from hybridscene.ibr import blend
+from hybridscene.ibr.novel_view import METHODS
 from hybridscene.ibr.pvm import PvmMeshParams, TileParams, build_tiles, depth_mesh, read_tiles, write_tiles
 from test_texturing import colour_fn, cube, psnr_of
 
@@ -112,7 +115,15 @@ def test_renderers_match_truth(world):
     r = renderer(world)
     cam = cameras(1, phase=np.pi / 8, prefix="novel")[0]
     ref, g = truth(world["scene"], cam)
+    t0 = time.perf_counter()
     out = r.render(cam)
+    wall = time.perf_counter() - t0
+    # each method's total is its wall time (the shared G-buffer in each): the steps plus what none of them timed
+    totals = [out[k]["seconds"]["total"] for k in METHODS]
+    assert sum(totals) - (len(METHODS) - 1) * out["tm"]["seconds"]["gbuffer"] <= wall
+    for k in METHODS:
+        sec = out[k]["seconds"]
+        assert sec["other"] >= 0 and sec["total"] == pytest.approx(sum(v for s, v in sec.items() if s != "total"))
     m = interior(g["depth"], g["valid"])
     scores = {k: psnr_of(out[k]["image"][m], ref[m]) for k in ("tm", "ulr", "pvm_h", "pvm", "hybrid")}
     print(scores)
@@ -126,8 +137,6 @@ def test_reading_only_the_views_used_gives_the_same_frames(world):
     """A renderer built without images and meshes finds the views a frame uses from the cameras, the global mesh
     and the tiles; with only those loaded every method's frame equals the fully loaded renderer's. Capped by
     max_input_views it names that many (ULR's candidates first) and renders from them; with none loaded it refuses."""
-    from hybridscene.ibr.novel_view import METHODS
-
     full = renderer(world, ulr_candidates=3, layers=1)
     light = renderer(world, ulr_candidates=3, layers=1, images={}, meshes={})
     # Close to one side of the cube, a narrow field of view: the views behind the cube see none of it.

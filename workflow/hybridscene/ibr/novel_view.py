@@ -49,7 +49,7 @@ from .raster import ImageStack, rasterize
 
 METHODS = ("tm", "ulr", "pvm_h", "pvm", "hybrid")
 TIMING_KEYS = ("gbuffer", "voxel_lookup", "tile_sort", "view_layers", "cluster_blend", "spatial_filter",
-               "ulr_blend", "texture", "masking")
+               "ulr_blend", "texture", "masking", "other")
 
 
 @dataclass
@@ -214,7 +214,9 @@ class IbrRenderer:
     def render(self, camera: Camera, methods=METHODS) -> dict:
         """Render ``camera`` with ``methods`` (subset of :data:`METHODS`). Returns {method: {"image" (H, W, 3),
         "hole" (H, W) bool, "seconds" {step: s}}}, plus for the hybrid "mask" (H, W, 3) selection weights
-        (PVM, TM, ULR) and "share" {algorithm: fraction of the frame}, and "gbuffer" (the global mesh's)."""
+        (PVM, TM, ULR) and "share" {algorithm: fraction of the frame}, and "gbuffer" (the global mesh's). The
+        seconds of a method: its steps (:data:`TIMING_KEYS`; the shared G-buffer counted in each), "total" the wall
+        time of the G-buffer and the method, "other" what no step timed."""
         import torch
 
         from ..render.gbuffer import render_gbuffer
@@ -230,6 +232,7 @@ class IbrRenderer:
         out = {"gbuffer": g}
         for m in methods:
             sec = {"gbuffer": t_g}
+            t_m = time.perf_counter()
             if m == "tm":
                 img, ok = frame.tm(torch.nonzero(frame.valid.view(-1)).squeeze(1), sec)
                 out[m] = _finish(img, ok, w, h, sec)
@@ -242,6 +245,10 @@ class IbrRenderer:
                 out[m] = _finish(img, ok, w, h, sec)
             else:
                 out[m] = frame.hybrid(sec)
+            total = t_g + time.perf_counter() - t_m
+            steps = out[m]["seconds"]
+            steps["other"] = max(0.0, total - sum(v for k, v in steps.items() if k != "total"))
+            steps["total"] = total
         return out
 
 
@@ -803,7 +810,7 @@ def _add(sec: dict, key: str, t0: float) -> None:
 
 def _finish(result, ok, w: int, h: int, sec: dict) -> dict:
     """Scatter ((pixel indices, (P, 3) colours), ok (P,)) into a frame; fill the holes (pixels without a colour)
-    from the nearest coloured pixel. Returns {"image", "hole", "seconds" (with "total")}."""
+    from the nearest coloured pixel. Returns {"image", "hole", "seconds" (``sec``)}."""
     from scipy.ndimage import distance_transform_edt
 
     t0 = time.perf_counter()
@@ -820,8 +827,7 @@ def _finish(result, ok, w: int, h: int, sec: dict) -> dict:
         out = out[iy, ix]
     out = np.nan_to_num(np.clip(out, 0.0, None), nan=0.0, posinf=0.0)
     _add(sec, "masking", t0)
-    sec["total"] = float(sum(v for k, v in sec.items() if k != "total"))
-    return {"image": out.astype(np.float32), "hole": hole, "seconds": dict(sec)}
+    return {"image": out.astype(np.float32), "hole": hole, "seconds": sec}
 
 
 def load_inputs(cameras: str, images: str, meshes: str, tiles: str, textured: str, texture: str,
