@@ -333,7 +333,7 @@ train_materials:
   crop: 128
   diffuse_steps: 2000
   specular_steps: 2000
-  diffuse_refine_steps: 2000
+  diffuse_refine_steps: 0
   joint_steps: 1000
   learning_rate: 0.0005
   final_lr_fraction: 0.05

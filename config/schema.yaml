@@ -1513,11 +1513,11 @@ properties:
         minimum: 0
         default: 2000
       diffuse_refine_steps:
-        description: steps of a second diffuse stage after the specular one (the diffuse validation error was still
-          falling at the end of the first)
+        description: 'steps of a second diffuse stage after the specular one (measured: 2000 steps lowered the training
+          loss by a quarter and raised the validation MSE of the diffuse map from 0.0228 to 0.0246, see README)'
         type: integer
         minimum: 0
-        default: 2000
+        default: 0
       joint_steps:
         description: steps of the joint fine-tuning
         type: integer

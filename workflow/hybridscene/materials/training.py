@@ -66,8 +66,9 @@ class TrainParams:
     crop: int = param(128, "crop side, pixels (a multiple of 2**levels)", minimum=16)
     diffuse_steps: int = param(2000, "steps of the diffuse stage", minimum=0)
     specular_steps: int = param(2000, "steps of the specular stage", minimum=0)
-    diffuse_refine_steps: int = param(2000, "steps of a second diffuse stage after the specular one (the diffuse "
-                                      "validation error was still falling at the end of the first)", minimum=0)
+    diffuse_refine_steps: int = param(0, "steps of a second diffuse stage after the specular one (measured: 2000 "
+                                      "steps lowered the training loss by a quarter and raised the validation MSE "
+                                      "of the diffuse map from 0.0228 to 0.0246, see README)", minimum=0)
     joint_steps: int = param(1000, "steps of the joint fine-tuning", minimum=0)
     learning_rate: float = param(5e-4, "Adam learning rate at the start of each stage", exclusive_minimum=0.0)
     final_lr_fraction: float = param(0.05, "the cosine decay ends each stage at this fraction of the rate",
