@@ -148,8 +148,7 @@ def _train_params(**kw):
     from hybridscene.materials.training import TrainParams
 
     base = dict(batch=4, crop=32, diffuse_steps=6, specular_steps=4, diffuse_refine_steps=0, joint_steps=2,
-                learning_rate=2e-3,
-                validate_every=4, checkpoint_every=2, log_every=2, compile_loss=False, cache_mb=100)
+                learning_rate=2e-3, validate_every=4, checkpoint_every=2, log_every=2, compile_loss=False, cache_mb=100)
     base.update(kw)
     return TrainParams(**base)
 
