@@ -47,6 +47,8 @@ TRACK_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular",), "diffuse_r
                   "joint": ("diffuse", "specular", "confidence")}
 MAPS_OF_STAGE = {"diffuse": ("diffuse",), "specular": ("specular", "roughness"), "diffuse_refine": ("diffuse",),
                  "joint": MAPS}
+# The stages that start at a fraction of learning_rate, and the TrainParams field holding it (the others: 1).
+LR_FRACTION_OF_STAGE = {"joint": "joint_lr_fraction", "diffuse_refine": "refine_lr_fraction"}
 # Channels of a loaded view, (C, H, W) float16: inputs then ground truth.
 LAYOUT = {"image": (0, 3), "min": (3, 6), "median": (6, 9), "max": (9, 12), "depth": (12, 13),
           "normal_cam": (13, 16), "valid": (16, 17), "diffuse": (17, 20), "specular": (20, 23),
@@ -224,7 +226,7 @@ def learning_rate(step_in_stage: int, length: int, params: TrainParams, stage: s
     stage, ``refine_lr_fraction`` in diffuse_refine) to ``final_lr_fraction`` of it over the stage."""
     f = params.final_lr_fraction + (1 - params.final_lr_fraction) * 0.5 * (1 + math.cos(math.pi * step_in_stage
                                                                                         / max(length, 1)))
-    start = {"joint": params.joint_lr_fraction, "diffuse_refine": params.refine_lr_fraction}.get(stage, 1.0)
+    start = getattr(params, LR_FRACTION_OF_STAGE[stage]) if stage in LR_FRACTION_OF_STAGE else 1.0
     return params.learning_rate * start * f
 
 
@@ -336,7 +338,7 @@ def _comparable(settings: dict, step: int) -> dict:
             schedule.append([s, length])
         start += length
     stages = {s for s, _ in schedule}
-    for s, key in (("joint", "joint_lr_fraction"), ("diffuse_refine", "refine_lr_fraction")):
+    for s, key in LR_FRACTION_OF_STAGE.items():
         if s not in stages:
             train.pop(key)
     train.pop("warm_start")
