@@ -54,9 +54,55 @@ def test_errors_against_hand_computed_values():
                  {"diffuse": 0.4, "specular": 0.0, "roughness": 0.0, "pixels": 3}])["diffuse"] == pytest.approx(0.325)
     empty = ErrorSums()
     empty.add(est, truth, np.zeros((2, 2), bool))
-    assert empty.result() == {"diffuse": None, "specular": None, "roughness": None, "pixels": 0}
+    assert empty.result() == {"diffuse": None, "specular": None, "roughness": None, "pixels": 0,
+                              "diffuse_scaled": None, "diffuse_balanced": None, "diffuse_scale": None,
+                              "diffuse_gains": None}
     with pytest.raises(ValueError, match="shape"):
         ErrorSums().add(est, _maps(np.zeros((3, 2, 3)), np.zeros((3, 2, 3)), np.zeros((3, 2))), mask)
+
+
+def test_rescaled_diffuse_error_takes_out_one_factor_per_scene():
+    rng = np.random.default_rng(3)
+    truth_a = _maps(rng.uniform(0.1, 0.9, (4, 5, 3)), np.zeros((4, 5, 3)), np.zeros((4, 5)))
+    truth_b = _maps(rng.uniform(0.1, 0.9, (3, 5, 3)), np.zeros((3, 5, 3)), np.zeros((3, 5)))
+    mask_a, mask_b = np.ones((4, 5), bool), rng.uniform(size=(3, 5)) < 0.7
+    # Scene a: twice too bright; scene b: too dark, and too blue.
+    est_a = _maps(2.0 * truth_a.diffuse, truth_a.specular, truth_a.roughness)
+    est_b = _maps(truth_b.diffuse * [0.5, 0.5, 0.8], truth_b.specular, truth_b.roughness)
+    ra, rb = ErrorSums(), ErrorSums()
+    ra.add(est_a, truth_a, mask_a)
+    rb.add(est_b, truth_b, mask_b)
+    a, b = ra.result(), rb.result()
+    assert a["diffuse"] == pytest.approx(np.mean(truth_a.diffuse ** 2))
+    assert a["diffuse_scale"] == pytest.approx(0.5) and a["diffuse_scaled"] == pytest.approx(0.0, abs=1e-12)
+    assert a["diffuse_gains"] == pytest.approx([0.5] * 3)
+    assert b["diffuse_gains"] == pytest.approx([2.0, 2.0, 1.25])
+    assert b["diffuse_balanced"] == pytest.approx(0.0, abs=1e-12)
+    # One factor for b: the least-squares one, checked against a direct search.
+    d, t = est_b.diffuse[mask_b], truth_b.diffuse[mask_b]
+    grid = np.linspace(1.0, 2.5, 30001)
+    best = min(np.mean((g * d - t) ** 2) for g in grid)
+    assert b["diffuse_scaled"] == pytest.approx(best, rel=1e-6)
+    assert 0 < b["diffuse_scaled"] < b["diffuse"]
+    # Pooled over the scenes: each keeps its own factor.
+    pooled = pool([a, b])
+    assert pooled["diffuse_scaled"] == pytest.approx(b["diffuse_scaled"] * b["pixels"] / (a["pixels"] + b["pixels"]))
+    assert pooled["diffuse_balanced"] == pytest.approx(0.0, abs=1e-12)
+    # Views of one scene share the factor: added view by view, as the stage does, they give the same result.
+    split = ErrorSums()
+    for rows in (slice(0, 2), slice(2, 4)):
+        part = ErrorSums()
+        part.add(_maps(est_a.diffuse[rows], est_a.specular[rows], est_a.roughness[rows]),
+                 _maps(truth_a.diffuse[rows], truth_a.specular[rows], truth_a.roughness[rows]), mask_a[rows])
+        split.merge(part)
+    whole = split.result()
+    assert whole.pop("diffuse_gains") == pytest.approx(a["diffuse_gains"])
+    assert whole == pytest.approx({k: v for k, v in a.items() if k != "diffuse_gains"})
+    # An all-zero estimate: factor 0, the error is the truth's energy.
+    zero = ErrorSums()
+    zero.add(_maps(np.zeros((4, 5, 3)), truth_a.specular, truth_a.roughness), truth_a, mask_a)
+    z = zero.result()
+    assert z["diffuse_scale"] == 0.0 and z["diffuse_scaled"] == pytest.approx(z["diffuse"])
 
 
 def test_constant_baseline_is_the_pixel_mean():
@@ -256,10 +302,15 @@ def test_stage_on_a_held_out_tiny_configuration(tiny_dataset, tiny_weights, tmp_
     report.main(scenes=[str(out / "eval_000.json")], report=str(tmp_path / "materials.json"),
                 table=str(tmp_path / "materials.md"), plot=str(tmp_path / "materials.png"), params=NoParams())
     summary = read_json(tmp_path / "materials.json")
-    assert summary["overall"]["atlas"]["all"]["ours"] == rep["atlas"]["all"]["ours"]
+    # One scene: the pooled errors are its own (the factors stay per scene, in by_scene).
+    pooled, own = summary["overall"]["atlas"]["all"]["ours"], rep["atlas"]["all"]["ours"]
+    assert pooled == {k: own[k] for k in pooled} and set(pooled) >= {"diffuse", "diffuse_scaled", "pixels"}
+    assert own["diffuse_scaled"] <= own["diffuse"] and own["diffuse_balanced"] <= own["diffuse_scaled"]
+    assert summary["by_scene"]["eval_000"]["atlas"]["all"]["ours"]["diffuse_scale"] == own["diffuse_scale"]
     assert "ours_minus_texture_db_modified_lighting" in summary["goals"]["rerender"]
     table = (tmp_path / "materials.md").read_text()
     assert "| Ours Im. |" in table and "Veach Ajar" in table and "Re-rendering" in table
+    assert "Diffuse MSE after rescaling" in table
     assert (tmp_path / "materials.png").stat().st_size > 10000
 
 

@@ -34,6 +34,10 @@ from ..core.params import param
 
 MAPS = ("diffuse", "specular", "roughness")
 SUBSETS = ("all", "glossy")
+# Of a set of pixels (one scene's views, its atlas), the diffuse MSE after the least-squares rescaling of the
+# estimate by one factor and by one factor per channel, and those factors (ErrorSums.result).
+SCALED_ERRORS = ("diffuse_scaled", "diffuse_balanced", "diffuse_scale", "diffuse_gains")
+POOLED = (*MAPS, "diffuse_scaled", "diffuse_balanced")  # pooled over scenes by pixel count (pool)
 # Methods of the report, in its order: the method, its ablation without the reprojected statistics (No RP), the
 # method's per-view maps before the merge (Ours Im.) and No RP's, the median-colour atlas as an all-diffuse asset
 # (Texture) and the training set's mean maps everywhere (constant).
@@ -132,11 +136,14 @@ def glossy_mask(truth, params: EvaluateMaterialsParams) -> np.ndarray:
 
 
 class ErrorSums:
-    """Sums of squared errors per map and the pixel count, over the masks of every :meth:`add`."""
+    """Sums of squared errors per map and the pixel count, over the masks of every :meth:`add`; for the diffuse
+    map also the per-channel sums of estimate x truth, estimate^2 and truth^2, from which :meth:`result` gives
+    the error left after the least-squares rescaling of the estimate (:data:`SCALED_ERRORS`)."""
 
     def __init__(self):
         self.sse = dict.fromkeys(MAPS, 0.0)
         self.n = 0
+        self.products = np.zeros((3, 3))  # rows: sum e t, sum e^2, sum t^2 of the diffuse map; columns R, G, B
 
     def add(self, estimate, truth, mask: np.ndarray) -> None:
         """Add the pixels of the (H, W) bool ``mask`` of the maps ``estimate`` against ``truth`` (same shapes)."""
@@ -145,18 +152,38 @@ class ErrorSums:
             e, t = np.asarray(getattr(estimate, name)), np.asarray(getattr(truth, name))
             if e.shape != t.shape or e.shape[:mask.ndim] != mask.shape:
                 raise ValueError(f"{name}: estimate of shape {e.shape}, truth {t.shape}, mask {mask.shape}")
-            d = e[mask].astype(np.float64) - t[mask].astype(np.float64)
+            e, t = e[mask].astype(np.float64), t[mask].astype(np.float64)
+            d = e - t
             self.sse[name] += float(np.sum(d * d)) / (d.shape[1] if d.ndim == 2 else 1)
+            if name == "diffuse":
+                self.products += [np.sum(e * t, axis=0), np.sum(e * e, axis=0), np.sum(t * t, axis=0)]
         self.n += int(mask.sum())
 
     def merge(self, other: ErrorSums) -> None:
         for name in MAPS:
             self.sse[name] += other.sse[name]
         self.n += other.n
+        self.products += other.products
 
     def result(self) -> dict:
-        """{"diffuse", "specular", "roughness": MSE (None without pixels), "pixels": count}."""
-        return {**{k: (self.sse[k] / self.n if self.n else None) for k in MAPS}, "pixels": self.n}
+        """{"diffuse", "specular", "roughness": MSE (None without pixels), "pixels": count, and the diffuse map
+        rescaled by least squares over all the pixels added: "diffuse_scaled" its MSE after one factor
+        ("diffuse_scale": the factor), "diffuse_balanced" after one factor per channel ("diffuse_gains")}.
+
+        Rescaling the estimate by s changes the squared error sum e t, e^2, t^2 into t^2 - 2 s e t + s^2 e^2,
+        least at s = (e t) / (e^2): the error with the albedo's overall level (one factor) or also its colour
+        (one per channel) taken from the truth, what single-illumination photos cannot tell from the light's
+        strength and colour. An all-zero estimate keeps factor 0 (its error is the truth's energy)."""
+        et, ee, tt = self.products
+        gains = np.where(ee > 0, et / np.maximum(ee, 1e-300), 0.0)
+        scale = float(et.sum() / ee.sum()) if ee.sum() > 0 else 0.0
+        scaled = max(float(tt.sum() - scale * et.sum()), 0.0) / 3  # t^2 - s e t at the optimum, channel mean
+        balanced = float(np.maximum(tt - gains * et, 0.0).sum()) / 3
+        out = {**{k: (self.sse[k] / self.n if self.n else None) for k in MAPS}, "pixels": self.n}
+        if not self.n:
+            return {**out, **dict.fromkeys(SCALED_ERRORS)}
+        return {**out, "diffuse_scaled": scaled / self.n, "diffuse_balanced": balanced / self.n,
+                "diffuse_scale": scale, "diffuse_gains": gains.tolist()}
 
 
 class MaterialErrors:
@@ -186,9 +213,12 @@ class MaterialErrors:
 
 
 def pool(results: list[dict]) -> dict:
-    """Pool {map: MSE, "pixels"} entries over all their pixels (MSE weighted by the pixel counts)."""
+    """Pool {map: MSE, "pixels"} entries over all their pixels (MSE weighted by the pixel counts), and the
+    rescaled diffuse errors (:data:`POOLED`) where every entry has them: each entry's own factor (one scene's),
+    so the pooled value is the error after one factor per scene."""
     n = sum(r["pixels"] for r in results)
-    return {**{k: (sum(r[k] * r["pixels"] for r in results if r["pixels"]) / n if n else None) for k in MAPS},
+    keys = [k for k in POOLED if all(k in r for r in results)]
+    return {**{k: (sum(r[k] * r["pixels"] for r in results if r["pixels"]) / n if n else None) for k in keys},
             "pixels": n}
 
 
@@ -377,6 +407,28 @@ def _f(v, fmt="{:.4f}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
+def scaled_diffuse_lines(report: dict) -> list[str]:
+    """Markdown: the diffuse MSE (all pixels) as measured, after one least-squares factor per scene and after one
+    per channel and scene (:meth:`ErrorSums.result`), pooled, and each scene's factor; [] for reports without
+    them."""
+    first = report["overall"]["view"]["all"]
+    if not first or any("diffuse_scaled" not in e for e in first.values()):
+        return []
+    lines = ["## Diffuse MSE after rescaling (all pixels)", "",
+             "The albedo's overall level and colour are what photos under one unknown lighting cannot tell from the "
+             "light's strength and colour: the MSE after the one factor per scene (then one per channel) that fits "
+             "the estimate to the truth best (least squares) separates that from the rest of the error.", "",
+             "| level | method | D | D, one factor per scene | D, one per channel | factor per scene |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for level in ("view", "atlas"):
+        for m, e in report["overall"][level]["all"].items():
+            factors = ", ".join(_f(s[level]["all"][m].get("diffuse_scale"), "{:.3f}")
+                                for s in report["by_scene"].values() if m in s[level]["all"])
+            lines.append(f"| {level} | {LABELS.get(m, m)} | {_f(e['diffuse'])} | {_f(e.get('diffuse_scaled'))} | "
+                         f"{_f(e.get('diffuse_balanced'))} | {factors} |")
+    return lines + [""]
+
+
 def markdown_report(report: dict) -> str:
     """The report's tables (MSE per level and subset, re-rendering, seconds, goals) as Markdown."""
     lines = [f"# Material estimation: {', '.join(report['scenes'])}", "",
@@ -412,6 +464,7 @@ def markdown_report(report: dict) -> str:
                 lines.append(f"| {scene} | {level} | {LABELS.get(m, m)} | {_f(e['diffuse'])} | {_f(e['specular'])} | "
                              f"{_f(e['roughness'])} |")
     lines.append("")
+    lines += scaled_diffuse_lines(report)
     if "rerender" in report:
         shown = evaluated_methods(models, RERENDER_METHODS)
         lines += ["## Re-rendering (Mitsuba, the true mesh; sRGB after one exposure per lighting)", "",
