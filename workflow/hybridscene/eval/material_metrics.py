@@ -10,7 +10,9 @@ The error of one map is its mean squared error over the pixels (texels) of a mas
 :class:`ErrorSums` accumulates squared errors and counts, so the MSE of several views, or of several scenes, is
 pooled over all their pixels (each pixel counts once, not each view). Errors are reported on every pixel of the
 mask (``all``) and on its glossy pixels (``glossy``: true specular luminance above ``glossy_specular`` and true
-roughness below ``glossy_roughness``).
+roughness below ``glossy_roughness``). The diffuse error is also given after the least-squares rescaling of
+the estimate by one factor per scene, and by one per channel (:meth:`ErrorSums.result`): the albedo's overall level
+and colour, which photos under one unknown lighting do not determine, taken apart from the rest.
 
 Where the maps come from (the stage script): per view (``view``) the per-view maps of the networks (``ours_im``,
 ``no_rp_im``), or an atlas looked up at the view's G-buffer of the true mesh (``ours``, ``no_rp``, ``texture``:
