@@ -247,6 +247,7 @@ dataset:
   count: 48
   eval_count: 8
   eval_rooms: [bedroom]
+  train_rooms: [studio, living_l, loft, corridor, gallery]
   views: 40
   width: 320
   height: 192
@@ -265,6 +266,7 @@ dataset_tiny:
   count: 2
   eval_count: 1
   eval_rooms: [bedroom]
+  train_rooms: [studio, living_l, loft, corridor, gallery]
   views: 3
   width: 64
   height: 40

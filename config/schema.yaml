@@ -1041,6 +1041,12 @@ properties:
         items:
           type: string
         default: [bedroom]
+      train_rooms:
+        description: base rooms the training configurations cycle through, in this order (none of eval_rooms)
+        type: array
+        items:
+          type: string
+        default: [studio, living_l, loft, corridor, gallery]
       views:
         description: views per configuration, on one camera path
         type: integer
@@ -1139,6 +1145,12 @@ properties:
         items:
           type: string
         default: [bedroom]
+      train_rooms:
+        description: base rooms the training configurations cycle through, in this order (none of eval_rooms)
+        type: array
+        items:
+          type: string
+        default: [studio, living_l, loft, corridor, gallery]
       views:
         description: views per configuration, on one camera path
         type: integer

@@ -28,10 +28,10 @@ def test_names_and_split_disjoint_by_base_room():
     rooms = {split: {D.make_configuration(params, n)["dataset"]["base_room"] for n in names[split]}
              for split in ("train", "eval")}
     assert rooms["eval"] == {"bedroom"} and not rooms["train"] & rooms["eval"]
-    assert rooms["train"] == set(BASE_ROOMS) - {"bedroom"} and len(rooms["train"]) >= 5
-    other = replace(params, eval_rooms=["loft", "corridor"])
-    train = {D.make_configuration(other, n)["dataset"]["base_room"] for n in names["train"]}
-    assert not train & {"loft", "corridor"}
+    assert rooms["train"] == set(params.train_rooms) and len(rooms["train"]) >= 5
+    other = replace(params, eval_rooms=["loft", "corridor"], train_rooms=["studio", "office", "hall"])
+    train = [D.make_configuration(other, n)["dataset"]["base_room"] for n in names["train"]]
+    assert train[:4] == ["studio", "office", "hall", "studio"]  # the training rooms in their order
     seeds = {split: {D.make_configuration(params, n)["dataset"]["seed"] for n in names[split]} for split in rooms}
     assert not seeds["train"] & seeds["eval"] and len(seeds["train"]) == 20
 
@@ -47,7 +47,9 @@ def test_configuration_seeded_and_independent_of_count():
 
 @pytest.mark.parametrize("change, message", [
     ({"eval_rooms": ["attic"]}, "unknown base room"),
-    ({"eval_rooms": list(BASE_ROOMS)}, "no room is left for training"),
+    ({"train_rooms": ["studio", "attic"]}, "train_rooms: unknown base room"),
+    ({"eval_rooms": ["bedroom", "loft"]}, "share \\['loft'\\]"),
+    ({"train_rooms": []}, "at least one room in dataset.train_rooms"),
     ({"eval_rooms": []}, "needs at least one room"),
     ({"objects": (5, 2)}, "min <= max"),
     ({"count": 0, "eval_count": 0}, "no configuration"),
@@ -87,8 +89,9 @@ def _room_faces(scene):
 @pytest.mark.parametrize("room", sorted(BASE_ROOMS))
 def test_every_base_room_builds_closed_inward_geometry(room):
     """Each base room: consistent winding, room surfaces facing inwards, objects inside, cameras in free space."""
-    params = replace(TINY, count=10)  # training configurations cycle through the training rooms in order
-    name = "eval_000" if room == "bedroom" else f"train_{D.train_rooms(params).index(room):03d}"
+    rooms = [r for r in BASE_ROOMS if r != "bedroom"]  # training configurations cycle through them in order
+    params = replace(TINY, count=len(rooms), train_rooms=rooms)
+    name = "eval_000" if room == "bedroom" else f"train_{rooms.index(room):03d}"
     desc = D.make_configuration(params, name)
     assert desc["dataset"]["base_room"] == room
     scene = build_toy_scene(desc, 0)

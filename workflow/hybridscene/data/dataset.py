@@ -7,8 +7,9 @@ A configuration is a scene description (the toy scene's format, built by
 * names: ``train_000``, ... (``count`` of them) and ``eval_000``, ... (``eval_count``); their seeds come from
   ``SeedSequence([seed, split, index])`` (split 0 train, 1 eval), so raising ``count`` adds configurations and
   leaves the others as they were;
-* the base room (:mod:`hybridscene.data.rooms`): training configurations cycle through the rooms not in
-  ``eval_rooms``, evaluation configurations through ``eval_rooms``, so no evaluation room is ever trained on;
+* the base room (:mod:`hybridscene.data.rooms`): training configurations cycle through ``train_rooms``,
+  evaluation configurations through ``eval_rooms``; the two may not share a room, so no evaluation room is ever
+  trained on;
 * objects (boxes, cylinders, spheres, some stacked on boxes) placed clear of the walls, of each other, of the
   doors and of the camera path; library materials (:mod:`hybridscene.data.material_library`) on every surface;
   0-2 area lights under the ceiling, 0-2 point lights and an outdoor environment with or without a sun;
@@ -47,6 +48,9 @@ class DatasetParams:
     count: int = param(48, "training configurations (train_000 ...)", minimum=0)
     eval_count: int = param(8, "evaluation configurations (eval_000 ...), from the eval_rooms only", minimum=0)
     eval_rooms: list[str] = param(["bedroom"], "base rooms kept for evaluation, never used for training")
+    train_rooms: list[str] = param(["studio", "living_l", "loft", "corridor", "gallery"],
+                                   "base rooms the training configurations cycle through, in this order (none "
+                                   "of eval_rooms)")
     views: int = param(40, "views per configuration, on one camera path", minimum=2)
     width: int = param(320, "image width, pixels", minimum=8)
     height: int = param(192, "image height, pixels", minimum=8)
@@ -68,12 +72,16 @@ class DatasetParams:
 
 def check_params(params: DatasetParams) -> None:
     """Clear errors for degenerate dataset settings (unknown or all rooms held out, bad object range)."""
-    unknown = sorted(set(params.eval_rooms) - set(BASE_ROOMS))
-    if unknown:
-        raise PipelineError(f"dataset.eval_rooms: unknown base room(s) {unknown}; known: {', '.join(BASE_ROOMS)}")
-    if params.count > 0 and not train_rooms(params):
-        raise PipelineError(f"dataset.eval_rooms holds out every base room ({', '.join(BASE_ROOMS)}): "
-                            "no room is left for training")
+    for key in ("eval_rooms", "train_rooms"):
+        unknown = sorted(set(getattr(params, key)) - set(BASE_ROOMS))
+        if unknown:
+            raise PipelineError(f"dataset.{key}: unknown base room(s) {unknown}; known: {', '.join(BASE_ROOMS)}")
+    both = sorted(set(params.train_rooms) & set(params.eval_rooms))
+    if both:
+        raise PipelineError(f"dataset.train_rooms and dataset.eval_rooms share {both}: an evaluation room is "
+                            "never trained on")
+    if params.count > 0 and not params.train_rooms:
+        raise PipelineError("dataset.count > 0 needs at least one room in dataset.train_rooms")
     if params.eval_count > 0 and not params.eval_rooms:
         raise PipelineError("dataset.eval_count > 0 needs at least one room in dataset.eval_rooms")
     lo, hi = params.objects
@@ -103,10 +111,6 @@ def all_configurations(params: DatasetParams) -> list[str]:
 def view_names(params: DatasetParams) -> list[str]:
     """The views of every configuration: ``view_000`` ... (the camera rig's names)."""
     return [f"view_{i:03d}" for i in range(params.views)]
-
-
-def train_rooms(params: DatasetParams) -> list[str]:
-    return [r for r in BASE_ROOMS if r not in params.eval_rooms]
 
 
 def configuration_names(params: DatasetParams) -> dict[str, list[str]]:
@@ -350,9 +354,9 @@ def make_configuration(params: DatasetParams, name: str, dataset: str = "dataset
     ``dataset`` {"name", "configuration", "split", "base_room", "seed", "main", "exposure_key"}."""
     check_params(params)
     split, index = parse_name(name)
-    rooms = train_rooms(params) if split == "train" else list(params.eval_rooms)
+    rooms = list(params.train_rooms if split == "train" else params.eval_rooms)
     if not rooms:
-        raise PipelineError(f"configuration {name}: no base room for the {split} split (dataset.eval_rooms)")
+        raise PipelineError(f"configuration {name}: no base room for the {split} split (dataset.{split}_rooms)")
     seq = np.random.SeedSequence([params.seed, SPLITS.index(split), index])
     rng = np.random.default_rng(seq)
     base = rooms[index % len(rooms)]

@@ -38,6 +38,24 @@ BASE_ROOMS: dict[str, dict] = {
     "bedroom": {"footprint": [(0, 0), (3.8, 0), (3.8, 3.3), (0, 3.3)], "main": (0, 0, 3.8, 3.3),
                 "height": (2.4, 2.6),
                 "openings": [(1, "window", 0.5, 1.2), (3, "door", 0.3, 0.9)]},
+    # Rooms added on 2026-12-25 (dataset.train_rooms lists which the training configurations use).
+    "office": {"footprint": [(0, 0), (4.4, 0), (4.4, 3.1), (0, 3.1)], "main": (0, 0, 4.4, 3.1),
+               "height": (2.5, 2.8),
+               "openings": [(0, "window", 0.3, 1.2), (0, "window", 0.72, 1.2), (2, "door", 0.85, 0.9)]},
+    "bathroom": {"footprint": [(0, 0), (3.2, 0), (3.2, 2.7), (0, 2.7)], "main": (0, 0, 3.2, 2.7),
+                 "height": (2.3, 2.5),
+                 "openings": [(1, "window", 0.6, 0.7), (2, "door", 0.25, 0.8)]},
+    "study_l": {"footprint": [(0, 0), (4.6, 0), (4.6, 2.9), (2.6, 2.9), (2.6, 4.4), (0, 4.4)],
+                "main": (0, 0, 4.6, 2.9), "height": (2.4, 2.7),
+                "openings": [(1, "window", 0.5, 1.1), (4, "door", 0.5, 0.9), (5, "window", 0.4, 1.0)]},
+    "hall": {"footprint": [(0, 0), (6.2, 0), (6.2, 6.0), (0, 6.0)], "main": (0, 0, 6.2, 6.0),
+             "height": (3.0, 3.5),
+             "openings": [(0, "large_window", 0.5, 2.6), (1, "window", 0.5, 1.4), (2, "door", 0.3, 1.2),
+                          (3, "door", 0.7, 0.9)]},
+    "kitchen_u": {"footprint": [(0, 0), (5.4, 0), (5.4, 4.2), (3.8, 4.2), (3.8, 2.4), (1.6, 2.4), (1.6, 4.2),
+                                (0, 4.2)], "main": (0, 0, 5.4, 2.4), "height": (2.5, 2.8),
+                  "openings": [(0, "window", 0.5, 1.8), (2, "window", 0.5, 0.9), (6, "window", 0.5, 0.9),
+                               (7, "door", 0.5, 0.9)]},
 }
 
 WALL_END_MARGIN_M = 0.15  # openings stay this far from the wall's ends
