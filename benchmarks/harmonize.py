@@ -25,22 +25,22 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
+sys.path.insert(0, str(REPO / "tests"))
 
 from capture_sfm import write_table  # noqa: E402
+from conftest import load_stage_module  # noqa: E402
 from hybridscene.appearance.harmonize import HarmonizeParams, harmonize_image, interpolate_vertex_values  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
 from hybridscene.core.image_io import read_ground_truth, read_rgb, read_texture  # noqa: E402
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
 from hybridscene.core.threads import set_threads  # noqa: E402
-from hybridscene.eval.harmonization_metrics import (EvaluateHarmonizeParams, HarmonizationErrors,  # noqa: E402
-                                                     true_highlights, truth_in_view)
+from hybridscene.eval.harmonization_metrics import EvaluateHarmonizeParams, HarmonizationErrors  # noqa: E402
 from hybridscene.eval.image_metrics import render_textured  # noqa: E402
 
 
 def prepare(scene_dir: Path, n_views: int):
     """Per view (evenly spread over the registered views): camera, raw image, rendered texture, valid, spread,
     truth."""
-    from hybridscene.appearance.view_statistics import StatsParams, view_statistics
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
 
@@ -64,6 +64,7 @@ def prepare(scene_dir: Path, n_views: int):
         return true_views[name]
 
     metric_params = EvaluateHarmonizeParams()
+    evaluate = load_stage_module("evaluate_harmonization")
     views = []
     for cam in cams:
         g = render_gbuffer(scene, cam)
@@ -73,13 +74,8 @@ def prepare(scene_dir: Path, n_views: int):
             refs[passes] = (rendered[..., :3], covered & (rendered[..., 3] >= 0.5) if tex.seen is not None
                             else covered)
         spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
-        gt = true_view(cam.name)
-        # the true highlights as evaluate_harmonization finds them: against the median over the true views
-        stats, _ = view_statistics(true_mesh, list(true_cams.values()), cam.name, lambda n: true_view(n).radiance,
-                                   StatsParams(mesh_source="ground_truth"))
-        highlight = true_highlights(gt.radiance, stats.median, gt.valid & (stats.count > 0), metric_params)
-        truth = truth_in_view(true_scene, true_cams[cam.name], cam, gt.radiance, gt.depth, gt.valid, gt.specular,
-                              gt.roughness, metric_params.depth_tolerance, highlight)
+        # the truth and its highlights as evaluate_harmonization finds them
+        truth = evaluate.view_truth(true_mesh, true_scene, true_cams, cam, true_view, metric_params)
         views.append((cam, read_rgb(scene_dir / "mvs/images" / f"{cam.name}.exr", cam), refs, spread, truth))
         print(f"prepared {cam.name}", flush=True)
     return views

@@ -30,6 +30,19 @@ log = logging.getLogger(__name__)
 METHODS = ("raw", "baseline", "ours")
 
 
+def view_truth(true_surface, true_scene, true_cams: dict, cam, true_view, params: Params) -> dict:
+    """The ground truth of view ``cam`` in its camera (:func:`truth_in_view`'s dict, with ``highlight``): the true
+    highlights are the view's true radiance against the median over all true views that see each point.
+    ``true_surface``: the true mesh, ``true_scene`` its ``mesh_scene``; ``true_cams``: name -> true camera;
+    ``true_view(name)``: the true view's :func:`read_ground_truth` maps."""
+    gt = true_view(cam.name)
+    stats, _ = view_statistics(true_surface, list(true_cams.values()), cam.name, lambda n: true_view(n).radiance,
+                               StatsParams(mesh_source="ground_truth"))
+    highlight = true_highlights(gt.radiance, stats.median, gt.valid & (stats.count > 0), params)
+    return truth_in_view(true_scene, true_cams[cam.name], cam, gt.radiance, gt.depth, gt.valid, gt.specular,
+                         gt.roughness, params.depth_tolerance, highlight)
+
+
 def main(cameras: str, true_cameras: str, true_mesh: str, textured: str, texture_report: str, rebaked_report: str,
          raw: str, baseline: str, ours: str, masks: str, infos: str, truth: str, report: str, table: str, plot: str,
          rebaked_source: str, params: Params) -> None:
@@ -59,19 +72,10 @@ def main(cameras: str, true_cameras: str, true_mesh: str, textured: str, texture
             gts[name] = read_ground_truth(Path(truth) / f"{name}.exr", true_cams[name])
         return gts[name]
 
-    def true_radiance(name):  # (H, W, 3) linear
-        return true_view(name).radiance
-
     n_highlight = 0
     for k, cam in enumerate(cams):
-        gt = true_view(cam.name)
-        # The view's highlights: its true radiance against the median over the true views that see each point.
-        stats, _ = view_statistics(true_surface, list(true_cams.values()), cam.name, true_radiance,
-                                   StatsParams(mesh_source="ground_truth"))
-        highlight = true_highlights(gt.radiance, stats.median, gt.valid & (stats.count > 0), params)
-        n_highlight += int(highlight.sum())
-        t = truth_in_view(scene, true_cams[cam.name], cam, gt.radiance, gt.depth, gt.valid, gt.specular,
-                          gt.roughness, params.depth_tolerance, highlight)
+        t = view_truth(true_surface, scene, true_cams, cam, true_view, params)
+        n_highlight += int(t["highlight"].sum())
         images = {m: read_rgb(folders[m] / f"{cam.name}.exr", cam) for m in METHODS}
         mask = read_vd(Path(masks) / f"{cam.name}.exr", cam) > 0.5
         errors.add(cam.name, t, images, mask)
