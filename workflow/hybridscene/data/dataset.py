@@ -71,7 +71,8 @@ class DatasetParams:
 
 
 def check_params(params: DatasetParams) -> None:
-    """Clear errors for degenerate dataset settings (unknown or all rooms held out, bad object range)."""
+    """Clear errors for degenerate dataset settings (unknown rooms, train and eval rooms shared or missing, bad
+    object range)."""
     for key in ("eval_rooms", "train_rooms"):
         unknown = sorted(set(getattr(params, key)) - set(BASE_ROOMS))
         if unknown:
