@@ -15,7 +15,8 @@ error by the number of views that saw each texel.
     .venv/bin/snakemake --cores 2 results/dataset/eval_00{0,1}/stats/view_000.exr   # the inputs
     .venv/bin/python benchmarks/material_merge.py [--dataset dataset] [--configs eval_000 eval_001]
 
-Writes ``results/<dataset>/report/benchmark_material_merge.{json,md,png}``; about 5 minutes on 2 cores.
+Writes ``results/<dataset>/report/benchmark_material_merge.{json,md,png}`` and
+``benchmark_material_merge_coverage.md``; about 3 minutes on 2 idle cores.
 """
 
 from __future__ import annotations
@@ -132,13 +133,15 @@ def main(argv=None) -> None:
     evaluate = load_stage_module("evaluate_materials")
     scenes = [scene_samples(root, c, nets, net_params, device, evaluate) for c in args.configs]
 
-    rows = []
+    rows, stage_values = [], []  # stage_values: per scene the stage variant's (VARIANTS[0]) texel values
     for how, k in VARIANTS:
         atlas_err, view_err = ErrorSums(), ErrorSums()
         for s in scenes:
             smp = s["samples"]
             seen = smp.views > 0
             values = combine(kept(smp.buffer, k), how)
+            if (how, k) == VARIANTS[0]:
+                stage_values.append(values)
             atlas_err.add(as_maps(values[seen]), as_maps(s["true"][seen]), np.ones(int(seen.sum()), bool))
             atlas = as_maps(fill_unseen(smp.to_atlas(values), smp.to_atlas(seen, False)))
             for cam in s["cams"]:
@@ -152,11 +155,10 @@ def main(argv=None) -> None:
     by_coverage = []
     for lo, hi in COVERAGE_BINS:
         e, n_seen, n = ErrorSums(), 0, 0
-        for s in scenes:
+        for s, values in zip(scenes, stage_values):
             smp = s["samples"]
             seen = smp.views > 0
             sel = (smp.views >= lo) & (smp.views <= hi)
-            values = combine(kept(smp.buffer, VARIANTS[0][1]), VARIANTS[0][0])
             e.add(as_maps(values[sel]), as_maps(s["true"][sel]), np.ones(int(sel.sum()), bool))
             n_seen, n = n_seen + int(seen.sum()), n + int(sel.sum())
         r = e.result()
@@ -169,11 +171,8 @@ def main(argv=None) -> None:
     md = report / "benchmark_material_merge.md"
     write_table(md, rows, list(rows[0]), f"Merge variants on {', '.join(args.configs)} (ours, shipped weights): "
                 "atlas MSE on the seen texels, per-view MSE of the atlas looked up through the views")
-    coverage_md = report / "benchmark_material_merge_coverage.md"
-    write_table(coverage_md, by_coverage, list(by_coverage[0]),
+    write_table(report / "benchmark_material_merge_coverage.md", by_coverage, list(by_coverage[0]),
                 "The stage's merge (median of the 16 largest-footprint views): atlas MSE by views per texel")
-    md.write_text(md.read_text() + "\n" + coverage_md.read_text())
-    coverage_md.unlink()
     plot(report / "benchmark_material_merge.png", rows, by_coverage)
 
 
