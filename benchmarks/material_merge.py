@@ -10,13 +10,16 @@ views, the weighted median and mean (weights cos / z^2), and a lower quantile of
 highlight shows in few views: is a low roughness estimate the evidence to keep?). Errors as ``evaluate_materials``
 pools them: MSE on the texels some view saw against the true atlas, and per view on the pixels the truth, the
 statistics and the mesh call surface with the atlas looked up through the view. Also the stage variant's atlas
-error by the number of views that saw each texel.
+error by the number of views that saw each texel, and by part of each scene (a room surface or an object: its
+library material and class, its share of the seen texels and of the scene's squared error, the true and merged
+means).
 
     .venv/bin/snakemake --cores 2 results/dataset/eval_00{0,1}/stats/view_000.exr   # the inputs
     .venv/bin/python benchmarks/material_merge.py [--dataset dataset] [--configs eval_000 eval_001]
 
-Writes ``results/<dataset>/report/benchmark_material_merge.{json,md,png}`` and
-``benchmark_material_merge_coverage.md``; about 3 minutes on 2 idle cores.
+Writes ``results/<dataset>/report/benchmark_material_merge.{json,md,png}``,
+``benchmark_material_merge_coverage.md`` and ``benchmark_material_merge_parts.md``; about 3 minutes on 2 idle
+cores.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from capture_sfm import write_table  # noqa: E402
 from conftest import load_stage_module  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
 from hybridscene.core.image_io import read_ground_truth, read_statistics  # noqa: E402
+from hybridscene.core.material_classes import MATERIAL_CLASSES  # noqa: E402
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
 from hybridscene.core.threads import set_threads, torch_device  # noqa: E402
 from hybridscene.data.scenes import resolve_description  # noqa: E402
@@ -75,9 +79,23 @@ def combine(buffer: SampleBuffer, how: str) -> np.ndarray:
     return out
 
 
+def part_libraries(description: dict, parts: list[str]) -> list[str]:
+    """The library material of each part name of a dataset configuration (room surfaces: ``room.materials``
+    floor / ceiling / walls; objects: their ``material``); "" where the description names none."""
+    room = description.get("room", {}).get("materials", {})
+    objects = {o.get("name"): o.get("material", {}) for o in description.get("objects", [])}
+
+    def library(part: str) -> str:
+        mat = objects.get(part) or room.get("walls" if part.startswith("wall_") else part) or {}
+        return mat.get("library", "")
+
+    return [library(p) for p in parts]
+
+
 def scene_samples(root: Path, config: str, nets, net_params, device, evaluate):
-    """Per-view predictions, the gathered samples (every view kept), the true atlas values of the covered texels
-    and what the per-view errors need."""
+    """Per-view predictions, the gathered samples (every view kept), the true atlas values of the covered texels,
+    the part of the scene each covered texel belongs to and what the per-view errors need."""
+    from hybridscene.data.toy_scene import scene_parts
     from hybridscene.materials.inference import PredictParams, predict_view
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
@@ -85,7 +103,8 @@ def scene_samples(root: Path, config: str, nets, net_params, device, evaluate):
     capture = root / config / "capture"
     cams = load_cameras(capture / "gt" / "cameras.json")
     mesh = read_ply(capture / "gt" / "mesh.ply")
-    truth_atlas, _ = evaluate.true_scene(resolve_description(str(root / "configs" / f"{config}.yaml"), None), mesh, "")
+    description = resolve_description(str(root / "configs" / f"{config}.yaml"), None)
+    truth_atlas, _ = evaluate.true_scene(description, mesh, "")
     pp = PredictParams()
     views, truths, masks, gbufs = {}, {}, {}, {}
     scene = mesh_scene(mesh, uv=True)
@@ -106,9 +125,13 @@ def scene_samples(root: Path, config: str, nets, net_params, device, evaluate):
                              params.texture_params(), CHANNELS)
     true_values = np.concatenate([truth_atlas.diffuse, truth_atlas.specular, truth_atlas.roughness[..., None]],
                                  axis=-1).reshape(-1, CHANNELS)[samples.index]
+    faces = texels.triangle.reshape(-1)[samples.index]
+    parts = scene_parts(description)
     print(config, f"{len(cams)} views predicted and gathered", flush=True)
-    return {"samples": samples, "true": true_values, "cams": cams, "truths": truths, "masks": masks,
-            "gbufs": gbufs}
+    return {"config": config, "samples": samples, "true": true_values, "cams": cams, "truths": truths,
+            "masks": masks, "gbufs": gbufs, "part": mesh.face_data["bsdf_id"][faces],
+            "material_class": mesh.face_data["material_class"][faces], "parts": parts,
+            "libraries": part_libraries(description, parts)}
 
 
 def as_maps(values: np.ndarray) -> Maps:
@@ -164,16 +187,43 @@ def main(argv=None) -> None:
         r = e.result()
         by_coverage.append({"views": f"{lo}-{hi}" if hi < 1 << 30 else f">={lo}", "share_of_seen": n / max(n_seen, 1),
                             "atlas_D": r["diffuse"], "atlas_S": r["specular"], "atlas_R": r["roughness"]})
+    by_part = part_rows(scenes, stage_values)
     meta = {"dataset": args.dataset, "configs": args.configs, "weights": args.weights, "device": str(device),
             "views": [len(s["cams"]) for s in scenes]}
     (report / "benchmark_material_merge.json").write_text(json.dumps(
-        {"meta": meta, "rows": rows, "by_coverage": by_coverage}, indent=1))
+        {"meta": meta, "rows": rows, "by_coverage": by_coverage, "by_part": by_part}, indent=1))
     md = report / "benchmark_material_merge.md"
     write_table(md, rows, list(rows[0]), f"Merge variants on {', '.join(args.configs)} (ours, shipped weights): "
                 "atlas MSE on the seen texels, per-view MSE of the atlas looked up through the views")
     write_table(report / "benchmark_material_merge_coverage.md", by_coverage, list(by_coverage[0]),
                 "The stage's merge (median of the 16 largest-footprint views): atlas MSE by views per texel")
+    write_table(report / "benchmark_material_merge_parts.md", by_part, list(by_part[0]),
+                "The stage's merge by part of each scene: share of the scene's seen texels and of its atlas squared "
+                "error (D: mean over RGB), true and merged means (D: mean over RGB), mean views per texel")
     plot(report / "benchmark_material_merge.png", rows, by_coverage)
+
+
+def part_rows(scenes: list[dict], stage_values: list[np.ndarray], min_share: float = 0.005) -> list[dict]:
+    """Per scene and part (at least ``min_share`` of the scene's seen texels) of the stage variant's atlas: the
+    part's share of the seen texels and of the squared error of D and R, the true and merged mean D and R."""
+    out = []
+    for s, values in zip(scenes, stage_values):
+        seen = s["samples"].views > 0
+        est, true, part = values[seen], s["true"][seen], s["part"][seen]
+        err_d = ((est[:, :3] - true[:, :3]) ** 2).mean(axis=1)
+        err_r = (est[:, 6] - true[:, 6]) ** 2
+        for k in np.unique(part):
+            q = part == k
+            if q.mean() < min_share:
+                continue
+            out.append({"scene": s["config"], "part": s["parts"][k], "library": s["libraries"][k],
+                        "class": MATERIAL_CLASSES[int(s["material_class"][seen][q][0])],
+                        "share_of_seen": float(q.mean()), "share_of_D_error": float(err_d[q].sum() / err_d.sum()),
+                        "share_of_R_error": float(err_r[q].sum() / err_r.sum()),
+                        "true_D": float(true[q, :3].mean()), "merged_D": float(est[q, :3].mean()),
+                        "true_R": float(true[q, 6].mean()), "merged_R": float(est[q, 6].mean()),
+                        "views": float(s["samples"].views[seen][q].mean())})
+    return out
 
 
 def plot(path: Path, rows: list[dict], by_coverage: list[dict]) -> None:

@@ -20,7 +20,7 @@ from hybridscene.data.capture import (
     sampling_settings,
 )
 from hybridscene.data.scenes import resolve_description
-from hybridscene.data.toy_scene import build_toy_scene
+from hybridscene.data.toy_scene import build_toy_scene, scene_parts
 
 REPO = Path(__file__).resolve().parents[1]
 GOLD = (1.0, 0.78, 0.34)
@@ -87,6 +87,7 @@ def test_mesh_orientation_and_size(small_scene):
     for part in ("glossy_sphere", "gold_sphere"):
         assert 2000 <= np.sum(scene.face_part == scene.parts.index(part)) <= 5000
     assert len(f) < 20000
+    assert scene_parts(desc) == scene.parts  # without building the atlas
 
 
 def test_charts_disjoint_padded_and_uvs_inside(small_scene):

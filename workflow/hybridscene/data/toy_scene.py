@@ -225,16 +225,31 @@ def scene_lights(description: dict) -> list[dict]:
     return out
 
 
+def _described_charts(description: dict) -> list[Chart]:
+    """The charts of the described room at its ``atlas.object_density``."""
+    return scene_charts(description, float(description.get("atlas", {}).get("object_density", 2.0)))
+
+
+def _chart_parts(charts: list[Chart]) -> list[str]:
+    return list(dict.fromkeys(c.part for c in charts))
+
+
+def scene_parts(description: dict) -> list[str]:
+    """The part names of the described room (room surfaces, then objects) in the order of
+    :attr:`ToyScene.parts`: the ``bsdf_id`` face property indexes them."""
+    return _chart_parts(_described_charts(description))
+
+
 def build_toy_scene(description: dict, seed: int) -> ToyScene:
     """Mesh + true material atlas of the described room (see the module docstring). Deterministic in
     (``description``, ``seed``); the seed drives all texture randomness."""
     atlas_cfg = description.get("atlas", {})
     res = int(atlas_cfg.get("resolution", 2048))
     pad = int(atlas_cfg.get("padding_px", 8))
-    charts = scene_charts(description, float(atlas_cfg.get("object_density", 2.0)))
+    charts = _described_charts(description)
     lights = scene_lights(description)
     density = pack_charts(charts, res, pad)
-    parts = list(dict.fromkeys(c.part for c in charts))
+    parts = _chart_parts(charts)
     atlas, materials = fill_atlas(description, charts, parts, res, pad, seed)
 
     verts, norms, uvs, faces, fpart = [], [], [], [], []
