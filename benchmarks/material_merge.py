@@ -15,11 +15,11 @@ library material and class, its share of the seen texels and of the scene's squa
 means).
 
     .venv/bin/snakemake --cores 2 results/dataset/eval_00{0,1}/stats/view_000.exr   # the inputs
-    .venv/bin/python benchmarks/material_merge.py [--dataset dataset] [--configs eval_000 eval_001]
+    .venv/bin/python benchmarks/material_merge.py [--dataset dataset] [--configs eval_000 eval_001] [--name N]
 
-Writes ``results/<dataset>/report/benchmark_material_merge.{json,md,png}``,
-``benchmark_material_merge_coverage.md`` and ``benchmark_material_merge_parts.md``; about 3 minutes on 2 idle
-cores.
+Writes ``results/<dataset>/report/<N>.{json,md,png}``, ``<N>_coverage.md`` and ``<N>_parts.md`` (``N``:
+``benchmark_material_merge`` unless ``--name`` says otherwise, e.g. for training configurations); about 3 minutes
+on 2 idle cores.
 """
 
 from __future__ import annotations
@@ -144,6 +144,7 @@ def main(argv=None) -> None:
     ap.add_argument("--configs", nargs="+", default=["eval_000", "eval_001"])
     ap.add_argument("--weights", default=str(REPO / "resources/models/materials_ours.pt"))
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--name", default="benchmark_material_merge", help="stem of the report files")
     args = ap.parse_args(argv)
     from hybridscene.materials.training import load_weights
 
@@ -190,17 +191,17 @@ def main(argv=None) -> None:
     by_part = part_rows(scenes, stage_values)
     meta = {"dataset": args.dataset, "configs": args.configs, "weights": args.weights, "device": str(device),
             "views": [len(s["cams"]) for s in scenes]}
-    (report / "benchmark_material_merge.json").write_text(json.dumps(
+    (report / f"{args.name}.json").write_text(json.dumps(
         {"meta": meta, "rows": rows, "by_coverage": by_coverage, "by_part": by_part}, indent=1))
-    md = report / "benchmark_material_merge.md"
+    md = report / f"{args.name}.md"
     write_table(md, rows, list(rows[0]), f"Merge variants on {', '.join(args.configs)} (ours, shipped weights): "
                 "atlas MSE on the seen texels, per-view MSE of the atlas looked up through the views")
-    write_table(report / "benchmark_material_merge_coverage.md", by_coverage, list(by_coverage[0]),
+    write_table(report / f"{args.name}_coverage.md", by_coverage, list(by_coverage[0]),
                 "The stage's merge (median of the 16 largest-footprint views): atlas MSE by views per texel")
-    write_table(report / "benchmark_material_merge_parts.md", by_part, list(by_part[0]),
+    write_table(report / f"{args.name}_parts.md", by_part, list(by_part[0]),
                 "The stage's merge by part of each scene: share of the scene's seen texels and of its atlas squared "
                 "error (D: mean over RGB), true and merged means (D: mean over RGB), mean views per texel")
-    plot(report / "benchmark_material_merge.png", rows, by_coverage)
+    plot(report / f"{args.name}.png", rows, by_coverage)
 
 
 def part_rows(scenes: list[dict], stage_values: list[np.ndarray], min_share: float = 0.005) -> list[dict]:
