@@ -42,6 +42,7 @@ STUDIES = {
     "benchmark_mvs": ("mvs", "python benchmarks/mvs_mesh.py --scene {scene} --part depth"),
     "benchmark_mvs_stages": ("mvs", "python benchmarks/mvs_mesh.py --scene {scene} --part depth"),
     "benchmark_mesh": ("mvs", "python benchmarks/mvs_mesh.py --scene {scene} --part mesh"),
+    "benchmark_free_space": ("mvs", "python benchmarks/mvs_free_space.py --scene {scene}"),
     "benchmark_harmonize": ("harmonization", "python benchmarks/harmonize.py --scene {scene}"),
     "benchmark_material_stats": ("materials", "python benchmarks/material_stats.py --scene {scene}"),
     "benchmark_dataset": ("dataset", "python benchmarks/dataset_render.py"),  # in results/dataset/report/
