@@ -174,7 +174,7 @@ def test_evaluation_stage_reports_both_mask_scores(staged, tmp_path):
     ev = load_stage_module("evaluate_harmonization")
     for name, psnr in (("raw.json", 20.0), ("rebaked.json", 21.0)):
         (tmp_path / name).write_text(json.dumps({"mean": {"psnr": psnr, "psnr_true": psnr + 3, "psnr_gain": psnr + 2,
-                                                          "psnr_oracle": 30.0,
+                                                          "psnr_scene": psnr + 0.5, "psnr_oracle": 30.0,
                                                           "psnr_diffuse": psnr + 4, "psnr_gain_diffuse": psnr + 9,
                                                           "psnr_oracle_diffuse": 31.0, "glossy_fraction": 0.15}}))
     out = tmp_path / "report"
@@ -190,4 +190,5 @@ def test_evaluation_stage_reports_both_mask_scores(staged, tmp_path):
     assert rep["heldout_psnr_true"] == {"raw": 23.0, "ours": 24.0}
     md = (out / "harmonize.md").read_text()
     assert "held-out PSNR against the truth" in md and "raw 22.00, ours 23.00 dB" in md and "scores 30.00 dB" in md
+    assert "one RGB gain for the whole scene" in md and "raw 20.50, ours 21.50 dB" in md
     assert "the other 15.0% are glossy" in md and "ours 25.00 (30.00 after" in md and "true radiance 31.00 dB" in md

@@ -250,7 +250,11 @@ def test_stage_outputs_obj_and_evaluation(mi, tmp_path, load_stage):
     assert abs(oracle - rep["mean"]["psnr"]) < 2.0 < rep["mean"]["psnr_gain"] - oracle
     # No specular albedo in this truth: every covered pixel is diffuse.
     assert rep["mean"]["glossy_fraction"] == 0.0
-    for k in ("psnr", "psnr_gain", "psnr_oracle"):
+    # One gain for the scene over both photos cannot undo their opposite white balances (green: 1.0 in both).
+    assert rep["photo_scene_gain"][1] == pytest.approx(1.0, rel=0.02)
+    scene_psnr = rep["mean"]["psnr_scene"]
+    assert abs(scene_psnr - rep["mean"]["psnr"]) < 1.0 < rep["mean"]["psnr_gain"] - scene_psnr
+    for k in ("psnr", "psnr_gain", "psnr_scene", "psnr_oracle"):
         assert rep["mean"][f"{k}_diffuse"] == pytest.approx(rep["mean"][k])
     assert 0.05 < rep["mean"]["coverage"] < 0.9
     assert 0.8 < rep["mean"]["observed"] <= 1.0

@@ -30,10 +30,13 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     ``capture/gt/<view>.exr``) also ``psnr_true``: against the true radiance (before the capture's exposure and
     white balance) after one RGB gain for the whole scene, fitted over all held-out views together. A held-out
     photo has its own exposure and white balance, which no texture can know: ``psnr`` pays for it, ``psnr_gain``
-    removes it per view, ``psnr_true`` measures the texture's own colours. Also ``psnr_oracle``: the true radiance
+    removes it per view, ``psnr_true`` measures the texture's own colours; ``psnr_scene`` is ``psnr`` after one RGB
+    gain for the scene fitted against all held-out photos together (``photo_scene_gain``): what the texture's overall
+    level costs, as opposed to each photo's own exposure. Also ``psnr_oracle``: the true radiance
     itself, after one RGB gain for the scene, against the photo over the same pixels: what a perfect renderer that
     does not know each held-out photo's exposure scores (the ceiling of ``psnr``). The same three (``psnr_diffuse``,
-    ``psnr_gain_diffuse``, ``psnr_oracle_diffuse``) over the covered pixels whose true specular albedo is 0 (what a
+    ``psnr_gain_diffuse``, ``psnr_oracle_diffuse``, with ``psnr_scene_diffuse``) over the covered pixels whose true
+    specular albedo is 0 (what a
     diffuse texture can render; ``glossy_fraction`` of the covered pixels are not). ``previews`` (folder):
     ``<view>.png`` sRGB, rendered | captured | |diff|.
     """
@@ -53,7 +56,7 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
         raise PipelineError(f"held-out views without a camera: {missing}", cameras)
     scene = mesh_scene(mesh, uv=True)
     Path(previews).mkdir(parents=True, exist_ok=True)
-    per_view, scene_fit, oracle_fit = {}, RGBGainFit(), RGBGainFit()
+    per_view, scene_fit, oracle_fit, photo_fit = {}, RGBGainFit(), RGBGainFit(), RGBGainFit()
     for name in heldout:
         cam = cams[name]
         path = Path(images) / f"{name}.exr"
@@ -66,18 +69,20 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
                  per_view[name]["coverage"])
         diff = np.abs(np.clip(comp, 0, 1) - np.clip(img, 0, 1)) * params.diff_gain * mask[..., None]
         write_preview(Path(previews) / f"{name}.png", np.concatenate([rendered, img, diff], axis=1))
+        photo_fit.add(rendered, img, mask)
         if truth:
             true = read_ground_truth(Path(truth) / f"{name}.exr", cam).radiance
             scene_fit.add(rendered, true, mask)
             oracle_fit.add(true, img, mask)
-    scene_gain = None
-    if truth and per_view:
-        # A second pass renders each view again: one view in memory at a time whatever the number of views.
-        scene_gain, oracle_gain = scene_fit.gain(), oracle_fit.gain().astype(np.float32)
-        for n in heldout:
-            rendered, mask = render_textured(scene, cams[n], tex)
+    photo_gain = photo_fit.gain().astype(np.float32)
+    scene_gain, oracle_gain = (scene_fit.gain(), oracle_fit.gain().astype(np.float32)) if truth else (None, None)
+    # A second pass renders each view again: one view in memory at a time whatever the number of views.
+    for n in heldout:
+        rendered, mask = render_textured(scene, cams[n], tex)
+        img, rendered = read_rgb(Path(images) / f"{n}.exr", cams[n]), rendered[..., :3]
+        per_view[n]["psnr_scene"] = psnr(rendered * photo_gain, img, mask)
+        if truth:
             gt = read_ground_truth(Path(truth) / f"{n}.exr", cams[n])
-            img, rendered = read_rgb(Path(images) / f"{n}.exr", cams[n]), rendered[..., :3]
             oracle = gt.radiance * oracle_gain
             # The pixels a diffuse texture can render: true specular albedo 0.
             diffuse = mask & np.all(gt.specular <= 0, axis=-1)
@@ -86,19 +91,25 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
                 psnr_oracle=psnr(oracle, img, mask),
                 psnr_diffuse=psnr(rendered, img, diffuse),
                 psnr_gain_diffuse=psnr(rendered * np.float32(per_view[n]["gain"]), img, diffuse),
+                psnr_scene_diffuse=psnr(rendered * photo_gain, img, diffuse),
                 psnr_oracle_diffuse=psnr(oracle, img, diffuse),
                 glossy_fraction=float(1.0 - diffuse.sum() / max(mask.sum(), 1)))
+    if truth and per_view:
         log.info("against the true radiance, one RGB gain %s for the scene: mean PSNR %.2f dB; the true radiance "
                  "against the photos (one gain for the scene): %.2f dB", np.round(scene_gain, 3).tolist(),
                  np.mean([v["psnr_true"] for v in per_view.values()]),
                  np.mean([v["psnr_oracle"] for v in per_view.values()]))
-    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_true", "psnr_oracle", "psnr_diffuse",
-                                          "psnr_gain_diffuse", "psnr_oracle_diffuse", "glossy_fraction", "coverage",
-                                          "observed"))
+    if per_view:
+        log.info("one RGB gain %s for the scene against the held-out photos: mean PSNR %.2f dB",
+                 np.round(photo_gain, 3).tolist(), np.mean([v["psnr_scene"] for v in per_view.values()]))
+    summary = mean_scores(per_view, keys=("psnr", "psnr_gain", "psnr_scene", "psnr_true", "psnr_oracle",
+                                          "psnr_diffuse", "psnr_gain_diffuse", "psnr_scene_diffuse",
+                                          "psnr_oracle_diffuse", "glossy_fraction", "coverage", "observed"))
     if not per_view:
         log.info("no held-out views in %s: empty report", views)
     write_json(report, {"heldout": heldout, "mean": summary, "views": per_view,
-                        "scene_gain": None if scene_gain is None else scene_gain.tolist(),
+                        "scene_gain": None if scene_gain is None or not per_view else scene_gain.tolist(),
+                        "photo_scene_gain": photo_gain.tolist() if per_view else None,
                         "texture": str(texture), "mesh": str(textured)})
 
 

@@ -221,6 +221,10 @@ def write_report_table(path, report: dict) -> None:
     if held:
         gains = ", ".join(f"{m} {r['psnr_gain']:.2f}" for m, r in held.items() if "psnr_gain" in r)
         notes.append(f"Held-out PSNR after a per-view RGB gain (each photo's own exposure removed): {gains} dB.")
+        scene = ", ".join(f"{m} {r['psnr_scene']:.2f}" for m, r in held.items() if "psnr_scene" in r)
+        if scene:
+            notes.append(f"After one RGB gain for the whole scene instead (the textures' overall level, not each "
+                         f"photo's exposure): {scene} dB.")
         oracle = next((r["psnr_oracle"] for r in held.values() if "psnr_oracle" in r), None)
         if oracle is not None:
             notes.append(f"The true radiance itself, after one RGB gain for the scene, scores {oracle:.2f} dB against "
