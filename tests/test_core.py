@@ -36,50 +36,6 @@ def test_project_and_unproject_round_trip():
     np.testing.assert_allclose(cam.unproject(pix, depth), pts, atol=1e-9)
 
 
-def test_frustum_planes_bound_the_image_and_culled_spheres_project_outside():
-    rng = np.random.default_rng(3)
-    cam = _camera(rng)
-    planes = C.frustum_planes(cam)
-    pts = rng.uniform(-6, 6, (20000, 3))
-    pix, z = cam.project(pts)
-    inside = (z > 0) & (pix[:, 0] >= 0) & (pix[:, 0] <= cam.width) & (pix[:, 1] >= 0) & (pix[:, 1] <= cam.height)
-    dist = pts @ planes[:, :3].T + planes[:, 3]
-    assert inside.any() and (~inside).any()
-    np.testing.assert_array_equal(inside, (dist >= 0).all(axis=1))  # the five planes are exactly the test
-    np.testing.assert_allclose(np.linalg.norm(planes[:, :3], axis=1), 1.0)
-    # A sphere said to be outside has none of its points inside; near-boundary spheres are kept (margin).
-    centres, radii = rng.uniform(-6, 6, (400, 3)), rng.uniform(0.01, 1.5, 400)
-    out = C.spheres_outside(planes, centres, radii)
-    assert 0 < out.sum() < len(out)
-    for c, r in zip(centres[out], radii[out]):
-        d = rng.normal(size=(500, 3))
-        p = c + d / np.linalg.norm(d, axis=1, keepdims=True) * r * rng.uniform(0, 1, (500, 1)) ** (1 / 3)
-        px, pz = cam.project(p)
-        assert not np.any((pz > 0) & (px[:, 0] >= 0) & (px[:, 0] <= cam.width) & (px[:, 1] >= 0)
-                          & (px[:, 1] <= cam.height))
-    skewed = C.Camera("s", 64, 48, cam.K + [[0, 0.5, 0], [0, 0, 0], [0, 0, 0]], cam.R, cam.t)
-    with pytest.raises(ValueError, match="skew"):
-        C.frustum_planes(skewed)
-
-
-def test_tile_spheres_hold_their_points():
-    from hybridscene.core.pixels import tile_spheres
-
-    rng = np.random.default_rng(4)
-    h, w = 37, 53  # not multiples of the tile
-    flat = np.sort(rng.choice(h * w, 1500, replace=False))
-    pts = rng.normal(size=(1500, 3))
-    tile_of, centres, radii = tile_spheres(pts, flat, w, 8)
-    rows, cols = flat // w, flat % w
-    same = (rows[:, None] // 8 == rows[None] // 8) & (cols[:, None] // 8 == cols[None] // 8)
-    np.testing.assert_array_equal(same, tile_of[:, None] == tile_of[None])  # one tile per 8 x 8 cells
-    assert len(centres) == len(radii) == tile_of.max() + 1
-    dist = np.linalg.norm(pts - centres[tile_of], axis=1)
-    assert np.all(dist <= radii[tile_of] + 1e-12)
-    np.testing.assert_allclose(radii, [dist[tile_of == t].max() for t in range(len(radii))])
-    np.testing.assert_allclose(centres[tile_of[0]], pts[tile_of == tile_of[0]].mean(axis=0))
-
-
 def test_pixel_centre_convention():
     cam = C.Camera("v", 4, 2, C.intrinsics_from_fov(4, 2, 90), np.eye(3), np.zeros(3))
     # The principal point (2, 1) is the corner between the four central pixels; its ray is the axis.

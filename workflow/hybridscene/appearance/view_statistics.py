@@ -15,17 +15,15 @@ For every pixel p of view i that sees the mesh (its G-buffer: world point P, nor
    minimum, median (of an even count the mean of the two middle values) and maximum.
 
 A pixel no other view sees gets its own colour as min, median and max and a count of 0; a pixel that sees no
-surface (background, a hole of the mesh) the same, with ``valid`` 0, depth and normal 0. Black and saturated values
-are ordinary observations (no value is a sentinel). The statistics are torch, vectorized over the pixels, and run
-unchanged on the CPU and on CUDA (:func:`hybridscene.core.threads.torch_device`); the other views are a loop, each
-testing only the pixels of the ``TILE_PX`` x ``TILE_PX`` tiles whose bounding sphere is not outside its frustum
-(the same result; on the synthetic room of ``benchmarks/material_stats_device.py`` half of the pixel-view pairs are
-skipped). The selection of step 2 partitions a padded (pixels, views) cost table once for each pixel's k-th
-smallest cost and keeps the entries at or below it, view by view (:func:`_select`; equal costs at that place are
-resolved as a top-k would, :func:`_break_ties`). On the CPU a few kernels go through NumPy, which is several times
-faster there (nonzero, gathering rows, the sort of short rows, partition, argpartition:
-:mod:`hybridscene.core.torch_ops`); on CUDA they are torch's. :func:`view_statistics` adds the ray casting (Mitsuba
-G-buffer of view i, a depth buffer of each other view that may see it) to :func:`reproject_statistics`.
+surface (background, a hole of the mesh) the same, with ``valid`` 0, depth and normal 0. Black and saturated
+values are ordinary observations (no value is a sentinel). The statistics are torch, vectorized over the
+pixels, and run unchanged on the CPU and on CUDA (:func:`hybridscene.core.threads.torch_device`); the other
+views are a loop. The selection of step 2 partitions a padded (pixels, views) cost table once for each pixel's
+k-th smallest cost and keeps the entries at or below it, view by view (:func:`_select`; equal costs at that
+place are resolved as a top-k would, :func:`_break_ties`). On the CPU a few kernels go through NumPy, which is
+several times faster there (nonzero, gathering rows, the sort of short rows, partition, argpartition:
+:mod:`hybridscene.core.torch_ops`); on CUDA they are torch's. :func:`view_statistics` adds the ray casting
+(Mitsuba G-buffer of view i, a depth buffer of each other view that may see it) to :func:`reproject_statistics`.
 """
 
 from __future__ import annotations
@@ -37,18 +35,16 @@ from typing import Callable
 
 import numpy as np
 
-from ..core.cameras import Camera, frustum_planes, spheres_outside
+from ..core.cameras import Camera
 from ..core.errors import PipelineError
 from ..core.image_io import DepthMap, ViewStatistics
 from ..core.mesh_io import Mesh
 from ..core.params import param
-from ..core.pixels import tile_spheres
 from ..core.torch_ops import kth_smallest, nonzero, smallest_k, sort_rows, take_rows
 
 log = logging.getLogger(__name__)
 
 MESHES = ("global", "ground_truth")
-TILE_PX = 16  # pixels per side of the tiles whose bounding spheres cull the other views (no effect on the output)
 IMAGE_SOURCES = ("linear", "harmonized")
 
 
@@ -113,7 +109,6 @@ class _Source:
         B[4:7, 3], B[7, 3] = -c, 1.0
         B[:3, 4], B[3, 4], B[8, 4] = -2.0 * c, c @ c, 1.0
         self.B = torch.tensor(B.T, dtype=torch.float32, device=dev)  # (5, 9)
-        self.planes = frustum_planes(cam)
         # Footprint of a point at pixel coordinates (x, y): pixels (x0, y0) .. (x0 + 1, y0 + 1) with
         # x0 = floor(x - 0.5), clamped to the image (the last row and column repeated). Separable: the 2-pixel
         # minimum along x, then along y.
@@ -121,17 +116,6 @@ class _Source:
         self.depth_lo, self.depth_hi = (self._footprint(torch, d, op).reshape(-1) for op in (torch.minimum,
                                                                                             torch.maximum))
         self.image = torch.as_tensor(np.asarray(src.image, np.float32), device=dev).reshape(-1, 3)
-
-    def candidates(self, torch, tiles, dev):
-        """Indices (M,) on ``dev`` of the points that may project into this view: those of the ``tiles`` (tile of
-        each point (N,), centres (T, 3), radii (T,): :func:`~hybridscene.core.pixels.tile_spheres`) whose bounding
-        sphere is not wholly outside its frustum (:func:`~hybridscene.core.cameras.spheres_outside`); None for
-        all of them. Exact: the points left out would fail :meth:`observe`'s image test anyway."""
-        tile_of, centre, radius = tiles
-        outside = spheres_outside(self.planes, centre, radius)
-        if not outside.any():
-            return None
-        return torch.as_tensor(np.flatnonzero(~outside[tile_of]), device=dev)
 
     @staticmethod
     def _footprint(torch, d, op):
@@ -145,12 +129,9 @@ class _Source:
         y[-1] = x[-1]
         return y
 
-    def observe(self, torch, feats, params: StatsParams, candidates=None):
+    def observe(self, torch, feats, params: StatsParams):
         """Which of the N points (``feats`` (9, N), :func:`_features`) this view sees -> (indices (V,) into the
-        N points, cos(alpha) (V,), distance (V,) m, and where: ``footprint``, what :meth:`colour` needs).
-        ``candidates``: indices (M,) of the only points that may (:meth:`candidates`), None for all."""
-        if candidates is not None:
-            feats = torch.index_select(feats, 1, candidates)
+        N points, cos(alpha) (V,), distance (V,) m, and where: ``footprint``, what :meth:`colour` needs)."""
         q = self.B @ feats  # (5, N); 6x faster than (N, 9) @ (9, 5) on the CPU (measured)
         u, v, z, s = q[0], q[1], q[2], q[3]
         m = params.border_px  # >= 0.5: the footprint's top-left pixel is inside the image
@@ -184,10 +165,7 @@ class _Source:
         # row) of the points before the depth test, and which of them the test kept: picked in :meth:`colour`
         # for the selected entries only
         footprint = (keep, flat, xf.sub_(x0), yf.sub_(y0))
-        idx = pick(idx, 0, keep)
-        if candidates is not None:
-            idx = pick(candidates, 0, idx)
-        return idx, pick(cos, 0, keep), pick(dist, 0, keep), footprint
+        return pick(idx, 0, keep), pick(cos, 0, keep), pick(dist, 0, keep), footprint
 
     def colour(self, torch, footprint, entries):
         """Bilinear linear RGB (E, 3) of the ``entries`` (E,) (indices into what :meth:`observe` returned) at
@@ -317,10 +295,8 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
     t0 = time.perf_counter()
     srcs = [_Source(torch, s, dev) for s in sources if s.camera.name != camera.name]
     own = torch.as_tensor(np.asarray(image, np.float32), device=dev).reshape(-1, 3)
-    idx_np = np.flatnonzero(valid)
-    P_np = np.asarray(position, np.float32).reshape(-1, 3)[idx_np]
-    idx = torch.as_tensor(idx_np, device=dev)
-    P_all = torch.tensor(P_np, device=dev)
+    idx = torch.as_tensor(np.flatnonzero(valid), device=dev)
+    P_all = torch.tensor(np.asarray(position, np.float32).reshape(-1, 3)[valid.ravel()], device=dev)
     n_all = torch.tensor(np.asarray(normal, np.float32).reshape(-1, 3)[valid.ravel()], device=dev)
     n_all = n_all / n_all.norm(dim=1, keepdim=True).clamp_min(1e-12)
     C = torch.tensor(camera.center, dtype=torch.float32, device=dev)
@@ -334,10 +310,7 @@ def reproject_statistics(camera: Camera, image: np.ndarray, position: np.ndarray
     for a in range(0, len(idx) if k else 0, params.chunk_pixels):
         P, n, pix = P_all[a:a + params.chunk_pixels], n_all[a:a + params.chunk_pixels], idx[a:a + params.chunk_pixels]
         feats = _features(torch, P, n)
-        sl = slice(a, a + params.chunk_pixels)
-        tiles = tile_spheres(P_np[sl], idx_np[sl], w, TILE_PX)
-        # per view (pixels, cos, dist, footprint), each view testing only the tiles that may project into it
-        seen = [s.observe(torch, feats, params, s.candidates(torch, tiles, dev)) for s in srcs]
+        seen = [s.observe(torch, feats, params) for s in srcs]  # per view (pixels, cos, dist, footprint)
         del feats
         # cost_j = cos_j + d_j / max_j d_j, the maximum over the views that see the point
         d_max = torch.zeros(len(P), device=dev)

@@ -135,30 +135,6 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
     return R, -R @ eye
 
 
-def frustum_planes(camera: Camera) -> np.ndarray:
-    """(5, 4) float64 world planes (unit normal n, offset d; signed distance ``n . X + d``) bounding where a point
-    projects into the image of ``camera`` in front of it: pixel x >= 0, x <= width, y >= 0, y <= height, and
-    z >= 0. A point at a negative distance to one of them projects outside the image or lies behind the camera.
-    Raises ``ValueError`` for intrinsics with skew."""
-    K = camera.K
-    if K[0, 1] != 0 or K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0:
-        raise ValueError(f"camera {camera.name}: frustum planes need K without skew, got {K.tolist()}")
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    # In camera coordinates, for z > 0: x_pix >= 0 <=> fx x + cx z >= 0, x_pix <= w <=> (w - cx) z - fx x >= 0, ...
-    n_cam = np.array([[fx, 0, cx], [-fx, 0, camera.width - cx], [0, fy, cy], [0, -fy, camera.height - cy],
-                      [0, 0, 1.0]])
-    n_cam /= np.linalg.norm(n_cam, axis=1, keepdims=True)
-    return np.hstack([n_cam @ camera.R, (n_cam @ camera.t)[:, None]])  # n . (R X + t) = (R^T n) . X + n . t
-
-
-def spheres_outside(planes: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """(T,) bool: the sphere of centre ``centres`` (T, 3) and radius ``radii`` (T,) (m) lies wholly at negative
-    distance to one of the ``planes`` (P, 4) (:func:`frustum_planes`), with a margin of 1 mm + 0.1% of the radius
-    for the rounding of float32 points."""
-    dist = np.asarray(centres, np.float64) @ planes[:, :3].T + planes[:, 3]
-    return (dist < -(np.asarray(radii, np.float64) * 1.001 + 1e-3)[:, None]).any(axis=1)
-
-
 def intrinsics_from_fov(width: int, height: int, fov_x_deg: float) -> np.ndarray:
     """(3, 3) K with square pixels and the principal point at the image centre."""
     fx = 0.5 * width / math.tan(math.radians(fov_x_deg) / 2)

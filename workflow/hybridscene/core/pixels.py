@@ -42,22 +42,3 @@ def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
     gx, gy = 1 - fx, 1 - fy
     return at(ya + xa) * gx * gy + at(ya + xb) * fx * gy + at(yb + xa) * gx * fy + at(yb + xb) * fx * fy
-
-
-def tile_spheres(points: np.ndarray, flat_index: np.ndarray, width: int, tile: int
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Group the (N, 3) ``points`` of the cells ``flat_index`` (N,) (row-major indices into a ``width``-wide grid:
-    pixels, texels) by ``tile`` x ``tile`` cells -> (tile of each point (N,) int64 in [0, T), the centres (T, 3)
-    float64 and radii (T,) float64 of the tiles' bounding spheres: the mean of the points and the largest
-    distance from it)."""
-    flat_index = np.asarray(flat_index, np.int64)
-    cell = (flat_index // width // tile) * (-(-width // tile)) + (flat_index % width) // tile
-    _, tile_of = np.unique(cell, return_inverse=True)
-    tile_of = tile_of.reshape(-1)
-    pts = np.asarray(points, np.float64)
-    n = np.bincount(tile_of)
-    centres = np.stack([np.bincount(tile_of, pts[:, k]) for k in range(3)], axis=1) / n[:, None]
-    far = np.linalg.norm(pts - centres[tile_of], axis=1)
-    order = np.argsort(tile_of, kind="stable")
-    radii = np.maximum.reduceat(far[order], np.concatenate([[0], np.cumsum(n)[:-1]])) if len(n) else np.zeros(0)
-    return tile_of, centres, radii

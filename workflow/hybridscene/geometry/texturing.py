@@ -12,8 +12,7 @@ Pipeline (all vectorized; the only Python loops run over views and over fixed-si
    to depth that grows with the surface slope, the hit surface faces the same way, the pixels are away from
    depth edges); the colour is the bilinear sample of the view's linear RGB image, the weight
    ``cos^angle_power / z^distance_power``. The view loop is :func:`gather_samples`, which the texture-space
-   merge of material maps (:mod:`hybridscene.geometry.material_merge`) shares; a view only tests the texels of
-   the atlas tiles (``TILE_TEXELS`` per side) whose bounding sphere is not outside its frustum.
+   merge of material maps (:mod:`hybridscene.geometry.material_merge`) shares.
    Per texel a bounded buffer keeps the ``max_samples`` highest-weight samples seen so far (memory
    ``N_texels * max_samples * 10`` bytes, independent of the number of views); the texel colour is their
    weighted median, per channel.
@@ -34,16 +33,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.cameras import Camera, frustum_planes, spheres_outside
+from ..core.cameras import Camera
 from ..core.errors import PipelineError
 from ..core.mesh_geometry import face_normals, vertex_normals
 from ..core.mesh_io import Mesh
-from ..core.pixels import bilinear, pixel_grid, tile_spheres
+from ..core.pixels import bilinear, pixel_grid
 from ..core.params import param
 
 log = logging.getLogger(__name__)
-
-TILE_TEXELS = 32  # atlas texels per side of the tiles whose bounding spheres cull the views (no effect on the output)
 
 
 @dataclass
@@ -429,24 +426,17 @@ def gather_samples(mesh: Mesh, texels: TexelMap, cameras: list[Camera],
     scene = mesh_scene(mesh)  # no vertex normals: the G-buffer normals are face normals
     contributions: dict[str, int] = {}
     t0 = time.perf_counter()
-    # Texels grouped by atlas tiles: a view skips the tiles whose bounding sphere lies outside its frustum (their
-    # texels would fail view_samples' image test anyway; the samples are the same).
-    tile_of, centres, radii = tile_spheres(pos, cov_idx, w, TILE_TEXELS)
     for k, cam in enumerate(cameras):
         image, defined = load_view(cam.name)
         gbuf = render_gbuffer(scene, cam)
         bad = unreliable_pixels(gbuf, cam, params)
         if defined is not None:
             bad |= ~np.asarray(defined, bool)
-        outside = spheres_outside(frustum_planes(cam), centres, radii)
-        maybe = np.flatnonzero(~outside[tile_of]) if outside.any() else None
         n_view = 0
-        for a in range(0, len(pos) if maybe is None else len(maybe), chunk):  # bounded temporaries
-            sel = slice(a, a + chunk) if maybe is None else maybe[a:a + chunk]
-            idx, colour, weight = view_samples(pos[sel], nrm[sel], cam, gbuf, image, params, bad)
-            idx = idx + a if maybe is None else sel[idx]
-            buf.add(idx, colour, weight)
-            views[idx] += 1
+        for a in range(0, len(pos), chunk):  # bounded temporaries: chunk_texels at a time
+            idx, colour, weight = view_samples(pos[a:a + chunk], nrm[a:a + chunk], cam, gbuf, image, params, bad)
+            buf.add(idx + a, colour, weight)
+            views[idx + a] += 1
             n_view += len(idx)
         contributions[cam.name] = n_view
         log.info("view %s (%d/%d): %d texels sampled (%.1f s)", cam.name, k + 1, len(cameras), n_view,
