@@ -10,7 +10,10 @@ point near the room's centre. Then for ``--refs`` reference views
 on each device asked for (``--devices``: ``cuda`` where torch sees a GPU, ``cpu``), best of ``--repeats`` timed
 calls after one warm-up; the time includes moving the inputs to the device and the results back. The
 statistics of the first two devices are compared (largest absolute difference of the medians, share of the values
-differing by more than 1e-4).
+differing by more than 1e-4). Then the shipped ``ours`` networks (``resources/models/materials_ours.pt``) predict
+each reference view from its image and those statistics, as ``predict_materials`` does (its default scale and
+precision), timed the same way: issue 11's "statistics + prediction + merge <= 1 s per 640x480 view" without the
+merge, which needs Mitsuba.
 
     python benchmarks/material_stats_device.py [--devices cuda cpu] [--threads 2] [--out DIR]
 
@@ -42,6 +45,8 @@ for _missing in ("OpenImageIO", "plyfile"):  # imported at the top of core.image
 
 from hybridscene.appearance.view_statistics import SourceView, StatsParams, reproject_statistics  # noqa: E402
 from hybridscene.core.cameras import Camera, look_at  # noqa: E402
+from hybridscene.materials.inference import PredictParams, predict_view  # noqa: E402
+from hybridscene.materials.training import load_weights  # noqa: E402
 from hybridscene.core.pixels import pixel_grid  # noqa: E402
 
 ROOM = np.array([[-2.0, 0.0, -2.5], [2.0, 2.6, 2.5]])  # box corners (m), y up
@@ -121,10 +126,11 @@ def main(argv=None) -> None:
     scene_seconds = time.perf_counter() - t0
     sources = [SourceView(c, casts[c.name][0], images[c.name]) for c in cams]
     refs = cams[:: max(1, len(cams) // args.refs)][: args.refs]
-    params = StatsParams()
+    params, predict = StatsParams(), PredictParams()
     rows, medians = [], {}
     for dev_name in devices:
         dev = torch.device(dev_name)
+        nets, net_params, _ = load_weights(REPO / "resources" / "models" / "materials_ours.pt", dev)
         for ref in refs:
             z, points, normals = casts[ref.name]
             valid = np.ones(z.shape, bool)
@@ -140,9 +146,15 @@ def main(argv=None) -> None:
                 stats, info = run()
                 seconds.append(time.perf_counter() - t1)
             medians[(dev_name, ref.name)] = stats.median
+            predict_view(nets, net_params, ref, images[ref.name], stats, dev, predict.scale, predict.precision)
+            predict_seconds = []
+            for _ in range(args.repeats):
+                t1 = time.perf_counter()
+                predict_view(nets, net_params, ref, images[ref.name], stats, dev, predict.scale, predict.precision)
+                predict_seconds.append(time.perf_counter() - t1)
             rows.append({"device": dev_name, "view": ref.name, "seconds": min(seconds),
-                         "seconds_max": max(seconds), "pixels": info["pixels"], "mean_count": info["mean_count"],
-                         "unseen": info["unseen"]})
+                         "seconds_max": max(seconds), "predict_seconds": min(predict_seconds),
+                         "pixels": info["pixels"], "mean_count": info["mean_count"], "unseen": info["unseen"]})
             print(rows[-1], flush=True)
     agreement = {}
     if len(devices) > 1:
@@ -153,6 +165,7 @@ def main(argv=None) -> None:
     meta = {"views": args.views, "candidates": args.views - 1, "size": [args.width, args.height],
             "torch": torch.__version__, "cpu_threads": args.threads, "gpu": name, "platform": platform.platform(),
             "scene_seconds": round(scene_seconds, 1), "goal_seconds_per_640x480_view": 0.15, "devices": devices,
+            "predict_scale": predict.scale, "predict_precision": predict.precision,
             "median_max_abs_difference": agreement}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -160,9 +173,10 @@ def main(argv=None) -> None:
     lines = [f"# reproject_statistics on a synthetic room: {args.views} views of {args.width}x{args.height}, "
              f"{args.views - 1} candidates, max_views {params.max_views} (GPU: {name or 'none'}; torch "
              f"{torch.__version__}, {args.threads} CPU threads)", "",
-             "| device | view | seconds (best) | seconds (worst) | mean views per pixel |", "|---|---|---|---|---|"]
-    lines += [f"| {r['device']} | {r['view']} | {r['seconds']:.4f} | {r['seconds_max']:.4f} | {r['mean_count']:.1f} |"
-              for r in rows]
+             "| device | view | statistics s (best) | statistics s (worst) | mean views per pixel "
+             f"| prediction s (best, scale {predict.scale}, {predict.precision}) |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['device']} | {r['view']} | {r['seconds']:.4f} | {r['seconds_max']:.4f} | {r['mean_count']:.1f} "
+              f"| {r['predict_seconds']:.4f} |" for r in rows]
     if agreement:
         lines += ["", f"Medians, {devices[0]} against {devices[1]}: largest difference and share of values differing "
                   "by more than 1e-4: " + ", ".join(f"{k} {v['max']:.2e}, {v['share_above_1e-4']:.2%}"
