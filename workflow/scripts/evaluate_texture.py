@@ -23,22 +23,21 @@ def main(textured: str, texture: str, cameras: str, views: str, images: str, rep
     """Render ``textured`` (PLY with s t) with ``texture`` (EXR R, G, B linear) at each held-out view of
     ``views`` (cameras from ``cameras``, true frame) and compare with ``<images>/<view>.exr`` (linear RGB).
 
-    ``report`` (JSON): per view and mean PSNR (dB, linear RGB clipped to [0, 1], over the pixels the mesh
-    covers) raw and after a per-view least-squares RGB gain (exposure / white balance of the capture), the
-    gain, the coverage fraction and ``observed`` (fraction of the covered pixels whose texels a train view
-    saw, from the texture's ``seen`` channel when it has one). With ``truth`` (folder of the synthetic scene's
-    ``capture/gt/<view>.exr``) also ``psnr_true``: against the true radiance (before the capture's exposure and
-    white balance) after one RGB gain for the whole scene, fitted over all held-out views together. A held-out
-    photo has its own exposure and white balance, which no texture can know: ``psnr`` pays for it, ``psnr_gain``
-    removes it per view, ``psnr_true`` measures the texture's own colours; ``psnr_scene`` is ``psnr`` after one RGB
-    gain for the scene fitted against all held-out photos together (``photo_scene_gain``): what the texture's overall
-    level costs, as opposed to each photo's own exposure. Also ``psnr_oracle``: the true radiance
-    itself, after one RGB gain for the scene, against the photo over the same pixels: what a perfect renderer that
-    does not know each held-out photo's exposure scores (the ceiling of ``psnr``). The same three (``psnr_diffuse``,
-    ``psnr_gain_diffuse``, ``psnr_oracle_diffuse``, with ``psnr_scene_diffuse``) over the covered pixels whose true
-    specular albedo is 0 (what a
-    diffuse texture can render; ``glossy_fraction`` of the covered pixels are not). ``previews`` (folder):
-    ``<view>.png`` sRGB, rendered | captured | |diff|.
+    ``report`` (JSON): per view and mean PSNR (dB, linear RGB clipped to [0, 1], over the pixels the mesh covers)
+    raw and after a per-view least-squares RGB gain (exposure / white balance of the capture), the gain, the
+    coverage fraction and ``observed`` (fraction of the covered pixels whose texels a train view saw, from the
+    texture's ``seen`` channel when it has one). ``psnr_scene``: ``psnr`` after one RGB gain for the scene fitted
+    against all held-out photos together (``photo_scene_gain``): what the texture's overall level costs, as opposed
+    to each photo's own exposure. With ``truth`` (folder of the synthetic scene's ``capture/gt/<view>.exr``) also
+    ``psnr_true``: against the true radiance (before the capture's exposure and white balance) after one RGB gain
+    for the whole scene, fitted over all held-out views together. A held-out photo has its own exposure and white
+    balance, which no texture can know: ``psnr`` pays for it, ``psnr_gain`` removes it per view, ``psnr_true``
+    measures the texture's own colours. Also ``psnr_oracle``: the true radiance itself, after one RGB gain for the
+    scene, against the photo over the same pixels: what a perfect renderer that does not know each held-out photo's
+    exposure scores (the ceiling of ``psnr``). The same over the covered pixels whose true specular albedo is 0
+    (``psnr_diffuse``, ``psnr_gain_diffuse``, ``psnr_scene_diffuse``, ``psnr_oracle_diffuse``: what a diffuse
+    texture can render; ``glossy_fraction`` of the covered pixels are not). ``previews`` (folder): ``<view>.png``
+    sRGB, rendered | captured | |diff|.
     """
     from hybridscene.render.scene import mesh_scene
 
