@@ -213,14 +213,15 @@ def part_rows(scenes: list[dict], stage_values: list[np.ndarray], min_share: flo
         est, true, part = values[seen], s["true"][seen], s["part"][seen]
         err_d = ((est[:, :3] - true[:, :3]) ** 2).mean(axis=1)
         err_r = (est[:, 6] - true[:, 6]) ** 2
+        total_d, total_r = max(float(err_d.sum()), 1e-30), max(float(err_r.sum()), 1e-30)  # a perfect scene: 0 shares
         for k in np.unique(part):
             q = part == k
             if q.mean() < min_share:
                 continue
             out.append({"scene": s["config"], "part": s["parts"][k], "library": s["libraries"][k],
                         "class": MATERIAL_CLASSES[int(s["material_class"][seen][q][0])],
-                        "share_of_seen": float(q.mean()), "share_of_D_error": float(err_d[q].sum() / err_d.sum()),
-                        "share_of_R_error": float(err_r[q].sum() / err_r.sum()),
+                        "share_of_seen": float(q.mean()), "share_of_D_error": float(err_d[q].sum() / total_d),
+                        "share_of_R_error": float(err_r[q].sum() / total_r),
                         "true_D": float(true[q, :3].mean()), "merged_D": float(est[q, :3].mean()),
                         "true_R": float(true[q, 6].mean()), "merged_R": float(est[q, 6].mean()),
                         "views": float(s["samples"].views[seen][q].mean())})
