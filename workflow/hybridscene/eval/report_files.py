@@ -44,6 +44,8 @@ STUDIES = {
     "benchmark_mesh": ("mvs", "python benchmarks/mvs_mesh.py --scene {scene} --part mesh"),
     "benchmark_free_space": ("mvs", "python benchmarks/mvs_free_space.py --scene {scene}"),
     "benchmark_harmonize": ("harmonization", "python benchmarks/harmonize.py --scene {scene}"),
+    "benchmark_harmonize_scaling": ("harmonization", "python benchmarks/harmonize_scaling.py --scene {scene}"),
+    "benchmark_harmonize_scaling_jobs": ("harmonization", "python benchmarks/harmonize_scaling.py --scene {scene}"),
     "benchmark_material_stats": ("materials", "python benchmarks/material_stats.py --scene {scene}"),
     "benchmark_dataset": ("dataset", "python benchmarks/dataset_render.py"),  # in results/dataset/report/
 }
