@@ -80,9 +80,9 @@ def main(argv=None) -> None:
             _, _, info = harmonize_image(resampled(image, c.width, c.height), rendered[..., :3], valid, spread, params)
             per.append({"render_s": render_s, "cpu_s": info["cpu_seconds"], **info["seconds"]})
         mean = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
-        mpx = cams[0].scaled(1.0 / scale).width * cams[0].scaled(1.0 / scale).height / 1e6
-        rows.append({"scale": scale, "size": f"{cams[0].scaled(1.0 / scale).width}x"
-                     f"{cams[0].scaled(1.0 / scale).height}", "render_s": mean["render_s"],
+        size = cams[0].scaled(1.0 / scale)
+        mpx = size.width * size.height / 1e6
+        rows.append({"scale": scale, "size": f"{size.width}x{size.height}", "render_s": mean["render_s"],
                      "harmonize_cpu_s": mean["cpu_s"], "diffuse_s": mean["diffuse"], "mask_s": mean["mask"],
                      "poisson_s": mean["poisson"], "harmonize_cpu_s_per_mpx": mean["cpu_s"] / mpx})
         print(rows[-1], flush=True)
