@@ -35,13 +35,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+import dataset_networks  # noqa: E402
 from capture_sfm import write_table  # noqa: E402
 from conftest import load_stage_module  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
 from hybridscene.core.image_io import read_ground_truth, read_statistics  # noqa: E402
 from hybridscene.core.material_classes import MATERIAL_CLASSES  # noqa: E402
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
-from hybridscene.core.threads import set_threads, torch_device  # noqa: E402
 from hybridscene.data.scenes import resolve_description  # noqa: E402
 from hybridscene.eval.material_metrics import ErrorSums, Maps, atlas_in_view  # noqa: E402
 from hybridscene.geometry.material_merge import CHANNELS, MergeParams  # noqa: E402
@@ -140,20 +140,10 @@ def as_maps(values: np.ndarray) -> Maps:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--dataset", default="dataset")
-    ap.add_argument("--configs", nargs="+", default=["eval_000", "eval_001"])
-    ap.add_argument("--weights", default=str(REPO / "resources/models/materials_ours.pt"))
-    ap.add_argument("--threads", type=int, default=2)
+    dataset_networks.add_arguments(ap)
     ap.add_argument("--name", default="benchmark_material_merge", help="stem of the report files")
     args = ap.parse_args(argv)
-    from hybridscene.materials.training import load_weights
-
-    set_threads(args.threads)
-    root = REPO / "results" / args.dataset
-    report = root / "report"
-    report.mkdir(parents=True, exist_ok=True)
-    device = torch_device()
-    nets, net_params, _ = load_weights(args.weights, device)
+    root, report, device, nets, net_params = dataset_networks.open_dataset(args)
     evaluate = load_stage_module("evaluate_materials")
     scenes = [scene_samples(root, c, nets, net_params, device, evaluate) for c in args.configs]
 

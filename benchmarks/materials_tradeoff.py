@@ -31,6 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+import dataset_networks  # noqa: E402
 from capture_sfm import write_table  # noqa: E402
 from conftest import load_stage_module  # noqa: E402
 from hybridscene.appearance.view_statistics import (  # noqa: E402
@@ -38,7 +39,7 @@ from hybridscene.appearance.view_statistics import (  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
 from hybridscene.core.colour import decode_8bit  # noqa: E402
 from hybridscene.core.image_io import DepthMap, read_ground_truth, read_photo  # noqa: E402
-from hybridscene.core.threads import get_threads, set_threads, torch_device  # noqa: E402
+from hybridscene.core.threads import get_threads  # noqa: E402
 from hybridscene.eval.material_metrics import ErrorSums, Maps  # noqa: E402
 
 
@@ -59,24 +60,15 @@ def config_views(capture: Path, count: int):
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--dataset", default="dataset")
-    ap.add_argument("--configs", nargs="+", default=["eval_000", "eval_001"])
+    dataset_networks.add_arguments(ap)
     ap.add_argument("--views", type=int, default=6, help="reference views per configuration (evenly spaced)")
     ap.add_argument("--selected", type=int, nargs="+", default=[1, 4, 12], help="statistics: max_views")
     ap.add_argument("--scales", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="inference scales")
-    ap.add_argument("--weights", default=str(REPO / "resources/models/materials_ours.pt"))
-    ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args(argv)
     import torch
     from hybridscene.materials.inference import predict_view
-    from hybridscene.materials.training import load_weights
 
-    set_threads(args.threads)
-    root = REPO / "results" / args.dataset
-    report = root / "report"
-    report.mkdir(parents=True, exist_ok=True)
-    device = torch_device()
-    nets, net_params, _ = load_weights(args.weights, device)
+    root, report, device, nets, net_params = dataset_networks.open_dataset(args)
     base = StatsParams()
     cells: dict[tuple[int, float], dict] = {}
     stats_cpu: dict[int, list[float]] = {k: [] for k in args.selected}
