@@ -79,23 +79,10 @@ def combine(buffer: SampleBuffer, how: str) -> np.ndarray:
     return out
 
 
-def part_libraries(description: dict, parts: list[str]) -> list[str]:
-    """The library material of each part name of a dataset configuration (room surfaces: ``room.materials``
-    floor / ceiling / walls; objects: their ``material``); "" where the description names none."""
-    room = description.get("room", {}).get("materials", {})
-    objects = {o.get("name"): o.get("material", {}) for o in description.get("objects", [])}
-
-    def library(part: str) -> str:
-        mat = objects.get(part) or room.get("walls" if part.startswith("wall_") else part) or {}
-        return mat.get("library", "")
-
-    return [library(p) for p in parts]
-
-
 def scene_samples(root: Path, config: str, nets, net_params, device, evaluate):
     """Per-view predictions, the gathered samples (every view kept), the true atlas values of the covered texels,
     the part of the scene each covered texel belongs to and what the per-view errors need."""
-    from hybridscene.data.toy_scene import scene_parts
+    from hybridscene.data.toy_scene import part_material, scene_parts
     from hybridscene.materials.inference import PredictParams, predict_view
     from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
@@ -131,7 +118,7 @@ def scene_samples(root: Path, config: str, nets, net_params, device, evaluate):
     return {"config": config, "samples": samples, "true": true_values, "cams": cams, "truths": truths,
             "masks": masks, "gbufs": gbufs, "part": mesh.face_data["bsdf_id"][faces],
             "material_class": mesh.face_data["material_class"][faces], "parts": parts,
-            "libraries": part_libraries(description, parts)}
+            "libraries": [part_material(description, p).get("library", "") for p in parts]}
 
 
 def as_maps(values: np.ndarray) -> Maps:

@@ -59,7 +59,9 @@ class ToyBuildParams(GroundTruthParams):
     atlas_resolution: int = param(0, "atlas texels per side; 0 = atlas.resolution of the description", minimum=0)
 
 
-def _material_of(description: dict, part: str) -> dict:
+def part_material(description: dict, part: str) -> dict:
+    """The material spec of the part ``part`` of the described room (an object's ``material``, else
+    ``room.materials`` by the part's name, ``walls`` for every ``wall_<i>``); a PipelineError when none."""
     for obj in description.get("objects", []):
         if obj.get("name") == part:
             return obj.get("material", {})
@@ -154,7 +156,7 @@ def fill_atlas(description: dict, charts: list[Chart], parts: list[str], res: in
     roughness = np.zeros((res, res), np.float32)
     materials, sums = {}, {}
     for ci, chart in enumerate(charts):
-        mat = _material_of(description, chart.part)
+        mat = part_material(description, chart.part)
         pi = parts.index(chart.part)
         x0, y0, w, h = chart.rect
         chart_seed = seed * 1009 + 31 * pi + ci
