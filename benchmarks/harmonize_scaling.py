@@ -2,13 +2,13 @@
 
 Resolution: for ``--views`` views of a scene whose harmonize stages ran, the view's camera at 0.5x, 1x and 2x its
 size (:meth:`~hybridscene.core.cameras.Camera.scaled`): the G-buffer of the textured mesh and the texture lookup
-(what ``harmonize_view`` renders, wall seconds), then
-:func:`hybridscene.appearance.harmonize.harmonize_image` (the reference texture of ``harmonize.passes`` 2, the
-back-projected spread of ``harmonize/variance.ply``, the view's linear image resampled to that size bilinearly;
-CPU seconds of one thread, per step). A 2x image made by upsampling is smoother than a photo of that size, which
-may flatter the graph cut. Number of views: the per-view jobs do not depend on it; the whole-scene jobs
-(``variance_mesh``, ``rebake_normalized``, ``rebake_texture``, ``vd_texture``) loop over the views, and their
-Snakemake benchmark files give their seconds for the scene's view count.
+(what ``harmonize_view`` renders, wall seconds), then :func:`hybridscene.appearance.harmonize.harmonize_image` (the
+reference texture of ``harmonize.passes`` 2, the back-projected spread of ``harmonize/variance.ply``, the view's
+linear image resized to that size (``core.image_io.resize_linear``); CPU seconds of one thread, per step). A 2x
+image made by upsampling is smoother than a photo of that size, which may flatter the graph cut. Number of views:
+the per-view jobs do not depend on it; the whole-scene jobs (``variance_mesh``, ``rebake_normalized``,
+``rebake_texture``, ``vd_texture``) loop over the views, and their Snakemake benchmark files give their seconds for
+the scene's view count.
 
     .venv/bin/python benchmarks/harmonize_scaling.py [--scene toy] [--views 4]
 
@@ -30,21 +30,13 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from capture_sfm import write_table  # noqa: E402
 from hybridscene.appearance.harmonize import HarmonizeParams, harmonize_image, interpolate_vertex_values  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
-from hybridscene.core.image_io import read_rgb, read_texture  # noqa: E402
+from hybridscene.core.image_io import read_rgb, read_texture, resize_linear  # noqa: E402
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
-from hybridscene.core.pixels import bilinear, pixel_grid  # noqa: E402
 from hybridscene.core.threads import set_threads  # noqa: E402
 from hybridscene.eval.image_metrics import render_textured  # noqa: E402
 
 SCALES = (0.5, 1.0, 2.0)
 SCENE_JOBS = ("variance_mesh", "rebake_normalized", "rebake_texture", "vd_texture")
-
-
-def resampled(image: np.ndarray, width: int, height: int) -> np.ndarray:
-    """(height, width, 3) bilinear resampling of an (H, W, 3) image (pixel centres mapped onto each other)."""
-    h, w = image.shape[:2]
-    xy = pixel_grid(width, height) * [w / width, h / height]
-    return bilinear(image, xy[:, 0], xy[:, 1]).astype(np.float32).reshape(height, width, 3)
 
 
 def main(argv=None) -> None:
@@ -57,8 +49,10 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     set_threads(1)  # the rule's thread
     root = REPO / "results" / args.scene
-    cams = load_cameras(root / "mvs/cameras.json")
-    cams = [cams[i] for i in np.linspace(0, len(cams) - 1, min(args.views, len(cams))).round().astype(int)]
+    all_cams = load_cameras(root / "mvs/cameras.json")
+    pick = np.linspace(0, len(all_cams) - 1, min(args.views, len(all_cams))).round().astype(int)
+    cams = [all_cams[i] for i in pick]
+    images = {c.name: read_rgb(root / "mvs/images" / f"{c.name}.exr", c) for c in cams}
     mesh = read_ply(root / "mesh/textured.ply")
     var = read_ply(root / "harmonize/variance.ply")
     std = np.stack([var.vertex_data[k] for k in ("std_r", "std_g", "std_b")], axis=1)
@@ -69,7 +63,6 @@ def main(argv=None) -> None:
     for scale in SCALES:
         per = []
         for cam in cams:
-            image = read_rgb(root / "mvs/images" / f"{cam.name}.exr", cam)
             c = cam.scaled(1.0 / scale)
             t0 = time.perf_counter()
             g = render_gbuffer(scene, c)
@@ -77,7 +70,8 @@ def main(argv=None) -> None:
             valid = covered & (rendered[..., 3] >= 0.5) if tex.seen is not None else covered
             spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
             render_s = time.perf_counter() - t0
-            _, _, info = harmonize_image(resampled(image, c.width, c.height), rendered[..., :3], valid, spread, params)
+            image = resize_linear(images[cam.name], c.width, c.height)
+            _, _, info = harmonize_image(image, rendered[..., :3], valid, spread, params)
             per.append({"render_s": render_s, "cpu_s": info["cpu_seconds"], **info["seconds"]})
         mean = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
         size = cams[0].scaled(1.0 / scale)
@@ -92,7 +86,7 @@ def main(argv=None) -> None:
         if tsv.is_file():
             with tsv.open() as f:
                 first = next(csv.DictReader(f, delimiter="\t"))
-            scene_jobs.append({"job": job, "views": len(load_cameras(root / "mvs/cameras.json")),
+            scene_jobs.append({"job": job, "views": len(all_cams),
                                "wall_s": float(first["s"]), "cpu_s": float(first["cpu_time"])})
     report = root / "report"
     report.mkdir(parents=True, exist_ok=True)
