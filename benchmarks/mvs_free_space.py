@@ -13,7 +13,7 @@ contradict it. Per material class of the true surface (``hybridscene.core.materi
 valid pixels flagged, the share of the flagged pixels that were right (within 1% of the true depth) and the share
 within 1% before and after dropping the flagged pixels. Reads ``results/<scene>/mvs/{cameras.json,depth/}`` and
 ``capture/gt/mesh.ply`` (``snakemake results/<scene>/report/mvs.json``); writes
-``results/<scene>/report/benchmark_free_space.{json,md}``. About a minute for the toy scene on 2 cores.
+``results/<scene>/report/benchmark_free_space.{json,md}``. About 15 s for the toy scene on 2 cores.
 
     .venv/bin/python benchmarks/mvs_free_space.py [--scene toy] [--stride 3]
 """
@@ -44,25 +44,27 @@ TOLERANCES = (0.01, 0.015, 0.03)  # relative depth
 MIN_VIEWS = (1, 2, 3)
 
 
-def contradictions(cam, depth, valid, points: list[np.ndarray], tolerance: float) -> np.ndarray:
-    """(H, W) int32: per valid pixel of ``cam`` (``depth`` (H, W) z in m, ``valid`` (H, W) bool) the number of
-    the (N_j, 3) world point sets ``points`` with a point on the pixel (nearest pixel) nearer to the camera than
-    (1 - ``tolerance``) x the smallest valid depth of the pixel's 3 x 3 neighbourhood (none where a neighbour is
-    invalid)."""
+def contradictions(cam, depth, valid, points: list[np.ndarray], tolerances) -> np.ndarray:
+    """(T, H, W) int32: per tolerance of ``tolerances`` (T,) and valid pixel of ``cam`` (``depth`` (H, W) z in m,
+    ``valid`` (H, W) bool) the number of the (N_j, 3) world point sets ``points`` with a point on the pixel (nearest
+    pixel) nearer to the camera than (1 - tolerance) x the smallest valid depth of the pixel's 3 x 3 neighbourhood
+    (none where a neighbour is invalid). Each point set is projected and splatted once for all tolerances."""
     from scipy import ndimage
 
     h, w = depth.shape
     nearest = ndimage.minimum_filter(np.where(valid, depth, 0.0), size=3)  # 0 where a neighbour is invalid
-    limit = np.where(valid & (nearest > 0), nearest * (1.0 - tolerance), 0.0).ravel()
-    count = np.zeros(h * w, np.int32)
+    usable = (valid & (nearest > 0)).ravel()
+    factors = (1.0 - np.asarray(tolerances, np.float64)).astype(nearest.dtype)[:, None]  # in the depth's precision
+    limits = np.where(usable, nearest.ravel() * factors, 0.0)  # (T, N)
+    count = np.zeros((len(limits), h * w), np.int32)
     for pts in points:
         xy, z = cam.project(pts)
         x, y = np.floor(xy[:, 0]), np.floor(xy[:, 1])
         ok = (z > 1e-6) & (x >= 0) & (y >= 0) & (x < w) & (y < h)
         splat = np.full(h * w, np.inf)
         np.minimum.at(splat, (y[ok] * w + x[ok]).astype(np.int64), z[ok])
-        count += splat < limit
-    return count.reshape(h, w)
+        count += splat < limits
+    return count.reshape(len(limits), h, w)
 
 
 def main(argv=None) -> None:
@@ -78,8 +80,8 @@ def main(argv=None) -> None:
         raise SystemExit(f"{root / 'capture/gt/mesh.ply'} has no material_class face property")
     scene = mesh_scene(gt, "gt")
     maps = {c.name: read_depth(root / "mvs" / "depth" / f"{c.name}.exr", c) for c in cams}
-    points = {c.name: c.unproject(pixel_grid(c.width, c.height)[m.valid.ravel()], m.z[m.valid].astype(np.float64))
-              for c, m in ((c, maps[c.name]) for c in cams)}
+    points = {c.name: c.unproject(pixel_grid(c.width, c.height)[maps[c.name].valid.ravel()],
+                                  maps[c.name].z[maps[c.name].valid].astype(np.float64)) for c in cams}
     # per (tolerance, min_views, class): valid, right, flagged, flagged and right
     sums = np.zeros((len(TOLERANCES), len(MIN_VIEWS), len(MATERIAL_CLASSES), 4))
     t0 = time.perf_counter()
@@ -90,8 +92,7 @@ def main(argv=None) -> None:
         cls = np.where(tri >= 0, classes[np.maximum(tri, 0)], -1)
         right = m.valid & (np.abs(m.z - true_z) <= 0.01 * true_z)
         others = [points[c.name] for c in cams if c.name != cam.name]
-        for i, tol in enumerate(TOLERANCES):
-            count = contradictions(cam, m.z, m.valid, others, tol)
+        for i, count in enumerate(contradictions(cam, m.z, m.valid, others, TOLERANCES)):
             for j, k in enumerate(MIN_VIEWS):
                 flagged = m.valid & (count >= k)
                 for c in range(len(MATERIAL_CLASSES)):
