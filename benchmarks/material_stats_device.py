@@ -45,9 +45,9 @@ for _missing in ("OpenImageIO", "plyfile"):  # imported at the top of core.image
 
 from hybridscene.appearance.view_statistics import SourceView, StatsParams, reproject_statistics  # noqa: E402
 from hybridscene.core.cameras import Camera, look_at  # noqa: E402
+from hybridscene.core.pixels import pixel_grid  # noqa: E402
 from hybridscene.materials.inference import PredictParams, predict_view  # noqa: E402
 from hybridscene.materials.training import load_weights  # noqa: E402
-from hybridscene.core.pixels import pixel_grid  # noqa: E402
 
 ROOM = np.array([[-2.0, 0.0, -2.5], [2.0, 2.6, 2.5]])  # box corners (m), y up
 SPHERES = [((-0.8, 0.45, 0.6), 0.45), ((0.9, 0.35, -0.4), 0.35), ((0.1, 0.3, -1.3), 0.3), ((0.5, 0.25, 1.2), 0.25)]
@@ -104,6 +104,18 @@ def texture(points: np.ndarray) -> np.ndarray:
     return (0.325 + 0.1375 * np.stack(rgb, axis=-1)).astype(np.float32)
 
 
+def timed(run, repeats: int):
+    """(the result of the last of ``repeats`` timed calls of ``run()`` after one warm-up call (kernels, allocator),
+    their wall seconds)."""
+    run()
+    seconds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = run()
+        seconds.append(time.perf_counter() - t0)
+    return result, seconds
+
+
 def main(argv=None) -> None:
     import torch
 
@@ -135,23 +147,11 @@ def main(argv=None) -> None:
             z, points, normals = casts[ref.name]
             valid = np.ones(z.shape, bool)
 
-            def run():
-                return reproject_statistics(ref, images[ref.name], points, normals, valid, sources, params,
-                                            depth=z, device=dev)
-
-            run()  # warm-up: kernels, allocator
-            seconds = []
-            for _ in range(args.repeats):
-                t1 = time.perf_counter()
-                stats, info = run()
-                seconds.append(time.perf_counter() - t1)
+            (stats, info), seconds = timed(lambda: reproject_statistics(
+                ref, images[ref.name], points, normals, valid, sources, params, depth=z, device=dev), args.repeats)
             medians[(dev_name, ref.name)] = stats.median
-            predict_view(nets, net_params, ref, images[ref.name], stats, dev, predict.scale, predict.precision)
-            predict_seconds = []
-            for _ in range(args.repeats):
-                t1 = time.perf_counter()
-                predict_view(nets, net_params, ref, images[ref.name], stats, dev, predict.scale, predict.precision)
-                predict_seconds.append(time.perf_counter() - t1)
+            _, predict_seconds = timed(lambda: predict_view(nets, net_params, ref, images[ref.name], stats, dev,
+                                                            predict.scale, predict.precision), args.repeats)
             rows.append({"device": dev_name, "view": ref.name, "seconds": min(seconds),
                          "seconds_max": max(seconds), "predict_seconds": min(predict_seconds),
                          "pixels": info["pixels"], "mean_count": info["mean_count"], "unseen": info["unseen"]})
