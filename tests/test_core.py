@@ -74,6 +74,21 @@ def test_cameras_json_errors(tmp_path):
         C.load_cameras(tmp_path / "bad.json")
 
 
+def test_find_camera_names_the_views_it_has():
+    """A view asked for that a cameras file lacks (e.g. a toy camera name on a photo scene, whose novel views are
+    its held-out photos) is an error that lists the views there are (the first 8 and the count)."""
+    rng = np.random.default_rng(2)
+    cams = [_camera(rng, f"view_{i:03d}") for i in range(10)]
+    assert C.find_camera(cams, "view_004", "cameras.json")[0] == 4
+    with pytest.raises(PipelineError, match=r"'novel' is not in the cameras file; its views: view_000, .*view_007, "
+                                            r"\.\.\. \(10 views\)"):
+        C.find_camera(cams, "novel", "cameras.json")
+    with pytest.raises(PipelineError, match="its views: view_000, view_001$"):
+        C.find_camera(cams[:2], "novel", "cameras.json")
+    with pytest.raises(PipelineError, match="its views: none"):
+        C.find_camera([], "novel", "cameras.json")
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_mitsuba_conversion_both_ways(seed):
     mi = pytest.importorskip("mitsuba")

@@ -181,7 +181,8 @@ def find_camera(cameras: list[Camera], name: str, where: str | Path) -> tuple[in
     """(index, camera) of view ``name`` in ``cameras`` (as loaded from the cameras.json ``where``)."""
     names = [c.name for c in cameras]
     if name not in names:
-        raise PipelineError(f"view {name!r} is not in the cameras file ({len(names)} views)", where)
+        listed = ", ".join(names[:8]) + (f", ... ({len(names)} views)" if len(names) > 8 else "")
+        raise PipelineError(f"view {name!r} is not in the cameras file; its views: {listed or 'none'}", where)
     return names.index(name), cameras[names.index(name)]
 
 
