@@ -2181,6 +2181,12 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 0.0001
+      learning_rate_decay:
+        description: 'constant: learning_rate throughout; cosine: from learning_rate down to 0 over the run (its
+          progress: the larger of steps done / steps and seconds / time_budget_s)'
+        type: string
+        enum: [constant, cosine]
+        default: constant
       steps:
         description: training steps (batches of neural_exploration.chains patches)
         type: integer

@@ -284,3 +284,30 @@ def test_training_resumes_from_its_checkpoint(worker, tmp_path):
         assert torch.allclose(a, b, atol=1e-6), k
     assert np.array_equal(resumed.chains.state, straight.chains.state)
     assert resumed.counts == straight.counts
+
+
+@pytest.mark.requires_vectorized
+def test_cosine_learning_rate_follows_the_runs_progress(worker, tmp_path):
+    """``learning_rate_decay: cosine`` lowers Adam's rate from learning_rate to 0 over the run, by steps or by the
+    time budget, whichever is further along; ``constant`` keeps it; a step trains at the rate of its start."""
+    from hybridscene.neural.generator import GeneratorParams
+    from hybridscene.neural.training import GeneratorTrainer
+
+    scene = parse_variable_scene(cornell_source(), CORNELL)
+    gen, expl = GeneratorParams(width=16, depth=2), ExplorationParams(chains=2, warmup=100)
+    constant = GeneratorTrainer(scene, _tiny_params(steps=10), gen, expl, tmp_path / "c", worker=worker)
+    constant.step = 5
+    assert constant.learning_rate() == 1e-3
+    tr = GeneratorTrainer(scene, _tiny_params(steps=10, time_budget_s=100.0, learning_rate_decay="cosine"), gen,
+                          expl, tmp_path / "d", worker=worker)
+    assert tr.learning_rate() == pytest.approx(1e-3)
+    tr.step = 5
+    assert tr.learning_rate() == pytest.approx(0.5e-3)
+    tr.seconds = 75.0  # the time budget is further along than the steps
+    assert tr.learning_rate() == pytest.approx(1e-3 * 0.5 * (1 + np.cos(0.75 * np.pi)))
+    tr.seconds, tr.step = 200.0, 12
+    assert tr.learning_rate() == 0.0
+    tr.seconds, tr.step = 0.0, 2
+    expected = tr.learning_rate()
+    tr.train_step()
+    assert tr.opt.param_groups[0]["lr"] == pytest.approx(expected) and expected < 1e-3

@@ -142,8 +142,10 @@ def test_parameter_change_reruns_only_dependents(tiny_run, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.requires_vectorized
-def test_photo_folder_through_sfm(tiny_run, tmp_path):
-    """A `photos` scene (here: the tiny capture's PNGs as if they were photos) runs import -> SfM -> metres."""
+def test_photo_folder_to_atlas(tiny_run, tmp_path):
+    """A `photos` scene (here: the tiny capture's PNGs as if they were photos) runs import -> SfM -> metres, then on
+    to the material atlas (MVS, global mesh, textured mesh, statistics, the shipped networks, merge): the user's
+    headline target on their own photos, without any ground truth."""
     import shutil
 
     photos = tmp_path / "photos"
@@ -168,6 +170,23 @@ def test_photo_folder_through_sfm(tiny_run, tmp_path):
     assert len(cameras) == 9 and all(v["name"].startswith("photo_") for v in cameras)
     transform = json.loads((tmp_path / "results/room/mvs/transform.json").read_text())
     assert transform["scale"] == 2.0 and "configured" in transform["source"]
+
+    import numpy as np
+    from hybridscene.core.image_io import read_atlas, read_texture
+    from hybridscene.core.mesh_io import read_ply
+
+    snakemake(tmp_path, "--cores", "2", "results/room/atlas.exr", "--configfile", str(REPO / "config/config.yaml"),
+              str(cfg))
+    assert checksums() == before
+    atlas = read_atlas(tmp_path / "results/room/atlas.exr", coverage=True)
+    texture = read_texture(tmp_path / "results/room/mesh/texture.exr", seen=True)
+    assert atlas.diffuse.shape == texture.rgb.shape  # the textured mesh's charts, the same texels
+    seen = atlas.coverage > 0
+    assert 0.3 < seen.mean() and np.array_equal(seen, seen & texture.seen)
+    for m in (atlas.diffuse, atlas.specular, atlas.roughness):
+        assert np.isfinite(m).all() and m.min() >= 0.0 and m.max() <= 1.0
+    assert atlas.diffuse[seen].std() > 0.01 and atlas.roughness[seen].std() > 0.01  # maps, not constants
+    assert read_ply(tmp_path / "results/room/mesh.ply").uv is not None
 
 
 def test_photo_scene_novel_views_need_cameras(tmp_path):

@@ -21,6 +21,9 @@ class NeuralParams:
     gbuffer_spp: int = param(4, "samples per pixel of the G-buffer (AOV) pass, box filter", minimum=1)
     target_spp: int = param(64, "samples per pixel of the path-traced training targets", minimum=1)
     learning_rate: float = param(1e-4, "Adam learning rate (Diolatzis et al.: 1e-4)", exclusive_minimum=0)
+    learning_rate_decay: str = param("constant", "constant: learning_rate throughout; cosine: from learning_rate "
+                                     "down to 0 over the run (its progress: the larger of steps done / steps and "
+                                     "seconds / time_budget_s)", choices=("constant", "cosine"))
     steps: int = param(1500, "training steps (batches of neural_exploration.chains patches)", minimum=1)
     time_budget_s: float = param(0.0, "stop training after this many wall seconds (summed over resumed runs); "
                                  "0: no limit", minimum=0)

@@ -225,6 +225,8 @@ class GeneratorTrainer:
             self.step += 1
             return {"loss": float("nan"), "new": 0, "reused": 0}
         g, u, t = _tensors(items, us)
+        for group in self.opt.param_groups:
+            group["lr"] = self.learning_rate()
         self.model.train()
         per = generator_loss(self.model(g, u), t, reduce=False)
         loss = per.mean()
@@ -257,6 +259,17 @@ class GeneratorTrainer:
         self.counts["reused"] += n_reused
         self.step += 1
         return {"loss": float(loss.detach()), "new": n_new, "reused": n_reused, "reuse_probability": reuse_p}
+
+    def learning_rate(self) -> float:
+        """Adam's rate for the next step: ``learning_rate``, times ``(1 + cos(pi x)) / 2`` with ``cosine`` decay,
+        x the run's progress (the larger of steps / ``steps`` and seconds / ``time_budget_s``, at most 1)."""
+        p = self.params
+        if p.learning_rate_decay == "constant":
+            return p.learning_rate
+        x = self.step / p.steps
+        if p.time_budget_s > 0:
+            x = max(x, self.seconds / p.time_budget_s)
+        return p.learning_rate * 0.5 * (1.0 + math.cos(math.pi * min(x, 1.0)))
 
     # ---- the run --------------------------------------------------------------------------------------------
     def progress(self) -> dict:
