@@ -2,7 +2,7 @@
 
 Resolution: for ``--views`` views of a scene whose harmonize stages ran, the view's camera at 0.5x, 1x and 2x its
 size (:meth:`~hybridscene.core.cameras.Camera.scaled`): the G-buffer of the textured mesh and the texture lookup
-(what ``harmonize_view`` renders, wall seconds), then :func:`hybridscene.appearance.harmonize.harmonize_image` (the
+(``harmonize_view.reference_in_view``, wall seconds), then :func:`hybridscene.appearance.harmonize.harmonize_image` (the
 reference texture of ``harmonize.passes`` 2, the back-projected spread of ``harmonize/variance.ply``, the view's
 linear image resized to that size (``core.image_io.resize_linear``); CPU seconds of one thread, per step). A 2x
 image made by upsampling is smoother than a photo of that size, which may flatter the graph cut. Number of views:
@@ -25,22 +25,23 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from capture_sfm import write_table  # noqa: E402
-from hybridscene.appearance.harmonize import HarmonizeParams, harmonize_image, interpolate_vertex_values  # noqa: E402
+from conftest import load_stage_module  # noqa: E402
+from hybridscene.appearance.harmonize import HarmonizeParams, harmonize_image  # noqa: E402
 from hybridscene.core.cameras import load_cameras  # noqa: E402
 from hybridscene.core.image_io import read_rgb, read_texture, resize_linear  # noqa: E402
 from hybridscene.core.mesh_io import read_ply  # noqa: E402
 from hybridscene.core.threads import set_threads  # noqa: E402
-from hybridscene.eval.image_metrics import render_textured  # noqa: E402
 
+harmonize_view = load_stage_module("harmonize_view")  # reference_in_view: what the stage renders per view
 SCALES = (0.5, 1.0, 2.0)
 SCENE_JOBS = ("variance_mesh", "rebake_normalized", "rebake_texture", "vd_texture")
 
 
 def main(argv=None) -> None:
-    from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -65,10 +66,7 @@ def main(argv=None) -> None:
         for cam in cams:
             c = cam.scaled(1.0 / scale)
             t0 = time.perf_counter()
-            g = render_gbuffer(scene, c)
-            rendered, covered = render_textured(None, c, tex.channels(), gbuffer=g)
-            valid = covered & (rendered[..., 3] >= 0.5) if tex.seen is not None else covered
-            spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
+            rendered, valid, spread = harmonize_view.reference_in_view(scene, mesh, tex, std, c)
             render_s = time.perf_counter() - t0
             image = resize_linear(images[cam.name], c.width, c.height)
             _, _, info = harmonize_image(image, rendered[..., :3], valid, spread, params)

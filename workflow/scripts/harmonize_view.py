@@ -19,6 +19,20 @@ log = logging.getLogger(__name__)
 STD = ("std_r", "std_g", "std_b")
 
 
+def reference_in_view(scene, mesh, tex, std: np.ndarray, cam):
+    """The textured mesh seen from ``cam``: ``scene`` (its :func:`~hybridscene.render.scene.mesh_scene` with uv),
+    ``mesh`` (faces), ``tex`` (:class:`~hybridscene.core.image_io.Texture`), ``std`` (V, 3) per-vertex colour spread.
+    Returns ((H, W, C) rendered texture, linear RGB (+ seen), (H, W) bool valid: on the mesh and, where the texture
+    has ``seen``, seen; (H, W) spread: the largest channel of the interpolated ``std``)."""
+    from hybridscene.render.gbuffer import render_gbuffer
+
+    g = render_gbuffer(scene, cam)
+    rendered, covered = render_textured(None, cam, tex.channels(), gbuffer=g)
+    valid = covered & (rendered[..., 3] >= 0.5) if tex.seen is not None else covered
+    spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
+    return rendered, valid, spread
+
+
 def main(image: str, textured: str, texture: str, variance: str, cameras: str, harmonized: str, mask: str,
          preview: str, info: str, view: str, params: Params) -> None:
     """Harmonize ``image`` (linear R, G, B of ``view``, the size of its camera in ``cameras``) towards
@@ -42,14 +56,10 @@ def main(image: str, textured: str, texture: str, variance: str, cameras: str, h
                                 f"vertex properties {', '.join(STD)}", variance)
         std = np.stack([var.vertex_data[k] for k in STD], axis=1)
     tex = read_texture(texture)
-    from hybridscene.render.gbuffer import render_gbuffer
     from hybridscene.render.scene import mesh_scene
 
     t1, c1 = time.perf_counter(), time.process_time()
-    g = render_gbuffer(mesh_scene(mesh, uv=True), cam)
-    rendered, covered = render_textured(None, cam, tex.channels(), gbuffer=g)
-    valid = covered & (rendered[..., 3] >= 0.5) if tex.seen is not None else covered
-    spread = interpolate_vertex_values(std, mesh.faces, g["triangle"], g["barycentric"]).max(axis=-1)
+    rendered, valid, spread = reference_in_view(mesh_scene(mesh, uv=True), mesh, tex, std, cam)
     t2, c2 = time.perf_counter(), time.process_time()
     out, vd, summary = harmonize_image(img, rendered[..., :3], valid, spread, params)
     t3 = time.perf_counter()
