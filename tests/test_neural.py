@@ -311,3 +311,21 @@ def test_cosine_learning_rate_follows_the_runs_progress(worker, tmp_path):
     expected = tr.learning_rate()
     tr.train_step()
     assert tr.opt.param_groups[0]["lr"] == pytest.approx(expected) and expected < 1e-3
+
+
+def test_eta_is_bounded_by_the_time_budget(worker, tmp_path):
+    """The progress line's ETA: the steps left at the seconds per step so far, at most the time budget left."""
+    from hybridscene.neural.generator import GeneratorParams
+    from hybridscene.neural.training import GeneratorTrainer
+
+    scene = parse_variable_scene(cornell_source(), CORNELL)
+    gen, expl = GeneratorParams(width=16, depth=2), ExplorationParams(chains=2, warmup=100)
+    tr = GeneratorTrainer(scene, _tiny_params(steps=1000, time_budget_s=100.0), gen, expl, tmp_path / "e",
+                          worker=worker)
+    tr.step, tr.seconds = 10, 20.0
+    assert tr.eta_seconds() == pytest.approx(80.0)  # 990 steps at 2 s would be 1980 s
+    tr.seconds = 150.0
+    assert tr.eta_seconds() == 0.0
+    untimed = GeneratorTrainer(scene, _tiny_params(steps=1000), gen, expl, tmp_path / "f", worker=worker)
+    untimed.step, untimed.seconds = 10, 20.0
+    assert untimed.eta_seconds() == pytest.approx(1980.0)

@@ -271,6 +271,15 @@ class GeneratorTrainer:
             x = max(x, self.seconds / p.time_budget_s)
         return p.learning_rate * 0.5 * (1.0 + math.cos(math.pi * min(x, 1.0)))
 
+    def eta_seconds(self) -> float:
+        """Wall seconds left: the steps left at the mean seconds per step so far, at most what is left of
+        ``time_budget_s`` (the run stops at whichever comes first)."""
+        p = self.params
+        eta = (p.steps - self.step) * self.seconds / max(self.step, 1)
+        if p.time_budget_s > 0:
+            eta = min(eta, max(p.time_budget_s - self.seconds, 0.0))
+        return eta
+
     # ---- the run --------------------------------------------------------------------------------------------
     def progress(self) -> dict:
         return {"step": self.step, "steps": self.params.steps, "seconds": self.seconds,
@@ -306,7 +315,7 @@ class GeneratorTrainer:
                              "reused": self.counts["reused"], "reuse_probability": out.get("reuse_probability")}
                     self.history["train"].append(entry)
                     losses = []
-                    eta = (p.steps - self.step) * self.seconds / max(self.step, 1)
+                    eta = self.eta_seconds()
                     log.info("step %d / %d (%s): loss %.4f, %d new + %d reused samples, %d dropped, reuse p %.3f, "
                              "%.2f s/step, ETA %.0f s", self.step, p.steps, self.mode, entry["loss"] or float("nan"),
                              self.counts["new"], self.counts["reused"], self.counts["dropped_nan"],
