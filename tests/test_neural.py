@@ -329,3 +329,28 @@ def test_eta_is_bounded_by_the_time_budget(worker, tmp_path):
     untimed = GeneratorTrainer(scene, _tiny_params(steps=1000), gen, expl, tmp_path / "f", worker=worker)
     untimed.step, untimed.seconds = 10, 20.0
     assert untimed.eta_seconds() == pytest.approx(1980.0)
+
+
+def test_timer_does_not_charge_a_block_for_threads_still_spinning_before_it():
+    """A thread that burns CPU for 40 ms (as Dr.Jit's workers do after a launch) before a timed block: the block
+    starts once the process is idle (neural.measure.settle), so its CPU seconds are its own: a block that sleeps
+    then costs about nothing, and a block's own work is counted."""
+    import threading
+    import time
+
+    from hybridscene.neural.measure import Timer
+
+    def spin(seconds):
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            pass
+
+    thread = threading.Thread(target=spin, args=(0.04,))
+    thread.start()
+    with Timer() as idle:
+        time.sleep(0.01)  # without the settling the spinning thread's 10 ms were charged here
+    thread.join()
+    assert idle.cpu < 0.004
+    with Timer() as busy:
+        spin(0.03)
+    assert busy.cpu >= 0.02 and busy.wall >= 0.03

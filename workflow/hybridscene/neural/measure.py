@@ -16,7 +16,8 @@ PSNR is interpolated linearly in log2(spp) to the neural renderer's PSNR; its ti
 piecewise-linearly in spp (beyond the sweep: extrapolated with MSE ~ 1/spp, flagged; below it: "baseline better").
 Speed-up = path-tracing seconds at matched error / neural seconds, per frame, in CPU seconds (the main figures: on
 a shared machine wall time mostly measures the other jobs) and in wall seconds; the break-even number of images
-is ``training seconds / (t_path - t_neural)``.
+is ``training seconds / (t_path - t_neural)``. Every timed block starts once the process's threads are idle
+(:func:`settle`): Dr.Jit's workers spin for a while after each launch, and that CPU time is not the next block's.
 """
 
 from __future__ import annotations
@@ -46,10 +47,25 @@ def errors(img: np.ndarray, ref: np.ndarray) -> dict:
             "log_l1": float(np.mean(np.abs(np.log1p(np.maximum(np.nan_to_num(img), 0)) - np.log1p(ref))))}
 
 
+def settle(max_seconds: float = 0.25, slice_seconds: float = 0.005, idle_cpu_seconds: float = 0.0005) -> float:
+    """Wait until the process's threads are idle: until two ``slice_seconds`` sleeps in a row each cost less than
+    ``idle_cpu_seconds`` of CPU, at most ``max_seconds``; returns the wall seconds waited. Dr.Jit's worker threads
+    spin after each launch (measured here: 12-20 ms of CPU over the next 10-50 ms), which would otherwise be
+    charged to whatever block is timed next (the network after the G-buffer pass, OIDN after path tracing)."""
+    t0, idle = time.perf_counter(), 0
+    while idle < 2 and time.perf_counter() - t0 < max_seconds:
+        c = time.process_time()
+        time.sleep(slice_seconds)
+        idle = idle + 1 if time.process_time() - c < idle_cpu_seconds else 0
+    return time.perf_counter() - t0
+
+
 class Timer:
-    """Wall and CPU (all threads of the process) seconds of a block."""
+    """Wall and CPU (all threads of the process) seconds of a block, started once the process is idle
+    (:func:`settle`, not timed), so each block's CPU seconds are its own work."""
 
     def __enter__(self):
+        settle()
         self.w, self.c = time.perf_counter(), time.process_time()
         return self
 
