@@ -475,7 +475,7 @@ neural:
   start_timeout_s: 600.0
   max_retries: 3
   reference_spp: 512
-  measure_frames: 3
+  measure_frames: 10
   measure_spp: [1, 2, 4, 8, 16, 32, 64, 128]
   measure_repeats: 3
   denoise_quality: high

@@ -2243,10 +2243,11 @@ properties:
         minimum: 1
         default: 1024
       measure_frames:
-        description: frames (seeded scene vectors) of the speed / error measurement
+        description: frames (seeded scene vectors) of the speed / error measurement (3 frames left differences below
+          about 2 dB unresolved)
         type: integer
         minimum: 1
-        default: 4
+        default: 10
       measure_spp:
         description: path-tracing spp sweep of the measurement (the error at matched spp is interpolated in log
           spp)

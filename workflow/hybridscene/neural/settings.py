@@ -41,7 +41,8 @@ class NeuralParams:
                              minimum=0)
     reference_spp: int = param(1024, "samples per pixel of the references (validation patches, measured frames)",
                                minimum=1)
-    measure_frames: int = param(4, "frames (seeded scene vectors) of the speed / error measurement", minimum=1)
+    measure_frames: int = param(10, "frames (seeded scene vectors) of the speed / error measurement (3 frames"
+                                " left differences below about 2 dB unresolved)", minimum=1)
     measure_spp: list[int] = param([1, 2, 4, 8, 16, 32, 64, 128], "path-tracing spp sweep of the measurement (the "
                                    "error at matched spp is interpolated in log spp)", items={"minimum": 1})
     measure_repeats: int = param(3, "timed repetitions of the neural renderer per frame (the median is kept)",
