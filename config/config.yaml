@@ -464,6 +464,7 @@ neural:
   target_spp: 64
   learning_rate: 0.001            # Diolatzis et al.: 1e-4 (GPU, hours); larger for the short CPU runs
   learning_rate_decay: constant   # or cosine (to 0 over the run; README "Neural rendering for training data")
+  weight_average: 0.0             # EMA decay of the weights that are validated and saved (0: the last step's)
   steps: 20000
   time_budget_s: 420.0            # CPU scale: a 7-minute run per mode
   validation_patches: 16

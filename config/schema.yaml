@@ -2197,6 +2197,13 @@ properties:
         type: number
         minimum: 0
         default: 0.0
+      weight_average:
+        description: 'decay per step of an exponential moving average of the network''s weights (Polyak averaging),
+          which the validation and the saved weights use; 0: the last step''s weights'
+        type: number
+        minimum: 0.0
+        exclusiveMaximum: 1.0
+        default: 0.0
       validation_patches:
         description: fixed uniformly drawn validation patches (path-traced at reference_spp)
         type: integer

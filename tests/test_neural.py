@@ -267,21 +267,30 @@ def test_nan_patch_is_dropped_and_counted(worker, tmp_path):
 
 
 @pytest.mark.requires_vectorized
-def test_training_resumes_from_its_checkpoint(worker, tmp_path):
+@pytest.mark.parametrize("average", [0.0, 0.5])
+def test_training_resumes_from_its_checkpoint(worker, tmp_path, average):
+    """A run stopped after 2 steps and resumed to 4 ends where a straight run of 4 ends: the network, its weights'
+    average (weight_average), the chains and the counts."""
     torch = pytest.importorskip("torch")
     from hybridscene.neural.generator import GeneratorParams
     from hybridscene.neural.training import GeneratorTrainer
 
     scene = parse_variable_scene(cornell_source(), CORNELL)
     gen, expl = GeneratorParams(width=16, depth=2), ExplorationParams(chains=3, warmup=3)
-    GeneratorTrainer(scene, _tiny_params(steps=2), gen, expl, tmp_path / "a", worker=worker).run()
-    resumed = GeneratorTrainer(scene, _tiny_params(steps=4), gen, expl, tmp_path / "a", worker=worker)
+    GeneratorTrainer(scene, _tiny_params(steps=2, weight_average=average), gen, expl, tmp_path / "a",
+                     worker=worker).run()
+    resumed = GeneratorTrainer(scene, _tiny_params(steps=4, weight_average=average), gen, expl, tmp_path / "a",
+                               worker=worker)
     assert resumed.step == 2
     resumed.run()
-    straight = GeneratorTrainer(scene, _tiny_params(steps=4), gen, expl, tmp_path / "b", worker=worker)
+    straight = GeneratorTrainer(scene, _tiny_params(steps=4, weight_average=average), gen, expl, tmp_path / "b",
+                                worker=worker)
     straight.run()
-    for (k, a), b in zip(resumed.model.state_dict().items(), straight.model.state_dict().values()):
-        assert torch.allclose(a, b, atol=1e-6), k
+    for net in ("model", "average"):
+        for (k, a), b in zip(getattr(resumed, net).state_dict().items(),
+                             getattr(straight, net).state_dict().values()):
+            assert torch.allclose(a, b, atol=1e-6), (net, k)
+    assert (resumed.average is resumed.model) == (average == 0.0)
     assert np.array_equal(resumed.chains.state, straight.chains.state)
     assert resumed.counts == straight.counts
 
@@ -354,3 +363,26 @@ def test_timer_does_not_charge_a_block_for_threads_still_spinning_before_it():
     with Timer() as busy:
         spin(0.03)
     assert busy.cpu >= 0.02 and busy.wall >= 0.03
+
+
+def test_weight_average_is_an_ema_and_is_what_the_weights_file_holds(worker, tmp_path):
+    """weight_average d: each step moves the average towards the trained weights by 1 - min(d, (1 + t) / (10 + t));
+    weights.pt holds the average, not the last step's weights."""
+    torch = pytest.importorskip("torch")
+    from hybridscene.neural.generator import GeneratorParams
+    from hybridscene.neural.training import GeneratorTrainer, load_generator
+
+    scene = parse_variable_scene(cornell_source(), CORNELL)
+    gen, expl = GeneratorParams(width=16, depth=2), ExplorationParams(chains=2, warmup=100)
+    tr = GeneratorTrainer(scene, _tiny_params(weight_average=0.99), gen, expl, tmp_path / "w", worker=worker)
+    with torch.no_grad():
+        for a, w in zip(tr.average.parameters(), tr.model.parameters()):
+            a.fill_(1.0)
+            w.fill_(3.0)
+    tr.step = 90  # d_t = min(0.99, 91 / 100) = 0.91
+    tr._update_average()
+    first = next(tr.average.parameters())
+    assert torch.allclose(first, torch.full_like(first, 1.0 + 0.09 * 2.0))
+    tr.save_weights(tmp_path / "weights.pt")
+    model, _, _ = load_generator(tmp_path / "weights.pt")
+    assert torch.allclose(next(model.parameters()), first)  # the average (1.18), not the trained weights (3)

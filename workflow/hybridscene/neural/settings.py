@@ -27,6 +27,9 @@ class NeuralParams:
     steps: int = param(1500, "training steps (batches of neural_exploration.chains patches)", minimum=1)
     time_budget_s: float = param(0.0, "stop training after this many wall seconds (summed over resumed runs); "
                                  "0: no limit", minimum=0)
+    weight_average: float = param(0.0, "decay per step of an exponential moving average of the network's weights "
+                                  "(Polyak averaging), which the validation and the saved weights use; 0: the last "
+                                  "step's weights", minimum=0.0, exclusive_maximum=1.0)
     validation_patches: int = param(16, "fixed uniformly drawn validation patches (path-traced at reference_spp)",
                                     minimum=1)
     validate_every: int = param(100, "validation loss every this many steps", minimum=1)

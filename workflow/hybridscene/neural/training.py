@@ -9,7 +9,10 @@ new sample's value, its loss x the norm of its own Adam step, decides whether it
 every large step is taken, the values are not computed). New samples enter the replay buffer with their loss,
 replayed ones get their new loss.
 
-Files in ``out_dir``: ``checkpoint.pt`` (network, optimizer, chains, buffer, random states, history; every
+With ``weight_average`` > 0 an exponential moving average of the weights is kept beside the trained ones; the
+validation loss and ``weights.pt`` use it (the trained weights keep driving the steps and the chains).
+
+Files in ``out_dir``: ``checkpoint.pt`` (network, its average, optimizer, chains, buffer, random states, history; every
 ``checkpoint_every`` steps and when SIGTERM / SIGINT stops the run: the same call continues from it, drawing what
 the uninterrupted run would have drawn), ``weights.pt`` (the network and its settings, at the end),
 ``progress.json`` (step, wall seconds, CPU seconds of the trainer and its worker, losses, counts; rewritten at every
@@ -18,6 +21,7 @@ progress line).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import math
@@ -87,6 +91,8 @@ class GeneratorTrainer:
         torch.manual_seed(params.seed)
         self.model = build_generator(gen, scene.dim)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=params.learning_rate)
+        # the weights the validation and weights.pt use: the EMA of the trained ones, or the trained ones
+        self.average = copy.deepcopy(self.model) if params.weight_average > 0 else self.model
         self.rng = np.random.default_rng(np.random.SeedSequence([params.seed, 1]))
         self.chains = Chains(expl.chains, scene.dim + 2, expl, np.random.default_rng(
             np.random.SeedSequence([params.seed, 2])))
@@ -107,7 +113,8 @@ class GeneratorTrainer:
     def _checkpoint(self) -> None:
         import torch
 
-        blob = {"model": self.model.state_dict(), "opt": self.opt.state_dict(), "chains": self.chains.state_dict(),
+        blob = {"model": self.model.state_dict(), "average": self.average.state_dict(), "opt": self.opt.state_dict(),
+                "chains": self.chains.state_dict(),
                 "chain_rng": self.chains.rng.bit_generator.state, "rng": self.rng.bit_generator.state,
                 "buffer": self.buffer.state_dict(), "step": self.step, "seconds": self.seconds,
                 "cpu_seconds": self.cpu_seconds,
@@ -129,6 +136,7 @@ class GeneratorTrainer:
                 raise PipelineError("checkpoint of another setting (mode, generator or scene); delete it to restart",
                                     path)
             self.model.load_state_dict(blob["model"])
+            self.average.load_state_dict(blob.get("average", blob["model"]))
             self.opt.load_state_dict(blob["opt"])
             self.chains.load_state_dict(blob["chains"])
             self.chains.rng.bit_generator.state = blob["chain_rng"]
@@ -179,7 +187,7 @@ class GeneratorTrainer:
         self._ensure_validation()
         g, u, t = _tensors(self.validation["items"], self.validation["u"])
         with torch.no_grad():
-            return float(generator_loss(self.model(g, u), t))
+            return float(generator_loss(self.average(g, u), t))
 
     # ---- one step -------------------------------------------------------------------------------------------
     def train_step(self, faults: dict | None = None) -> dict:
@@ -233,6 +241,7 @@ class GeneratorTrainer:
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
+        self._update_average()
         per_np = per.detach().numpy().astype(np.float64)
         new_idx = [i for i, s in enumerate(kinds) if s[0] == "new"]
         if new_idx and self.mode == "active":
@@ -259,6 +268,19 @@ class GeneratorTrainer:
         self.counts["reused"] += n_reused
         self.step += 1
         return {"loss": float(loss.detach()), "new": n_new, "reused": n_reused, "reuse_probability": reuse_p}
+
+    def _update_average(self) -> None:
+        """One step of the weights' EMA (``weight_average`` d): a <- a + (1 - d_t) (w - a) with
+        d_t = min(d, (1 + t) / (10 + t)) at step t (0 ..), so the early average is not held at the initial
+        weights."""
+        if self.average is self.model:
+            return
+        import torch
+
+        d = min(self.params.weight_average, (1 + self.step) / (10 + self.step))
+        with torch.no_grad():
+            for a, w in zip(self.average.parameters(), self.model.parameters()):
+                a.lerp_(w, 1.0 - d)
 
     def learning_rate(self) -> float:
         """Adam's rate for the next step: ``learning_rate``, times ``(1 + cos(pi x)) / 2`` with ``cosine`` decay,
@@ -351,7 +373,7 @@ class GeneratorTrainer:
 
         tmp = Path(path).with_suffix(".tmp")
         torch.save({"generator": dataclasses.asdict(self.gen), "scene_dim": self.scene.dim,
-                    "state": self.model.state_dict(), "mode": self.mode, "progress": self.progress()}, tmp)
+                    "state": self.average.state_dict(), "mode": self.mode, "progress": self.progress()}, tmp)
         tmp.replace(path)
 
 
