@@ -465,8 +465,8 @@ neural:
   learning_rate: 0.001            # Diolatzis et al.: 1e-4 (GPU, hours); larger for the short CPU runs
   learning_rate_decay: constant   # or cosine (to 0 over the run; README "Neural rendering for training data")
   weight_average: 0.0             # EMA decay of the weights that are validated and saved (0: the last step's)
-  steps: 20000
-  time_budget_s: 420.0            # CPU scale: a 7-minute run per mode
+  steps: 100000                   # the time budget ends the run first
+  time_budget_s: 1500.0           # CPU scale: a 25-minute run per mode (README "Neural rendering for training data")
   validation_patches: 16
   validate_every: 100
   checkpoint_every: 50
@@ -491,8 +491,8 @@ neural:
   guard_every: 10
   guard_threshold: 0.25
 neural_generator:
-  width: 64
-  depth: 4
+  width: 32                       # README "Neural rendering for training data": 3x32 against 4x64 and 4x128
+  depth: 3
   leaky_slope: 0.01
   position_embedding: 16
   inputs: [normal, position, view, diffuse, roughness, specular]
