@@ -341,7 +341,7 @@ def test_eta_is_bounded_by_the_time_budget(worker, tmp_path):
 
 
 def test_timer_does_not_charge_a_block_for_threads_still_spinning_before_it():
-    """A thread that burns CPU for 40 ms (as Dr.Jit's workers do after a launch) before a timed block: the block
+    """A thread that burns 40 ms of CPU (as Dr.Jit's workers do after a launch) before a timed block: the block
     starts once the process is idle (neural.measure.settle), so its CPU seconds are its own: a block that sleeps
     then costs about nothing, and a block's own work is counted."""
     import threading
@@ -349,9 +349,9 @@ def test_timer_does_not_charge_a_block_for_threads_still_spinning_before_it():
 
     from hybridscene.neural.measure import Timer
 
-    def spin(seconds):
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
+    def spin(cpu_seconds):  # busy until this thread has used cpu_seconds (a descheduled thread spins longer)
+        t0 = time.thread_time()
+        while time.thread_time() - t0 < cpu_seconds:
             pass
 
     thread = threading.Thread(target=spin, args=(0.04,))
@@ -362,7 +362,7 @@ def test_timer_does_not_charge_a_block_for_threads_still_spinning_before_it():
     assert idle.cpu < 0.004
     with Timer() as busy:
         spin(0.03)
-    assert busy.cpu >= 0.02 and busy.wall >= 0.03
+    assert busy.cpu >= 0.03 and busy.wall >= 0.03
 
 
 def test_weight_average_is_an_ema_and_is_what_the_weights_file_holds(worker, tmp_path):
